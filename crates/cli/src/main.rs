@@ -1,0 +1,40 @@
+//! `gpomcp`: the command-line face of the object-search planner.
+//!
+//! Subcommands: `run` (one episode, the main job), `experiment` (the paper's
+//! tables), `bench` (solver and world throughput, classic POMDPs), `render`
+//! (pictures of a scene).
+
+mod bench;
+mod render;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "gpomcp", version, about = "Online POMDP object search with a growing state space (GPOMCP)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Benchmark a planner on a classic POMDP (or the world's hot paths).
+    Bench(bench::BenchArgs),
+    /// Draw a scene: top-down map, camera colour or depth image.
+    Render(render::RenderArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Bench(args) => bench::run(args),
+        Command::Render(args) => render::run(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

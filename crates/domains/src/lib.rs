@@ -1,0 +1,1 @@
+//! domains (being built)

@@ -1,0 +1,3 @@
+//! `world`: geometry and the simulated room (being built).
+
+pub mod camera;
