@@ -24,12 +24,22 @@ impl Intrinsics {
     /// Square-pixel intrinsics from a horizontal field of view (radians).
     pub fn from_hfov(width: u32, height: u32, hfov: f32, near: f32, far: f32) -> Self {
         let fx = (width as f32 / 2.0) / (hfov / 2.0).tan();
-        Self { width, height, fx, fy: fx, cx: width as f32 / 2.0, cy: height as f32 / 2.0, near, far }
+        Self {
+            width,
+            height,
+            fx,
+            fy: fx,
+            cx: width as f32 / 2.0,
+            cy: height as f32 / 2.0,
+            near,
+            far,
+        }
     }
 
     /// Projects a point in the optical frame to pixel coordinates, `None` behind the camera.
     pub fn project(&self, p: &Point3<f32>) -> Option<Point2<f32>> {
-        (p.z > 1e-6).then(|| Point2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
+        (p.z > 1e-6)
+            .then(|| Point2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))
     }
 
     /// Back-projects pixel (u, v) (pixel centres at +0.5) at depth `z` (along the optical axis).

@@ -1,0 +1,1068 @@
+//! Scene files: the room, its furniture, the objects (one of them the
+//! target), the robot's waypoints/lifts/heads and the planner overrides.
+//!
+//! A file is parsed with serde (`deny_unknown_fields`) and then validated; any
+//! problem is refused with the file, line and field named. See
+//! `scenarios/*.toml` for examples and MODEL.md section 8 for the intent.
+
+use crate::furniture::{Furniture, FurnitureKind, SupportSurface};
+use crate::geometry::OBox;
+use crate::robot::{ArmSpec, CameraSpec, Config, Head, RobotModel, Waypoint};
+use nalgebra::{Point2, Point3, Vector2, Vector3};
+use serde::Deserialize;
+use toml::Spanned;
+
+/// Radius of the robot base footprint used to check waypoints (m); Fetch's base is 0.28 m in radius,
+/// we allow the base to brush furniture edges a little.
+pub const ROBOT_RADIUS: f32 = 0.25;
+/// How far (m) an object may sit from a support surface and still count as resting on it.
+pub const SUPPORT_TOL: f32 = 0.01;
+/// Interpenetration (m) tolerated between boxes before they count as intersecting.
+pub const OVERLAP_TOL: f32 = 0.001;
+
+/// Why a scene was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
+    /// The TOML did not parse or did not match the schema (unknown key, wrong type).
+    #[error("{file}:{line}: {field}: {message}")]
+    Parse {
+        file: String,
+        line: usize,
+        field: String,
+        message: String,
+    },
+    /// The TOML parsed but describes an impossible or unfair scene.
+    #[error("{file}:{line}: {field}: {message}")]
+    Invalid {
+        file: String,
+        line: usize,
+        field: String,
+        message: String,
+    },
+    #[error("unknown built-in scene `{name}` (known: {known})")]
+    UnknownBuiltin { name: String, known: String },
+}
+
+impl SceneError {
+    /// The line the error points at (1-based), 0 when it has none.
+    pub fn line(&self) -> usize {
+        match self {
+            SceneError::Parse { line, .. } | SceneError::Invalid { line, .. } => *line,
+            _ => 0,
+        }
+    }
+
+    /// The field the error names, empty when it has none.
+    pub fn field(&self) -> &str {
+        match self {
+            SceneError::Parse { field, .. } | SceneError::Invalid { field, .. } => field,
+            _ => "",
+        }
+    }
+}
+
+/// Reward overrides a scene may set; `None` keeps the search crate's default (MODEL.md section 3).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardOverrides {
+    pub r_max: Option<f64>,
+    pub r_min: Option<f64>,
+    pub r_wrong: Option<f64>,
+    pub gamma: Option<f64>,
+    pub n_odds: Option<usize>,
+    pub c_t: Option<f64>,
+    pub c_d: Option<f64>,
+    pub max_steps: Option<usize>,
+}
+
+/// Solver overrides a scene may set; `None` keeps the search crate's default.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverOverrides {
+    pub sims: Option<usize>,
+    pub time_ms: Option<u64>,
+    pub exploration: Option<f64>,
+    pub c_b: Option<f64>,
+    pub particles: Option<usize>,
+    pub grid_resolution: Option<f64>,
+}
+
+/// The floor rectangle (axis-aligned) and wall height.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Room {
+    pub min: Point2<f32>,
+    pub max: Point2<f32>,
+    pub height: f32,
+}
+
+impl Room {
+    /// Whether (x, y) lies inside the floor rectangle shrunk by `margin`.
+    pub fn contains_xy(&self, x: f32, y: f32, margin: f32) -> bool {
+        x >= self.min.x + margin
+            && x <= self.max.x - margin
+            && y >= self.min.y + margin
+            && y <= self.max.y - margin
+    }
+}
+
+/// An object standing in the scene (unknown to the robot at the start).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneObject {
+    pub name: String,
+    pub class: String,
+    pub obox: OBox,
+    /// Seeds the object's procedural texture (what feature matching recognises).
+    pub texture_seed: u64,
+    /// True move-ability probability in `[0, 1]`.
+    pub movable: f32,
+    pub is_target: bool,
+    /// Index into [`Scene::surfaces`] of the surface it stands on.
+    pub surface: usize,
+}
+
+/// A validated scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub name: String,
+    pub description: String,
+    /// Where it came from (file path or `builtin:NAME`), for messages.
+    pub origin: String,
+    pub room: Room,
+    pub furniture: Vec<Furniture>,
+    /// All support surfaces, furniture by furniture, in file order.
+    pub surfaces: Vec<SupportSurface>,
+    pub objects: Vec<SceneObject>,
+    /// Index of the target in `objects`.
+    pub target: usize,
+    pub target_class: String,
+    /// Nominal target size (the guess object's size).
+    pub target_size: Vector3<f32>,
+    pub robot: RobotModel,
+    pub reward: RewardOverrides,
+    pub solver: SolverOverrides,
+}
+
+// ---------------------------------------------------------------- raw schema
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScene {
+    name: Option<String>,
+    description: Option<String>,
+    room: RawRoom,
+    #[serde(default)]
+    furniture: Vec<RawFurniture>,
+    #[serde(default)]
+    objects: Vec<RawObject>,
+    robot: Spanned<RawRobot>,
+    target: RawTarget,
+    reward: Option<RewardOverrides>,
+    solver: Option<SolverOverrides>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRoom {
+    size: Spanned<[f32; 2]>,
+    origin: Option<Spanned<[f32; 2]>>,
+    height: Option<Spanned<f32>>,
+}
+
+#[derive(Deserialize, Clone, Copy, PartialEq)]
+#[serde(rename_all = "lowercase")]
+enum RawKind {
+    Table,
+    Shelf,
+    Cabinet,
+    Bed,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFurniture {
+    name: Spanned<String>,
+    kind: RawKind,
+    pose: Spanned<[f32; 3]>,
+    size: Spanned<[f32; 3]>,
+    boards: Option<Spanned<Vec<f32>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawObject {
+    name: Spanned<String>,
+    class: Spanned<String>,
+    size: Spanned<[f32; 3]>,
+    on: Option<Spanned<String>>,
+    at: Option<Spanned<[f32; 2]>>,
+    position: Option<Spanned<[f32; 3]>>,
+    yaw: Option<Spanned<f32>>,
+    texture_seed: Option<u64>,
+    movable: Option<Spanned<f32>>,
+    target: Option<Spanned<bool>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    waypoints: Spanned<Vec<[f32; 3]>>,
+    lifts: Option<Spanned<Vec<f32>>>,
+    heads: Option<Spanned<Vec<[f32; 2]>>>,
+    start: Option<RawStart>,
+    camera: Option<RawCamera>,
+    arm: Option<RawArm>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStart {
+    waypoint: Option<Spanned<usize>>,
+    lift: Option<Spanned<usize>>,
+    head: Option<Spanned<usize>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    hfov_deg: Option<Spanned<f32>>,
+    width: Option<Spanned<u32>>,
+    height: Option<Spanned<u32>>,
+    near: Option<Spanned<f32>>,
+    far: Option<Spanned<f32>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawArm {
+    reach: Option<Spanned<f32>>,
+    shoulder_height: Option<Spanned<f32>>,
+    gripper_opening: Option<Spanned<f32>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTarget {
+    class: Spanned<String>,
+    size: Spanned<[f32; 3]>,
+}
+
+// ---------------------------------------------------------------- errors with lines
+
+/// Maps byte offsets of the source text to lines and builds errors.
+struct Src<'a> {
+    text: &'a str,
+    file: &'a str,
+}
+
+impl Src<'_> {
+    fn line_of(&self, offset: usize) -> usize {
+        let end = offset.min(self.text.len());
+        self.text.as_bytes()[..end]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1
+    }
+
+    fn err<T>(
+        &self,
+        span: std::ops::Range<usize>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Result<T, SceneError> {
+        Err(SceneError::Invalid {
+            file: self.file.to_string(),
+            line: self.line_of(span.start),
+            field: field.into(),
+            message: message.into(),
+        })
+    }
+
+    /// A parse error with the field guessed from the key on the offending line
+    /// and the table header above it.
+    fn parse_error(&self, e: &toml::de::Error) -> SceneError {
+        let start = e.span().map(|s| s.start).unwrap_or(0).min(self.text.len());
+        let line = self.line_of(start);
+        let line_text = self.text.lines().nth(line - 1).unwrap_or("");
+        let key = line_text
+            .split('=')
+            .next()
+            .unwrap_or("")
+            .trim()
+            .trim_matches(['[', ']'])
+            .to_string();
+        let header = self
+            .text
+            .lines()
+            .take(line.saturating_sub(1))
+            .filter(|l| l.trim_start().starts_with('['))
+            .last();
+        let field = match header {
+            Some(h) if !line_text.trim_start().starts_with('[') => {
+                format!("{}.{}", h.trim().trim_matches(['[', ']']), key)
+            }
+            _ => key,
+        };
+        SceneError::Parse {
+            file: self.file.to_string(),
+            line,
+            field,
+            message: e.message().to_string(),
+        }
+    }
+}
+
+fn finite(v: &[f32]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Checks a vector is finite and strictly positive.
+fn check_positive(
+    src: &Src,
+    s: &Spanned<impl AsRef<[f32]>>,
+    field: &str,
+) -> Result<(), SceneError> {
+    let v = s.get_ref().as_ref();
+    if !finite(v) {
+        return src.err(s.span(), field, "not a finite number");
+    }
+    if v.iter().any(|&x| x <= 0.0) {
+        return src.err(
+            s.span(),
+            field,
+            format!("sizes must be positive, got {v:?}"),
+        );
+    }
+    Ok(())
+}
+
+fn check_finite(src: &Src, s: &Spanned<impl AsRef<[f32]>>, field: &str) -> Result<(), SceneError> {
+    if finite(s.get_ref().as_ref()) {
+        Ok(())
+    } else {
+        src.err(s.span(), field, "not a finite number")
+    }
+}
+
+fn scalar(
+    src: &Src,
+    s: &Option<Spanned<f32>>,
+    default: f32,
+    field: &str,
+    lo: f32,
+    hi: f32,
+) -> Result<f32, SceneError> {
+    let Some(s) = s else { return Ok(default) };
+    let v = *s.get_ref();
+    if !v.is_finite() {
+        return src.err(s.span(), field, "not a finite number");
+    }
+    if v < lo || v > hi {
+        return src.err(s.span(), field, format!("{v} is outside [{lo}, {hi}]"));
+    }
+    Ok(v)
+}
+
+/// Distance from (x, y) to an oriented rectangle (0 inside).
+fn dist_to_footprint(b: &OBox, x: f32, y: f32) -> f32 {
+    let l = b.to_local(&Point3::new(x, y, b.center.z));
+    let dx = (l.x.abs() - b.half.x).max(0.0);
+    let dy = (l.y.abs() - b.half.y).max(0.0);
+    (dx * dx + dy * dy).sqrt()
+}
+
+// ---------------------------------------------------------------- building
+
+impl Scene {
+    /// Parses and validates a scene; `origin` names the source in error messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scene, SceneError> {
+        let src = Src { text, file: origin };
+        let raw: RawScene = toml::from_str(text).map_err(|e| src.parse_error(&e))?;
+        build(&src, raw)
+    }
+
+    /// Reads, parses and validates a scene file.
+    pub fn from_path(path: impl AsRef<std::path::Path>) -> Result<Scene, SceneError> {
+        let p = path.as_ref();
+        let file = p.display().to_string();
+        let text = std::fs::read_to_string(p).map_err(|source| SceneError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Scene::from_toml_str(&text, &file)
+    }
+
+    /// A built-in scene (compiled in from `scenarios/NAME.toml`).
+    pub fn builtin(name: &str) -> Result<Scene, SceneError> {
+        match BUILTIN.iter().find(|(n, _)| *n == name) {
+            Some((n, text)) => Scene::from_toml_str(text, &format!("scenarios/{n}.toml")),
+            None => Err(SceneError::UnknownBuiltin {
+                name: name.to_string(),
+                known: Scene::builtin_names().join(", "),
+            }),
+        }
+    }
+
+    /// Names of the built-in scenes.
+    pub fn builtin_names() -> Vec<&'static str> {
+        BUILTIN.iter().map(|(n, _)| *n).collect()
+    }
+
+    /// A built-in name, else a path.
+    pub fn load(name_or_path: &str) -> Result<Scene, SceneError> {
+        if BUILTIN.iter().any(|(n, _)| *n == name_or_path) {
+            Scene::builtin(name_or_path)
+        } else {
+            Scene::from_path(name_or_path)
+        }
+    }
+
+    /// All furniture boxes (the static occluders), furniture by furniture.
+    pub fn furniture_boxes(&self) -> Vec<OBox> {
+        self.furniture
+            .iter()
+            .flat_map(|f| f.boxes.iter().copied())
+            .collect()
+    }
+
+    /// The objects' boxes, in object order.
+    pub fn object_boxes(&self) -> Vec<OBox> {
+        self.objects.iter().map(|o| o.obox).collect()
+    }
+
+    /// The target object.
+    pub fn target_object(&self) -> &SceneObject {
+        &self.objects[self.target]
+    }
+
+    /// Index of a support surface by name.
+    pub fn surface_index(&self, name: &str) -> Option<usize> {
+        self.surfaces.iter().position(|s| s.name == name)
+    }
+
+    /// Whether object `i` can be grasped from waypoint `w` (gripper fit and reach at some lift).
+    pub fn can_grasp(&self, i: usize, w: usize) -> bool {
+        self.objects
+            .get(i)
+            .is_some_and(|o| self.robot.can_grasp_from(w, &o.obox))
+    }
+}
+
+/// Built-in scenes: `(name, file text)`.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("hidden_1", include_str!("../../../scenarios/hidden_1.toml")),
+    ("hidden_2", include_str!("../../../scenarios/hidden_2.toml")),
+    ("hidden_3", include_str!("../../../scenarios/hidden_3.toml")),
+    ("hidden_4", include_str!("../../../scenarios/hidden_4.toml")),
+    (
+        "objects_2",
+        include_str!("../../../scenarios/objects_2.toml"),
+    ),
+    (
+        "objects_4",
+        include_str!("../../../scenarios/objects_4.toml"),
+    ),
+    (
+        "objects_6",
+        include_str!("../../../scenarios/objects_6.toml"),
+    ),
+    (
+        "objects_8",
+        include_str!("../../../scenarios/objects_8.toml"),
+    ),
+    (
+        "objects_10",
+        include_str!("../../../scenarios/objects_10.toml"),
+    ),
+];
+
+fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
+    let room = build_room(src, &raw.room)?;
+    let furniture = build_furniture(src, &raw.furniture, &room)?;
+    let surfaces: Vec<SupportSurface> = furniture
+        .iter()
+        .flat_map(|f| f.surfaces.iter().cloned())
+        .collect();
+    let (objects, target) = build_objects(src, &raw.objects, &furniture, &surfaces)?;
+    check_object_overlaps(src, &raw.objects, &objects, &furniture)?;
+    let robot = build_robot(src, &raw.robot, &room, &furniture)?;
+    check_positive(src, &raw.target.size, "target.size")?;
+    let target_class = raw.target.class.get_ref().clone();
+    if objects[target].class != target_class {
+        return src.err(
+            raw.target.class.span(),
+            "target.class",
+            format!(
+                "the target object `{}` is a `{}`, not a `{target_class}`",
+                objects[target].name, objects[target].class
+            ),
+        );
+    }
+    if let Some(r) = &raw.reward {
+        let vals = [r.r_max, r.r_min, r.r_wrong, r.gamma, r.c_t, r.c_d];
+        if vals.iter().flatten().any(|v| !v.is_finite())
+            || r.gamma.is_some_and(|g| !(0.0..=1.0).contains(&g))
+        {
+            return src.err(0..0, "reward", "values must be finite and gamma in [0, 1]");
+        }
+    }
+    if let Some(s) = &raw.solver {
+        let vals = [s.exploration, s.c_b, s.grid_resolution];
+        if vals.iter().flatten().any(|v| !v.is_finite())
+            || s.grid_resolution.is_some_and(|g| g <= 0.0)
+        {
+            return src.err(
+                0..0,
+                "solver",
+                "values must be finite and grid_resolution positive",
+            );
+        }
+    }
+    let ts = raw.target.size.get_ref();
+    Ok(Scene {
+        name: raw.name.unwrap_or_else(|| src.file.to_string()),
+        description: raw.description.unwrap_or_default(),
+        origin: src.file.to_string(),
+        room,
+        furniture,
+        surfaces,
+        objects,
+        target,
+        target_class,
+        target_size: Vector3::new(ts[0], ts[1], ts[2]),
+        robot,
+        reward: raw.reward.unwrap_or_default(),
+        solver: raw.solver.unwrap_or_default(),
+    })
+}
+
+fn build_room(src: &Src, r: &RawRoom) -> Result<Room, SceneError> {
+    check_positive(src, &r.size, "room.size")?;
+    let origin = match &r.origin {
+        Some(o) => {
+            check_finite(src, o, "room.origin")?;
+            *o.get_ref()
+        }
+        None => [0.0, 0.0],
+    };
+    let height = scalar(src, &r.height, 2.5, "room.height", 0.5, 20.0)?;
+    let size = r.size.get_ref();
+    if size[0] > 100.0 || size[1] > 100.0 {
+        return src.err(r.size.span(), "room.size", "rooms are at most 100 m across");
+    }
+    Ok(Room {
+        min: Point2::new(origin[0], origin[1]),
+        max: Point2::new(origin[0] + size[0], origin[1] + size[1]),
+        height,
+    })
+}
+
+fn build_furniture(
+    src: &Src,
+    raw: &[RawFurniture],
+    room: &Room,
+) -> Result<Vec<Furniture>, SceneError> {
+    let mut out: Vec<Furniture> = Vec::with_capacity(raw.len());
+    for (i, f) in raw.iter().enumerate() {
+        let field = |k: &str| format!("furniture[{i}].{k}");
+        let name = f.name.get_ref();
+        if name.is_empty() || name.contains('/') {
+            return src.err(
+                f.name.span(),
+                field("name"),
+                "names must be non-empty and contain no `/`",
+            );
+        }
+        if out.iter().any(|o| &o.name == name) {
+            return src.err(
+                f.name.span(),
+                field("name"),
+                format!("duplicate furniture name `{name}`"),
+            );
+        }
+        check_finite(src, &f.pose, &field("pose"))?;
+        check_positive(src, &f.size, &field("size"))?;
+        let size = Vector3::from(*f.size.get_ref());
+        let kind = match (f.kind, &f.boards) {
+            (RawKind::Shelf, Some(b)) => {
+                check_shelf_boards(src, b, size, &field("boards"))?;
+                FurnitureKind::Shelf {
+                    boards: b.get_ref().clone(),
+                }
+            }
+            (RawKind::Shelf, None) => {
+                return src.err(
+                    f.name.span(),
+                    field("boards"),
+                    "a shelf needs `boards` (heights of board tops)",
+                );
+            }
+            (_, Some(b)) => return src.err(b.span(), field("boards"), "only shelves have boards"),
+            (RawKind::Table, None) => FurnitureKind::Table,
+            (RawKind::Cabinet, None) => FurnitureKind::Cabinet,
+            (RawKind::Bed, None) => FurnitureKind::Bed,
+        };
+        if let FurnitureKind::Shelf { .. } = kind
+            && size.x <= 2.0 * crate::furniture::SHELF_PANEL + 0.01
+        {
+            return src.err(
+                f.size.span(),
+                field("size"),
+                "a shelf must be wider than its two side panels",
+            );
+        }
+        if kind == FurnitureKind::Table && size.z <= crate::furniture::TABLE_TOP {
+            return src.err(
+                f.size.span(),
+                field("size"),
+                "a table must be taller than its top slab",
+            );
+        }
+        let piece = Furniture::new(name, kind, *f.pose.get_ref(), size, i);
+        if piece
+            .hull()
+            .footprint()
+            .iter()
+            .any(|p| !room.contains_xy(p[0], p[1], -SUPPORT_TOL))
+        {
+            return src.err(
+                f.pose.span(),
+                field("pose"),
+                format!("`{name}` sticks out of the room"),
+            );
+        }
+        if size.z > room.height {
+            return src.err(
+                f.size.span(),
+                field("size"),
+                format!("`{name}` is taller than the room"),
+            );
+        }
+        if let Some(o) = out
+            .iter()
+            .find(|o| o.hull().overlaps(&piece.hull(), OVERLAP_TOL))
+        {
+            return src.err(
+                f.pose.span(),
+                field("pose"),
+                format!("`{name}` intersects `{}`", o.name),
+            );
+        }
+        out.push(piece);
+    }
+    Ok(out)
+}
+
+fn check_shelf_boards(
+    src: &Src,
+    b: &Spanned<Vec<f32>>,
+    size: Vector3<f32>,
+    field: &str,
+) -> Result<(), SceneError> {
+    let v = b.get_ref();
+    if v.is_empty() || !finite(v) {
+        return src.err(
+            b.span(),
+            field,
+            "boards must be a non-empty list of finite heights",
+        );
+    }
+    let p = crate::furniture::SHELF_PANEL;
+    if v[0] < p || v.iter().any(|&z| z > size.z) {
+        return src.err(
+            b.span(),
+            field,
+            format!(
+                "board heights must lie in [{p}, {}] (the shelf height)",
+                size.z
+            ),
+        );
+    }
+    if v.windows(2).any(|w| w[1] - w[0] < p + 0.02) {
+        return src.err(
+            b.span(),
+            field,
+            "board heights must increase by more than the board thickness + 2 cm",
+        );
+    }
+    Ok(())
+}
+
+fn build_objects(
+    src: &Src,
+    raw: &[RawObject],
+    furniture: &[Furniture],
+    surfaces: &[SupportSurface],
+) -> Result<(Vec<SceneObject>, usize), SceneError> {
+    let mut out: Vec<SceneObject> = Vec::with_capacity(raw.len());
+    let mut target = None;
+    for (i, o) in raw.iter().enumerate() {
+        let field = |k: &str| format!("objects[{i}].{k}");
+        let name = o.name.get_ref();
+        if name.is_empty() {
+            return src.err(o.name.span(), field("name"), "names must be non-empty");
+        }
+        if out.iter().any(|p| &p.name == name) {
+            return src.err(
+                o.name.span(),
+                field("name"),
+                format!("duplicate object name `{name}`"),
+            );
+        }
+        if o.class.get_ref().is_empty() {
+            return src.err(o.class.span(), field("class"), "classes must be non-empty");
+        }
+        check_positive(src, &o.size, &field("size"))?;
+        let size = Vector3::from(*o.size.get_ref());
+        let yaw = scalar(src, &o.yaw, 0.0, &field("yaw"), -10.0, 10.0)?;
+        let movable = scalar(src, &o.movable, 1.0, &field("movable"), 0.0, 1.0)?;
+        let (obox, surface) = place_object(src, o, i, size, yaw, surfaces)?;
+        let _ = furniture;
+        let is_target = o.target.as_ref().is_some_and(|t| *t.get_ref());
+        if is_target {
+            if let Some(prev) = target {
+                let t = o.target.as_ref().map(|t| t.span()).unwrap_or(o.name.span());
+                return src.err(
+                    t,
+                    field("target"),
+                    format!("a second target (the first is objects[{prev}])"),
+                );
+            }
+            target = Some(i);
+        }
+        out.push(SceneObject {
+            name: name.clone(),
+            class: o.class.get_ref().clone(),
+            obox,
+            texture_seed: o.texture_seed.unwrap_or(i as u64 + 1),
+            movable,
+            is_target,
+            surface,
+        });
+    }
+    match target {
+        Some(t) => Ok((out, t)),
+        None => src.err(
+            0..0,
+            "objects.target",
+            "no object has `target = true` (exactly one must)",
+        ),
+    }
+}
+
+/// Puts an object on its named surface (`on` + `at`) or checks an absolute `position` rests on one.
+fn place_object(
+    src: &Src,
+    o: &RawObject,
+    i: usize,
+    size: Vector3<f32>,
+    yaw: f32,
+    surfaces: &[SupportSurface],
+) -> Result<(OBox, usize), SceneError> {
+    let field = |k: &str| format!("objects[{i}].{k}");
+    match (&o.on, &o.position) {
+        (Some(on), None) => {
+            let Some(si) = surfaces.iter().position(|s| &s.name == on.get_ref()) else {
+                let known: Vec<&str> = surfaces.iter().map(|s| s.name.as_str()).collect();
+                return src.err(
+                    on.span(),
+                    field("on"),
+                    format!(
+                        "no support surface `{}` (known: {})",
+                        on.get_ref(),
+                        known.join(", ")
+                    ),
+                );
+            };
+            let s = &surfaces[si];
+            let at = match &o.at {
+                Some(a) => {
+                    check_finite(src, a, &field("at"))?;
+                    *a.get_ref()
+                }
+                None => [0.0, 0.0],
+            };
+            let xy = s.to_world(Vector2::new(at[0], at[1]));
+            let b = OBox::new(
+                Point3::new(xy.x, xy.y, s.z + size.z / 2.0),
+                s.yaw + yaw,
+                size,
+            );
+            if !s.holds_footprint(&b, SUPPORT_TOL) {
+                let span = o.at.as_ref().map(|a| a.span()).unwrap_or(on.span());
+                return src.err(
+                    span,
+                    field("at"),
+                    format!("`{}` overhangs `{}` (floating)", o.name.get_ref(), s.name),
+                );
+            }
+            if size.z > s.clearance + SUPPORT_TOL {
+                return src.err(
+                    o.size.span(),
+                    field("size"),
+                    format!("too tall for the {:.3} m above `{}`", s.clearance, s.name),
+                );
+            }
+            Ok((b, si))
+        }
+        (None, Some(p)) => {
+            check_finite(src, p, &field("position"))?;
+            if o.at.is_some() {
+                return src.err(p.span(), field("at"), "`at` is only used with `on`");
+            }
+            let v = p.get_ref();
+            let b = OBox::new(Point3::new(v[0], v[1], v[2] + size.z / 2.0), yaw, size);
+            match surfaces.iter().position(|s| (s.z - v[2]).abs() <= SUPPORT_TOL && s.holds_footprint(&b, SUPPORT_TOL)) {
+                Some(si) => Ok((b, si)),
+                None => src.err(
+                    p.span(),
+                    field("position"),
+                    format!("`{}` is floating: no support surface within {SUPPORT_TOL} m under its bottom", o.name.get_ref()),
+                ),
+            }
+        }
+        (Some(on), Some(_)) => src.err(
+            on.span(),
+            field("on"),
+            "give either `on` (+ `at`) or `position`, not both",
+        ),
+        (None, None) => src.err(
+            o.name.span(),
+            field("on"),
+            "give `on = \"surface\"` (+ `at`) or `position = [x, y, z_bottom]`",
+        ),
+    }
+}
+
+fn check_object_overlaps(
+    src: &Src,
+    raw: &[RawObject],
+    objects: &[SceneObject],
+    furniture: &[Furniture],
+) -> Result<(), SceneError> {
+    for (i, o) in objects.iter().enumerate() {
+        let span = raw[i].name.span();
+        for f in furniture {
+            if f.boxes.iter().any(|b| b.overlaps(&o.obox, OVERLAP_TOL)) {
+                return src.err(
+                    span,
+                    format!("objects[{i}]"),
+                    format!("`{}` intersects furniture `{}`", o.name, f.name),
+                );
+            }
+        }
+        for p in &objects[..i] {
+            if p.obox.overlaps(&o.obox, OVERLAP_TOL) {
+                return src.err(
+                    span,
+                    format!("objects[{i}]"),
+                    format!("`{}` intersects object `{}`", o.name, p.name),
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn build_robot(
+    src: &Src,
+    r: &Spanned<RawRobot>,
+    room: &Room,
+    furniture: &[Furniture],
+) -> Result<RobotModel, SceneError> {
+    let robot_span = r.span();
+    let r = r.get_ref();
+    let wps = r.waypoints.get_ref();
+    if wps.is_empty() {
+        return src.err(
+            r.waypoints.span(),
+            "robot.waypoints",
+            "at least one waypoint is needed",
+        );
+    }
+    let mut waypoints = Vec::with_capacity(wps.len());
+    for (i, w) in wps.iter().enumerate() {
+        let field = format!("robot.waypoints[{i}]");
+        if !finite(w) {
+            return src.err(r.waypoints.span(), field, "not a finite number");
+        }
+        if !room.contains_xy(w[0], w[1], ROBOT_RADIUS) {
+            return src.err(
+                r.waypoints.span(),
+                field,
+                format!(
+                    "({}, {}) is outside the room (base radius {ROBOT_RADIUS} m)",
+                    w[0], w[1]
+                ),
+            );
+        }
+        if let Some(f) = furniture
+            .iter()
+            .find(|f| dist_to_footprint(&f.hull(), w[0], w[1]) < ROBOT_RADIUS)
+        {
+            return src.err(
+                r.waypoints.span(),
+                field,
+                format!("({}, {}) puts the base inside `{}`", w[0], w[1], f.name),
+            );
+        }
+        waypoints.push(Waypoint {
+            x: w[0],
+            y: w[1],
+            yaw: w[2],
+        });
+    }
+    let lifts = match &r.lifts {
+        Some(l) => {
+            let v = l.get_ref();
+            if v.is_empty() || !finite(v) || v.iter().any(|&x| !(0.0..=0.5).contains(&x)) {
+                return src.err(
+                    l.span(),
+                    "robot.lifts",
+                    "lifts must be a non-empty list of heights in [0, 0.5] m",
+                );
+            }
+            v.clone()
+        }
+        None => vec![0.0, 0.19, 0.386],
+    };
+    let heads = match &r.heads {
+        Some(h) => {
+            let v = h.get_ref();
+            if v.is_empty()
+                || v.iter()
+                    .any(|p| !finite(p) || p[0].abs() > 3.2 || p[1].abs() > 1.6)
+            {
+                return src.err(
+                    h.span(),
+                    "robot.heads",
+                    "heads must be a non-empty list of [pan, tilt], |pan| <= 3.2, |tilt| <= 1.6",
+                );
+            }
+            v.iter()
+                .map(|p| Head {
+                    pan: p[0],
+                    tilt: p[1],
+                })
+                .collect()
+        }
+        None => default_heads(),
+    };
+    let mut start = Config {
+        waypoint: 0,
+        lift: 0,
+        head: heads.len() / 2,
+    };
+    if let Some(s) = &r.start {
+        for (v, n, name, dst) in [
+            (
+                &s.waypoint,
+                waypoints.len(),
+                "waypoint",
+                &mut start.waypoint,
+            ),
+            (&s.lift, lifts.len(), "lift", &mut start.lift),
+            (&s.head, heads.len(), "head", &mut start.head),
+        ] {
+            if let Some(v) = v {
+                if *v.get_ref() >= n {
+                    return src.err(
+                        v.span(),
+                        format!("robot.start.{name}"),
+                        format!("index {} out of range (there are {n})", v.get_ref()),
+                    );
+                }
+                *dst = *v.get_ref();
+            }
+        }
+    }
+    let camera = build_camera(src, &r.camera)?;
+    let arm = match &r.arm {
+        Some(a) => ArmSpec {
+            reach: scalar(src, &a.reach, 0.95, "robot.arm.reach", 0.01, 5.0)?,
+            shoulder_height: scalar(
+                src,
+                &a.shoulder_height,
+                0.73,
+                "robot.arm.shoulder_height",
+                0.0,
+                3.0,
+            )?,
+            gripper_opening: scalar(
+                src,
+                &a.gripper_opening,
+                0.10,
+                "robot.arm.gripper_opening",
+                0.001,
+                1.0,
+            )?,
+        },
+        None => ArmSpec::default(),
+    };
+    let _ = robot_span;
+    Ok(RobotModel {
+        waypoints,
+        lifts,
+        heads,
+        start,
+        camera,
+        arm,
+    })
+}
+
+fn build_camera(src: &Src, c: &Option<RawCamera>) -> Result<CameraSpec, SceneError> {
+    let d = CameraSpec::default();
+    let Some(c) = c else { return Ok(d) };
+    let hfov = scalar(src, &c.hfov_deg, 60.0, "robot.camera.hfov_deg", 1.0, 170.0)?.to_radians();
+    let near = scalar(src, &c.near, d.near, "robot.camera.near", 0.001, 100.0)?;
+    let far = scalar(src, &c.far, d.far, "robot.camera.far", 0.001, 1000.0)?;
+    if far <= near {
+        let span = c
+            .far
+            .as_ref()
+            .or(c.near.as_ref())
+            .map(|s| s.span())
+            .unwrap_or(0..0);
+        return src.err(span, "robot.camera.far", "far must exceed near");
+    }
+    let mut dims = [d.width, d.height];
+    for (k, (v, name)) in [(&c.width, "width"), (&c.height, "height")]
+        .into_iter()
+        .enumerate()
+    {
+        if let Some(v) = v {
+            if !(1..=4096).contains(v.get_ref()) {
+                return src.err(
+                    v.span(),
+                    format!("robot.camera.{name}"),
+                    "must be in 1..=4096 pixels",
+                );
+            }
+            dims[k] = *v.get_ref();
+        }
+    }
+    Ok(CameraSpec {
+        hfov,
+        width: dims[0],
+        height: dims[1],
+        near,
+        far,
+    })
+}
+
+/// Default heads: pan {-0.7, 0, 0.7} x tilt {0, 0.4, 0.8}, index `3 * pan_i + tilt_i`
+/// (so index 4 is pan 0, tilt 0.4).
+pub fn default_heads() -> Vec<Head> {
+    let mut v = Vec::with_capacity(9);
+    for pan in [-0.7, 0.0, 0.7] {
+        for tilt in [0.0, 0.4, 0.8] {
+            v.push(Head { pan, tilt });
+        }
+    }
+    v
+}
