@@ -1,0 +1,239 @@
+//! The belief filter (MODEL.md section 6): particles kept from the tree node
+//! the real step reached, their known parts overwritten from the real
+//! history, reinvigorated back to N, grown when perception reports objects.
+
+use rand::{Rng, RngExt};
+
+use crate::grid::GuessGrid;
+use crate::params::{SearchParams, logit, mean_extreme, sigmoid};
+use crate::problem::{NewObject, ObjectSearch};
+use crate::state::{MAX_OBJECTS, ObjState, RobotConf, SearchState, Target};
+use world::OBox;
+
+/// What the real history has established about one detected object.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct KnownObject {
+    #[serde(skip)]
+    pub obox: OBox,
+    pub r_move: f32,
+    /// The real 8-cell log-odds (each report adds `logit(s)` to its seen cells).
+    pub log_odds: [f32; 8],
+    pub removed: bool,
+    /// Learned from a real removal attempt.
+    pub movable: Option<bool>,
+    pub obstacle: bool,
+    /// Graspable-from mask over base configurations.
+    pub grasp_from: u64,
+    /// Mean of the detection scores reported so far.
+    pub mean_score: f32,
+    pub reports: u32,
+}
+
+impl KnownObject {
+    /// Adds one perception report: `logit(score)` on each seen cell, clamped.
+    pub fn report(&mut self, score: f32, seen_cells: u8, p: &SearchParams) {
+        self.reports += 1;
+        self.mean_score += (score - self.mean_score) / self.reports as f32;
+        if self.obstacle {
+            return;
+        }
+        let d = logit(score);
+        for (c, lo) in self.log_odds.iter_mut().enumerate() {
+            if seen_cells & (1 << c) != 0 {
+                *lo = (*lo + d).clamp(-p.l_max, p.l_max);
+            }
+        }
+        self.obstacle = mean_extreme(&self.log_odds, p.n_odds, false) < p.c_d;
+    }
+
+    /// Its weight as the target when particles are drawn afresh.
+    pub fn target_weight(&self) -> f32 {
+        if self.obstacle { 0.0 } else { sigmoid(mean_extreme(&self.log_odds, 8, true)) }
+    }
+
+    fn as_new_object(&self) -> NewObject {
+        NewObject {
+            obox: self.obox,
+            r_move: self.movable.map_or(self.r_move, |m| if m { 1.0 } else { 0.0 }),
+            target_weight: self.target_weight(),
+            grasp_from: self.grasp_from,
+            log_odds: self.log_odds,
+        }
+    }
+}
+
+/// The known part of the state, from the real history.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Known {
+    pub conf: RobotConf,
+    pub step: u32,
+    pub objects: Vec<KnownObject>,
+}
+
+/// The particle belief of one episode.
+#[derive(Clone, Debug)]
+pub struct Belief {
+    pub particles: Vec<SearchState>,
+    /// Target particle count N.
+    pub size: usize,
+    /// How many particles the last update had to draw afresh.
+    pub reinvigorated: usize,
+}
+
+impl Belief {
+    /// The initial belief: N particles at the start configuration, nothing detected.
+    pub fn initial<R: Rng + ?Sized>(
+        problem: &ObjectSearch,
+        known: &Known,
+        grid: &GuessGrid,
+        target_size: [f32; 3],
+        size: usize,
+        rng: &mut R,
+    ) -> Self {
+        let mut b = Belief { particles: Vec::with_capacity(size), size, reinvigorated: 0 };
+        b.refill(problem, known, grid, target_size, rng);
+        b
+    }
+
+    /// Replaces the particles by the survivors of the real step (the matched
+    /// tree node's), overwrites their known parts, redraws guesses the real
+    /// observation contradicted, and reinvigorates back to N.
+    ///
+    /// `n_before` is how many objects the survivors know of (objects
+    /// `n_before..` were discovered by this step and are added here: the
+    /// growing state). `guess_seen[c]` marks grid cells the real frame saw.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update<R: Rng + ?Sized>(
+        &mut self,
+        survivors: &[SearchState],
+        problem: &ObjectSearch,
+        known: &Known,
+        n_before: usize,
+        grid: &GuessGrid,
+        cells_seen: &[bool],
+        target_size: [f32; 3],
+        rng: &mut R,
+    ) {
+        self.particles.clear();
+        let additions: Vec<NewObject> = known.objects[n_before..].iter().map(KnownObject::as_new_object).collect();
+        for s in survivors.iter().take(self.size) {
+            let mut s = *s;
+            if (s.n as usize) < n_before {
+                continue; // a particle from an older tree: cannot be reconciled
+            }
+            s.n = n_before as u8;
+            overwrite_known(&mut s, known, n_before);
+            for o in &additions {
+                problem.add_object(&mut s, o, rng);
+            }
+            s.n_old = s.n;
+            if s.has_guess && guess_contradicted(&s, cells_seen) {
+                place_guess(&mut s, grid, target_size, rng);
+            }
+            if !target_consistent(&s, known) {
+                continue;
+            }
+            self.particles.push(s);
+        }
+        self.refill(problem, known, grid, target_size, rng);
+    }
+
+    /// Tops the belief up to N with fresh particles consistent with `known`.
+    fn refill<R: Rng + ?Sized>(
+        &mut self,
+        problem: &ObjectSearch,
+        known: &Known,
+        grid: &GuessGrid,
+        target_size: [f32; 3],
+        rng: &mut R,
+    ) {
+        let missing = self.size.saturating_sub(self.particles.len());
+        self.reinvigorated = missing;
+        for _ in 0..missing {
+            let s = fresh_particle(problem, known, grid, target_size, rng);
+            self.particles.push(s);
+        }
+    }
+
+    /// Share of particles whose target is detected object `i`.
+    pub fn target_share(&self, t: Target) -> f32 {
+        let hits = self.particles.iter().filter(|s| s.target == t).count();
+        hits as f32 / self.particles.len().max(1) as f32
+    }
+}
+
+/// Overwrites the parts of a particle the real history knows.
+fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
+    s.conf = known.conf;
+    s.step = known.step;
+    s.depth = 0;
+    for (i, k) in known.objects.iter().take(n.min(MAX_OBJECTS)).enumerate() {
+        let o = &mut s.objects[i];
+        o.log_odds = k.log_odds;
+        o.removed = k.removed;
+        o.obstacle = k.obstacle;
+        o.grasp_from = k.grasp_from;
+        if let Some(m) = k.movable {
+            o.movable = m;
+        }
+        s.boxes[i] = k.obox;
+    }
+}
+
+/// A particle's target must not be an object the real history ruled out.
+fn target_consistent(s: &SearchState, known: &Known) -> bool {
+    match s.target {
+        Target::Object(i) => known.objects.get(i as usize).is_some_and(|k| !k.obstacle),
+        Target::Guess | Target::Unknown => true,
+    }
+}
+
+/// Whether the real frame saw the cell the guess stands on.
+fn guess_contradicted(s: &SearchState, cells_seen: &[bool]) -> bool {
+    cells_seen.get(s.guess_cell as usize).copied().unwrap_or(true)
+}
+
+/// Draws the guess object's position from the grid; its log-odds start at 0.
+pub fn place_guess<R: Rng + ?Sized>(s: &mut SearchState, grid: &GuessGrid, target_size: [f32; 3], rng: &mut R) {
+    let c = grid.sample(rng);
+    s.guess_cell = c as u32;
+    s.guess_box = grid.guess_box(c, target_size);
+    s.guess = ObjState::fresh(0, false);
+}
+
+/// A particle drawn afresh: target by the weights `sigma(mean log-odds)` of
+/// each non-obstacle detected object and the grid's unseen share for the
+/// guess (or for "unknown" when the planner has no guess), movable flags
+/// from `r_move`, the guess position from the grid.
+pub fn fresh_particle<R: Rng + ?Sized>(
+    problem: &ObjectSearch,
+    known: &Known,
+    grid: &GuessGrid,
+    target_size: [f32; 3],
+    rng: &mut R,
+) -> SearchState {
+    let mut s = problem.prior;
+    let n = known.objects.len().min(MAX_OBJECTS);
+    s.n = n as u8;
+    s.n_old = s.n;
+    for (i, k) in known.objects.iter().take(n).enumerate() {
+        let r = k.movable.map_or(k.r_move, |m| if m { 1.0 } else { 0.0 });
+        s.objects[i] = ObjState::fresh(k.grasp_from, rng.random::<f32>() < r);
+    }
+    overwrite_known(&mut s, known, n);
+    let none_weight = grid.unseen_share().max(1e-3);
+    let total: f32 = none_weight + known.objects.iter().take(n).map(KnownObject::target_weight).sum::<f32>();
+    let mut u = rng.random::<f32>() * total;
+    s.target = if s.has_guess { Target::Guess } else { Target::Unknown };
+    for (i, k) in known.objects.iter().take(n).enumerate() {
+        u -= k.target_weight();
+        if u < 0.0 {
+            s.target = Target::Object(i as u8);
+            break;
+        }
+    }
+    if s.has_guess {
+        place_guess(&mut s, grid, target_size, rng);
+    }
+    s
+}

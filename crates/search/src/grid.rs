@@ -1,0 +1,251 @@
+//! The guessed target object's grid world (appendix A, MODEL.md section 5).
+//!
+//! One log-odds per cell of a regular grid over every support surface that
+//! the target stands there. Each real observation updates it (cases a-d of
+//! appendix A's proof); each planning step draws guess positions from its
+//! normalised probabilities. Cells hidden behind obstacles keep their mass,
+//! so guesses land behind them.
+
+use nalgebra::Point3;
+use rand::{Rng, RngExt};
+use world::{OBox, SupportSurface, grid::SurfaceGrid};
+
+use crate::params::sigmoid;
+
+/// How a real observation touched a cell (appendix A's cases).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellCase {
+    /// a: seen, and no detected object stands on it.
+    SeenFree,
+    /// b: under a detected object reported as not the target.
+    UnderNonTarget,
+    /// c: under a detected object reported as the target.
+    UnderTarget,
+    /// d: not seen (outside the field of view, or occluded): unchanged.
+    Unseen,
+}
+
+/// The guess grid.
+#[derive(Clone, Debug)]
+pub struct GuessGrid {
+    /// The cells (world's support-surface grid, shared with visibility).
+    pub grid: SurfaceGrid,
+    /// Whether the target fits on the cell's surface (its clearance): cells
+    /// where it cannot stand have probability 0.
+    pub usable: Vec<bool>,
+    pub log_odds: Vec<f32>,
+    /// Whether a cell was ever in case a, b or c.
+    pub ever_seen: Vec<bool>,
+    /// The log-odds step `Delta_g` of every update.
+    pub delta_g: f32,
+    /// Clamp of the log-odds.
+    pub l_max: f32,
+    /// Cumulative normalised probabilities, rebuilt after each update.
+    cdf: Vec<f64>,
+}
+
+/// Errors of grid construction.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GridError {
+    #[error("grid resolution must be positive and at most 1 m, got {0}")]
+    Resolution(f32),
+    #[error("the scene has no support surface that could hold the target (footprint {0:.3} x {1:.3} m)")]
+    NoCells(f32, f32),
+}
+
+impl GuessGrid {
+    /// The guess grid over `grid`'s cells; surfaces whose clearance is below
+    /// the target's height hold no probability.
+    pub fn new(
+        grid: SurfaceGrid,
+        surfaces: &[SupportSurface],
+        target_size: [f32; 3],
+        delta_g: f32,
+        l_max: f32,
+    ) -> Result<Self, GridError> {
+        if !(grid.resolution > 0.0 && grid.resolution <= 1.0) {
+            return Err(GridError::Resolution(grid.resolution));
+        }
+        let usable: Vec<bool> = grid
+            .cells
+            .iter()
+            .map(|c| surfaces.get(c.surface as usize).is_some_and(|s| s.clearance >= target_size[2]))
+            .collect();
+        if !usable.iter().any(|u| *u) {
+            return Err(GridError::NoCells(target_size[0], target_size[1]));
+        }
+        let n = grid.cells.len();
+        let mut g = Self { grid, usable, log_odds: vec![0.0; n], ever_seen: vec![false; n], delta_g, l_max, cdf: Vec::with_capacity(n) };
+        g.rebuild_cdf();
+        Ok(g)
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.log_odds.len()
+    }
+
+    /// Whether the grid has no cells.
+    pub fn is_empty(&self) -> bool {
+        self.log_odds.is_empty()
+    }
+
+    /// Classifies every cell for one real observation: `seen[c]` says the
+    /// camera saw cell `c` unoccluded; `objects` are the detected objects seen
+    /// in this frame with whether they were reported as the target.
+    pub fn classify(&self, seen: &[bool], objects: &[(OBox, bool)], out: &mut Vec<CellCase>) {
+        out.clear();
+        out.extend(self.grid.cells.iter().zip(seen).map(|(c, &s)| {
+            let under = objects.iter().find(|(b, _)| stands_under(b, &c.center));
+            match under {
+                Some((_, true)) => CellCase::UnderTarget,
+                Some((_, false)) => CellCase::UnderNonTarget,
+                None if s => CellCase::SeenFree,
+                None => CellCase::Unseen,
+            }
+        }));
+    }
+
+    /// Applies one observation's cases (appendix A: a, b get `-Delta_g`, c
+    /// gets `+Delta_g`, d is unchanged) and renormalises.
+    pub fn update(&mut self, cases: &[CellCase]) {
+        for ((lo, seen), case) in self.log_odds.iter_mut().zip(self.ever_seen.iter_mut()).zip(cases) {
+            let d = match case {
+                CellCase::SeenFree | CellCase::UnderNonTarget => -self.delta_g,
+                CellCase::UnderTarget => self.delta_g,
+                CellCase::Unseen => continue,
+            };
+            *lo = (*lo + d).clamp(-self.l_max, self.l_max);
+            *seen = true;
+        }
+        self.rebuild_cdf();
+    }
+
+    fn rebuild_cdf(&mut self) {
+        self.cdf.clear();
+        let mut acc = 0.0f64;
+        for (&lo, &u) in self.log_odds.iter().zip(&self.usable) {
+            acc += if u { sigmoid(lo) as f64 } else { 0.0 };
+            self.cdf.push(acc);
+        }
+    }
+
+    /// The normalised probability that the target stands on cell `c`.
+    pub fn probability(&self, c: usize) -> f64 {
+        let total = self.cdf.last().copied().unwrap_or(1.0);
+        if !self.usable[c] {
+            return 0.0;
+        }
+        sigmoid(self.log_odds[c]) as f64 / total
+    }
+
+    /// Draws a cell index from the normalised probabilities.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> usize {
+        let total = self.cdf.last().copied().unwrap_or(0.0);
+        let u = rng.random::<f64>() * total;
+        self.cdf.partition_point(|&c| c <= u).min(self.len() - 1)
+    }
+
+    /// The guess object's box on cell `c`: the target's nominal size standing there.
+    pub fn guess_box(&self, c: usize, target_size: [f32; 3]) -> OBox {
+        let p = self.grid.cells[c].center;
+        OBox::new(
+            Point3::new(p.x, p.y, p.z + target_size[2] / 2.0),
+            0.0,
+            nalgebra::Vector3::new(target_size[0], target_size[1], target_size[2]),
+        )
+    }
+
+    /// Share of cells never seen: the weight of "the target is not among the
+    /// detected objects" when the filter reinvigorates particles.
+    pub fn unseen_share(&self) -> f32 {
+        let usable = self.usable.iter().filter(|u| **u).count().max(1);
+        let unseen = self.ever_seen.iter().zip(&self.usable).filter(|(s, u)| !**s && **u).count();
+        unseen as f32 / usable as f32
+    }
+}
+
+/// Whether a cell centre lies in the footprint of `b` and at its base height.
+pub fn stands_under(b: &OBox, p: &Point3<f32>) -> bool {
+    let l = b.to_local(p);
+    l.x.abs() <= b.half.x && l.y.abs() <= b.half.y && (l.z + b.half.z).abs() < 0.05
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use rand::SeedableRng;
+    use world::Scene;
+
+    fn grid(res: f32) -> GuessGrid {
+        let scene = Scene::builtin("hidden_1").unwrap();
+        let t = scene.target_size;
+        GuessGrid::new(SurfaceGrid::new(&scene, res), &scene.surfaces, [t.x, t.y, t.z], 0.85, 10.0).unwrap()
+    }
+
+    #[test]
+    fn probabilities_start_uniform_over_usable_cells() {
+        let g = grid(0.02);
+        let usable = g.usable.iter().filter(|u| **u).count();
+        assert!(usable > 1000, "a living room has thousands of 2 cm cells, got {usable}");
+        let c = g.usable.iter().position(|u| *u).unwrap();
+        assert!((g.probability(c) - 1.0 / usable as f64).abs() < 1e-12);
+        let total: f64 = (0..g.len()).map(|c| g.probability(c)).sum();
+        assert!((total - 1.0).abs() < 1e-9);
+        assert_eq!(g.unseen_share(), 1.0);
+        assert!(grid(0.10).len() * 20 < g.len(), "10 cm cells are 25x fewer");
+    }
+
+    #[test]
+    fn each_case_moves_the_log_odds_the_right_way() {
+        let mut g = grid(0.02);
+        let mut cases = vec![CellCase::Unseen; g.len()];
+        cases[0] = CellCase::SeenFree;
+        cases[1] = CellCase::UnderNonTarget;
+        cases[2] = CellCase::UnderTarget;
+        g.update(&cases);
+        assert!((g.log_odds[0] + 0.85).abs() < 1e-6, "case a");
+        assert!((g.log_odds[1] + 0.85).abs() < 1e-6, "case b");
+        assert!((g.log_odds[2] - 0.85).abs() < 1e-6, "case c");
+        assert_eq!(g.log_odds[3], 0.0, "case d");
+        assert!(g.ever_seen[0] && g.ever_seen[2] && !g.ever_seen[3]);
+        assert!(g.probability(2) > g.probability(3) && g.probability(3) > g.probability(0));
+        assert!(g.unseen_share() < 1.0);
+    }
+
+    #[test]
+    fn classify_puts_cells_under_objects_in_cases_b_and_c() {
+        let g = grid(0.02);
+        let c0 = g.grid.cells[g.usable.iter().position(|u| *u).unwrap() + 200].center;
+        let target = OBox::new(Point3::new(c0.x, c0.y, c0.z + 0.05), 0.0, Vector3::new(0.1, 0.1, 0.1));
+        let seen = vec![true; g.len()];
+        let mut cases = Vec::new();
+        g.classify(&seen, &[(target, true)], &mut cases);
+        let under_t = cases.iter().filter(|c| **c == CellCase::UnderTarget).count();
+        assert!((16..=36).contains(&under_t), "about 5 x 5 cells of 2 cm under a 10 cm box, got {under_t}");
+        assert_eq!(cases.iter().filter(|c| **c == CellCase::Unseen).count(), 0);
+        g.classify(&seen, &[(target, false)], &mut cases);
+        assert_eq!(cases.iter().filter(|c| **c == CellCase::UnderNonTarget).count(), under_t);
+        let none = vec![false; g.len()];
+        g.classify(&none, &[], &mut cases);
+        assert!(cases.iter().all(|c| *c == CellCase::Unseen));
+    }
+
+    #[test]
+    fn sampling_follows_the_probabilities() {
+        let mut g = grid(0.02);
+        let k = g.usable.iter().position(|u| *u).unwrap() + 7;
+        let mut cases = vec![CellCase::SeenFree; g.len()];
+        cases[k] = CellCase::UnderTarget;
+        for _ in 0..12 {
+            g.update(&cases);
+        }
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let hits = (0..4000).filter(|_| g.sample(&mut rng) == k).count();
+        let p = g.probability(k);
+        assert!(p > 0.5, "one cell at +L_max outweighs thousands at -L_max: p = {p}");
+        assert!((hits as f64 / 4000.0 - p).abs() < 0.03, "hits {hits}, p {p}");
+        assert!((0..200).all(|_| g.usable[g.sample(&mut rng)]));
+    }
+}

@@ -1,0 +1,161 @@
+//! The simulated robot: executes commands on the true scene, standing in for
+//! Gazebo. Moving the base lands with a localization error (MODEL.md section
+//! 1: sigma 3 cm, 1.5 deg) that the robot does not know; removal succeeds by
+//! the object's true move-ability.
+
+use nalgebra::Isometry3;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use world::robot::{Config, PoseError};
+use world::{OBox, Scene};
+
+use crate::robot::{Command, Robot, RobotError, SensorFrame, SimTruth};
+use crate::state::RobotConf;
+
+/// Noise of the simulated base localization.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LocalizationNoise {
+    /// Standard deviation of x and y (m).
+    pub sigma_xy: f32,
+    /// Standard deviation of yaw (rad).
+    pub sigma_yaw: f32,
+}
+
+impl Default for LocalizationNoise {
+    fn default() -> Self {
+        Self { sigma_xy: 0.03, sigma_yaw: 1.5f32.to_radians() }
+    }
+}
+
+/// The simulated robot on a scene.
+pub struct SimRobot {
+    pub scene: Scene,
+    pub conf: Config,
+    pub error: PoseError,
+    pub present: Vec<bool>,
+    pub noise: LocalizationNoise,
+    /// Render RGB-D frames (needed by point-cloud perception, not by the oracle).
+    pub render: bool,
+    rng: Pcg64Mcg,
+}
+
+impl SimRobot {
+    /// A robot at the scene's start configuration, with its own seeded rng.
+    pub fn new(scene: Scene, noise: LocalizationNoise, render: bool, seed: u64) -> Self {
+        let conf = scene.robot.start;
+        let present = vec![true; scene.objects.len()];
+        Self { scene, conf, error: PoseError::ZERO, present, noise, render, rng: Pcg64Mcg::seed_from_u64(seed) }
+    }
+
+    /// The scene object an estimated box refers to: the present one whose
+    /// centre is nearest, within 15 cm.
+    pub fn match_object(&self, b: &OBox) -> Option<usize> {
+        self.scene
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.present[*i])
+            .map(|(i, o)| (i, (o.obox.center - b.center).norm()))
+            .filter(|(_, d)| *d < 0.15)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+
+    fn gaussian(&mut self) -> f32 {
+        std_normal(&mut self.rng)
+    }
+
+    fn true_camera(&self) -> Isometry3<f32> {
+        self.scene.robot.camera_pose(&self.conf, &self.error).unwrap_or_else(Isometry3::identity)
+    }
+
+    fn believed_camera(&self) -> Isometry3<f32> {
+        self.scene.robot.camera_pose(&self.conf, &PoseError::ZERO).unwrap_or_else(Isometry3::identity)
+    }
+
+    fn frame(&mut self, removed: Option<bool>, declared_target: Option<bool>) -> SensorFrame {
+        let w = self.scene.robot.waypoints[self.conf.waypoint];
+        let truth = SimTruth { camera_pose: self.true_camera(), present: self.present.clone(), declared_target };
+        let rgbd = self.render.then(|| self.render_frame(&truth.camera_pose));
+        SensorFrame {
+            conf: RobotConf { waypoint: self.conf.waypoint as u8, lift: self.conf.lift as u8, head: self.conf.head as u8 },
+            believed_base: [w.x, w.y, w.yaw],
+            believed_camera: self.believed_camera(),
+            rgbd,
+            removed,
+            truth: Some(truth),
+        }
+    }
+
+    fn render_frame(&mut self, true_pose: &Isometry3<f32>) -> world::RgbdFrame {
+        let intr = self.scene.robot.intrinsics();
+        let _ = true_pose;
+        let mut f = world::RgbdFrame { intrinsics: intr, color: vec![], depth: vec![], camera_pose: *true_pose }; // RENDER-PENDING
+        // The robot reports where it believes the camera is; ICP corrects it.
+        f.camera_pose = self.believed_camera();
+        f
+    }
+
+    fn check(&self, what: &str, i: usize, n: usize, command: Command) -> Result<(), RobotError> {
+        if i < n {
+            Ok(())
+        } else {
+            Err(RobotError::Refused { command, reason: format!("{what} index {i} out of range (have {n})") })
+        }
+    }
+}
+
+impl Robot for SimRobot {
+    fn execute(&mut self, command: Command) -> Result<SensorFrame, RobotError> {
+        let r = &self.scene.robot;
+        let (nw, nl, nh) = (r.waypoints.len(), r.lifts.len(), r.heads.len());
+        match command {
+            Command::MoveBase(i) => {
+                self.check("waypoint", i, nw, command)?;
+                self.conf.waypoint = i;
+                let (sx, sy) = (self.noise.sigma_xy, self.noise.sigma_yaw);
+                self.error = PoseError { dx: sx * self.gaussian(), dy: sx * self.gaussian(), dyaw: sy * self.gaussian() };
+            }
+            Command::MoveLift(k) => {
+                self.check("lift", k, nl, command)?;
+                self.conf.lift = k;
+            }
+            Command::MoveHead(j) => {
+                self.check("head", j, nh, command)?;
+                self.conf.head = j;
+            }
+            Command::Remove(b) => {
+                let base = self.scene.robot.base_pose(self.conf.waypoint, &self.error);
+                let ok = match (self.match_object(&b), base) {
+                    (Some(i), Some(base)) => {
+                        let o = &self.scene.objects[i];
+                        let grasp = self.scene.robot.can_grasp(&base, &o.obox);
+                        let success = grasp && self.rng.random::<f32>() < o.movable;
+                        if success {
+                            self.present[i] = false;
+                        }
+                        success
+                    }
+                    _ => false,
+                };
+                return Ok(self.frame(Some(ok), None));
+            }
+            Command::Declare(b) => {
+                let hit = self.match_object(&b).is_some_and(|i| i == self.scene.target);
+                return Ok(self.frame(None, Some(hit)));
+            }
+        }
+        Ok(self.frame(None, None))
+    }
+
+    fn sense(&mut self) -> Result<SensorFrame, RobotError> {
+        Ok(self.frame(None, None))
+    }
+}
+
+/// Draws a standard normal from any rng (Box-Muller).
+pub fn std_normal<R: Rng + ?Sized>(rng: &mut R) -> f32 {
+    let u1: f32 = rng.random::<f32>().max(1e-7);
+    let u2: f32 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+}
