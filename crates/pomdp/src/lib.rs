@@ -1,8 +1,36 @@
 //! `pomdp`: an online POMDP solver core that knows nothing of robots.
 //!
-//! (crate-level docs to be completed by the solver-core work)
+//! - [`model`]: the generative-model traits a problem implements
+//!   ([`Pomdp`], and [`GrowingPomdp`] for state spaces that grow).
+//! - [`tree`]: the search tree as an arena with interned observations.
+//! - [`Planner`]: POMCP (Silver & Veness 2010) with UCB1, smart
+//!   initialisation, re-rooting and root parallelisation, plus GPOMCP's tree
+//!   reuse (Chen & Kurniawati 2023, appendix Algorithms 2-5) and the
+//!   belief-difference UCB term.
+//! - [`belief`]: the unweighted particle belief and its reinvigoration.
+//! - [`runner`]: an episode loop for classic problems; [`stats`]: Welford
+//!   statistics and confidence intervals.
+//!
+//! Every random draw comes from an rng the caller passes in: the same seed,
+//! config and thread count give bit-identical results.
 
+pub mod belief;
+pub mod config;
 pub mod model;
+pub mod planner;
+pub mod runner;
+mod search;
+pub mod stats;
+pub mod tree;
 pub mod util;
 
+#[cfg(test)]
+mod toy;
+
+pub use belief::{Belief, BeliefUpdate};
+pub use config::{Budget, ConfigError, Knowledge, PlannerConfig};
 pub use model::{GrowingPomdp, Pomdp, Step};
+pub use planner::{ActionValue, GrowStats, PlanError, PlanOutcome, Planner, TreeSnapshot};
+pub use runner::{EpisodeConfig, EpisodeError, EpisodeResult, run_episode, run_random_episode};
+pub use search::ucb_score;
+pub use stats::RunningStats;

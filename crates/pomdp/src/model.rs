@@ -106,7 +106,12 @@ pub trait GrowingPomdp: Pomdp {
 
     /// Appends the sub-states of `add` to `s`, drawing their hidden parts
     /// (e.g. move-ability) from `rng`, and marks them as just added.
-    fn add_substates<R: Rng + ?Sized>(&self, s: &mut Self::State, add: &Self::Addition, rng: &mut R);
+    fn add_substates<R: Rng + ?Sized>(
+        &self,
+        s: &mut Self::State,
+        add: &Self::Addition,
+        rng: &mut R,
+    );
 
     /// Replays one step of `s` with the just-added sub-states treated one-way.
     /// Returns the step (its observation includes the added sub-states) and

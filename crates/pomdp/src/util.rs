@@ -1,9 +1,82 @@
-//! Small helpers shared by the solver.
+//! Small helpers shared by the solver: uniform draws and seed derivation.
+//!
+//! GPOMCP's replay needs every tree step of a stored simulation to be
+//! re-runnable on its own, so the rng of the step at depth `d` of a simulation
+//! with seed `seed` is a fresh generator seeded from `(seed, d)` alone
+//! ([`tree_step_rng`]).
 
 use rand::{Rng, RngExt};
+use rand_pcg::Pcg64Mcg;
 
 /// A uniform index in `0..n` (`n > 0`).
 #[inline]
 pub fn uniform_index<R: Rng + ?Sized>(rng: &mut R, n: usize) -> usize {
     rng.random_range(0..n)
+}
+
+/// SplitMix64's finaliser: a bijective, well-mixing map on `u64`.
+#[inline]
+pub fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Mixes a seed with a tag (a depth, a thread index) into a new seed.
+#[inline]
+pub fn mix_seed(seed: u64, tag: u64) -> u64 {
+    splitmix64(seed ^ splitmix64(tag.wrapping_add(0x632B_E59B_D9B4_E019)))
+}
+
+/// A generator whose whole 128-bit state is derived from `seed`.
+#[inline]
+pub fn rng_from_seed(seed: u64) -> Pcg64Mcg {
+    let hi = splitmix64(seed);
+    let lo = splitmix64(hi ^ 0xD1B5_4A32_D192_ED03);
+    Pcg64Mcg::new((u128::from(hi) << 64) | u128::from(lo))
+}
+
+/// The rng of the tree step at absolute depth `depth` of the simulation with
+/// seed `seed` (Algorithms 2-3: a stored step is replayed with exactly this
+/// generator).
+#[inline]
+pub fn tree_step_rng(seed: u64, depth: u32) -> Pcg64Mcg {
+    rng_from_seed(mix_seed(seed, u64::from(depth)))
+}
+
+/// The rng that draws the hidden parts of added sub-states for the stored
+/// simulation with seed `seed` (`GrowingPomdp::add_substates` during a grow);
+/// `round` tells successive grows apart.
+#[inline]
+pub fn addition_rng(seed: u64, round: u32) -> Pcg64Mcg {
+    rng_from_seed(mix_seed(seed ^ 0xA5A5_5A5A_F00D_CAFE, u64::from(round)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tree_step_rng_depends_on_seed_and_depth_only() {
+        let a = tree_step_rng(7, 3).next_u64();
+        let b = tree_step_rng(7, 3).next_u64();
+        let c = tree_step_rng(7, 4).next_u64();
+        let d = tree_step_rng(8, 3).next_u64();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_ne!(a, d);
+    }
+
+    #[test]
+    fn uniform_index_stays_in_range() {
+        let mut rng = rng_from_seed(1);
+        let mut seen = [0u32; 5];
+        for _ in 0..5000 {
+            seen[uniform_index(&mut rng, 5)] += 1;
+        }
+        for &n in &seen {
+            assert!((800..1200).contains(&n), "{seen:?}");
+        }
+    }
 }

@@ -1,0 +1,166 @@
+//! The unweighted particle belief and its update after a real step.
+//!
+//! POMCP's belief at the new root is the particle set `B(hao)` that the
+//! search stored in the child node. When that set is short (or empty: a rare
+//! branch), the update fills it, in this order, never panicking:
+//!
+//! 1. rejection: propagate particles of the previous belief through `step`
+//!    with the real action and keep those that observe the real observation
+//!    (a bounded number of tries, the exact particle filter);
+//! 2. the problem's `reinvigorate` hook (POMCP's local transformations);
+//! 3. resampling (duplicating) the particles gathered so far;
+//! 4. the prior `sample_initial`, when nothing at all is left.
+//!
+//! [`BeliefUpdate`] reports how many particles each stage supplied.
+
+use crate::model::Pomdp;
+use crate::util::uniform_index;
+use rand::Rng;
+
+/// An unweighted particle belief.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Belief<S> {
+    /// The particles; every one is equally likely.
+    pub particles: Vec<S>,
+}
+
+/// Where the particles of an updated belief came from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BeliefUpdate {
+    /// Taken from the tree node's `B(hao)`.
+    pub kept: usize,
+    /// Accepted by rejection from the previous belief.
+    pub rejection: usize,
+    /// Proposed by the problem's `reinvigorate` hook.
+    pub reinvigorated: usize,
+    /// Copies of particles already gathered.
+    pub duplicated: usize,
+    /// Drawn from the prior because nothing else was left.
+    pub prior: usize,
+}
+
+impl BeliefUpdate {
+    /// Adds the counts of `other` (for episode totals).
+    pub fn accumulate(&mut self, other: &BeliefUpdate) {
+        self.kept += other.kept;
+        self.rejection += other.rejection;
+        self.reinvigorated += other.reinvigorated;
+        self.duplicated += other.duplicated;
+        self.prior += other.prior;
+    }
+}
+
+impl<S: Clone> Belief<S> {
+    /// `n` particles from the initial belief `b0`.
+    pub fn from_prior<P, R>(problem: &P, n: usize, rng: &mut R) -> Self
+    where
+        P: Pomdp<State = S>,
+        R: Rng + ?Sized,
+    {
+        let particles = (0..n.max(1)).map(|_| problem.sample_initial(rng)).collect();
+        Self { particles }
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+
+    /// The belief after the real step `(a, o)`: the node's particles
+    /// `survivors`, filled up to `n` as the module documentation says.
+    /// `rejection_tries` bounds stage 1 (0 skips it).
+    pub fn updated<P, R>(
+        &self,
+        problem: &P,
+        survivors: &[S],
+        a: P::Action,
+        o: &P::Obs,
+        n: usize,
+        rejection_tries: usize,
+        rng: &mut R,
+    ) -> (Self, BeliefUpdate)
+    where
+        P: Pomdp<State = S>,
+        R: Rng + ?Sized,
+    {
+        let n = n.max(1);
+        let mut stats = BeliefUpdate::default();
+        let mut next: Vec<S> = take_spread(survivors, n);
+        stats.kept = next.len();
+        if next.len() < n && !self.particles.is_empty() {
+            stats.rejection = fill_by_rejection(
+                problem,
+                &self.particles,
+                a,
+                o,
+                n,
+                rejection_tries,
+                &mut next,
+                rng,
+            );
+        }
+        while next.len() < n {
+            match problem.reinvigorate(&next, a, o, rng) {
+                Some(s) => {
+                    next.push(s);
+                    stats.reinvigorated += 1;
+                }
+                None => break,
+            }
+        }
+        if next.is_empty() {
+            next.extend((0..n).map(|_| problem.sample_initial(rng)));
+            stats.prior = n;
+        }
+        while next.len() < n {
+            let i = uniform_index(rng, next.len());
+            next.push(next[i].clone());
+            stats.duplicated += 1;
+        }
+        (Self { particles: next }, stats)
+    }
+}
+
+/// At most `n` of `xs`, evenly spread (the node's particles are in visit
+/// order; a stride keeps early and late ones alike).
+fn take_spread<S: Clone>(xs: &[S], n: usize) -> Vec<S> {
+    if xs.len() <= n {
+        return xs.to_vec();
+    }
+    (0..n).map(|i| xs[i * xs.len() / n].clone()).collect()
+}
+
+/// Stage 1: the exact particle filter by rejection, bounded by `tries`.
+fn fill_by_rejection<P, R>(
+    problem: &P,
+    prev: &[P::State],
+    a: P::Action,
+    o: &P::Obs,
+    n: usize,
+    tries: usize,
+    next: &mut Vec<P::State>,
+    rng: &mut R,
+) -> usize
+where
+    P: Pomdp,
+    R: Rng + ?Sized,
+{
+    let mut accepted = 0;
+    for _ in 0..tries {
+        if next.len() >= n {
+            break;
+        }
+        let mut s = prev[uniform_index(rng, prev.len())].clone();
+        let step = problem.step(&mut s, a, rng);
+        if step.obs == *o {
+            next.push(s);
+            accepted += 1;
+        }
+    }
+    accepted
+}

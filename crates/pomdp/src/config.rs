@@ -1,0 +1,176 @@
+//! Planner configuration: POMCP's constants, GPOMCP's switches and the budget.
+
+use core::fmt;
+use std::time::Duration;
+
+/// How much the planner may spend on one decision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Budget {
+    /// A fixed number of fresh simulations (split over the trees when
+    /// root-parallel), reproducible bit for bit.
+    Sims(u64),
+    /// A fixed wall time; the simulation count then depends on the machine.
+    Time(Duration),
+}
+
+/// The knowledge level of POMCP (Silver & Veness 2010, section 6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum Knowledge {
+    /// Legal actions only: new action nodes start at `N = 0, V = 0` and
+    /// rollouts draw uniformly among the legal actions.
+    Legal,
+    /// Smart initialisation: preferred actions of new action nodes start at
+    /// `N = prior_count, V = prior_value`, and rollouts use the problem's
+    /// `rollout_action` (which may prefer the same actions).
+    Preferred,
+}
+
+/// A planner configuration. `Default` gives POMCP's published constants
+/// where they exist.
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default))]
+pub struct PlannerConfig {
+    /// UCB1 exploration constant `c` (POMCP uses the reward range).
+    pub exploration: f64,
+    /// Weight `C_b` of the belief-difference term (Algorithm 4). 0 gives
+    /// `gpomcp_b` (plain UCB1), > 0 gives `gpomcp_m`.
+    pub belief_difference: f64,
+    /// `C_max`: no tree step or rollout step beyond this depth (POMCP: 90).
+    pub max_depth: u32,
+    /// `C_r`: a rollout stops once `gamma^depth < C_r` (Algorithm 6).
+    pub rollout_cutoff: f64,
+    /// Particles kept per observation node, `|B(h)|` (bounded so memory
+    /// stays linear in simulations times a small constant).
+    pub node_particles: usize,
+    /// Independent search trees (root parallelisation). 1 runs on the
+    /// caller's thread with no rayon involvement.
+    pub threads: usize,
+    /// GPOMCP tree reuse: store simulation histories and replay them in
+    /// `grow`. Off, `grow` discards the tree (the `pomcp`/`pomcp_f` rows).
+    pub reuse: bool,
+    /// Knowledge level of tree initialisation and rollouts.
+    pub knowledge: Knowledge,
+    /// POMCP's SmartTreeCount: prior visits of a preferred action.
+    pub prior_count: u32,
+    /// POMCP's SmartTreeValue: prior value of a preferred action.
+    pub prior_value: f64,
+    /// Whether histories replayed by `grow` count toward the next `plan`'s
+    /// budget (`Sims`: fewer fresh simulations; `Time`: the grow time is
+    /// subtracted). Default off: replayed simulations are a free bonus.
+    pub count_replayed: bool,
+    /// Master seed for callers that build their rng from the config (the
+    /// planner itself draws from the rng passed to `plan`).
+    pub seed: u64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            exploration: 1.0,
+            belief_difference: 0.0,
+            max_depth: 90,
+            rollout_cutoff: 0.01,
+            node_particles: 1000,
+            threads: 1,
+            reuse: false,
+            knowledge: Knowledge::Legal,
+            prior_count: 10,
+            prior_value: 1.0,
+            count_replayed: false,
+            seed: 0,
+        }
+    }
+}
+
+/// A configuration the planner refuses.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ConfigError {
+    /// `exploration` must be finite and >= 0.
+    Exploration(f64),
+    /// `belief_difference` must be finite and >= 0.
+    BeliefDifference(f64),
+    /// `rollout_cutoff` must be in [0, 1).
+    RolloutCutoff(f64),
+    /// `threads` must be at least 1.
+    Threads,
+    /// `max_depth` must be at least 1.
+    MaxDepth,
+    /// `prior_value` must be finite.
+    PriorValue(f64),
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Exploration(c) => {
+                write!(f, "exploration constant must be finite and >= 0, got {c}")
+            }
+            Self::BeliefDifference(c) => {
+                write!(
+                    f,
+                    "belief-difference weight C_b must be finite and >= 0, got {c}"
+                )
+            }
+            Self::RolloutCutoff(c) => write!(f, "rollout cutoff C_r must be in [0, 1), got {c}"),
+            Self::Threads => write!(f, "threads must be at least 1"),
+            Self::MaxDepth => write!(f, "max depth must be at least 1"),
+            Self::PriorValue(v) => write!(f, "prior value must be finite, got {v}"),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl PlannerConfig {
+    /// Checks every field; the planner only runs validated configs.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.exploration.is_finite() && self.exploration >= 0.0) {
+            return Err(ConfigError::Exploration(self.exploration));
+        }
+        if !(self.belief_difference.is_finite() && self.belief_difference >= 0.0) {
+            return Err(ConfigError::BeliefDifference(self.belief_difference));
+        }
+        if !(0.0..1.0).contains(&self.rollout_cutoff) {
+            return Err(ConfigError::RolloutCutoff(self.rollout_cutoff));
+        }
+        if self.threads == 0 {
+            return Err(ConfigError::Threads);
+        }
+        if self.max_depth == 0 {
+            return Err(ConfigError::MaxDepth);
+        }
+        if !self.prior_value.is_finite() {
+            return Err(ConfigError::PriorValue(self.prior_value));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_bad_values_are_refused() {
+        assert_eq!(PlannerConfig::default().validate(), Ok(()));
+        let bad = PlannerConfig {
+            threads: 0,
+            ..Default::default()
+        };
+        assert_eq!(bad.validate(), Err(ConfigError::Threads));
+        let bad = PlannerConfig {
+            exploration: f64::NAN,
+            ..Default::default()
+        };
+        assert!(matches!(bad.validate(), Err(ConfigError::Exploration(_))));
+        let bad = PlannerConfig {
+            rollout_cutoff: 1.0,
+            ..Default::default()
+        };
+        assert_eq!(bad.validate(), Err(ConfigError::RolloutCutoff(1.0)));
+    }
+}

@@ -1,0 +1,170 @@
+//! A generic episode runner for classic POMDPs: plan, step a "true" state
+//! with the problem, re-root, and take the belief from the child node's
+//! particles plus reinvigoration ([`crate::belief`]).
+//!
+//! One `seed` fixes an episode: the true state and its transitions use one
+//! generator, the planner another, both derived from the seed.
+
+use crate::belief::{Belief, BeliefUpdate};
+use crate::config::{Budget, ConfigError, PlannerConfig};
+use crate::model::Pomdp;
+use crate::planner::{PlanError, Planner};
+use crate::util::{mix_seed, rng_from_seed, uniform_index};
+use core::fmt;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Episode settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeConfig {
+    /// Planning budget per real step.
+    pub budget: Budget,
+    /// The episode stops after this many real steps if not terminal.
+    pub max_steps: usize,
+    /// Particles of the root belief.
+    pub belief_particles: usize,
+    /// Bound on rejection-sampling tries when the node's particles are short.
+    pub rejection_tries: usize,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            budget: Budget::Sims(1000),
+            max_steps: 90,
+            belief_particles: 1000,
+            rejection_tries: 4000,
+        }
+    }
+}
+
+/// What one episode earned and cost.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeResult {
+    /// `sum_t gamma^t r_t`.
+    pub discounted_return: f64,
+    /// `sum_t r_t`.
+    pub undiscounted_return: f64,
+    /// Real steps taken.
+    pub steps: usize,
+    /// Whether a terminal state was reached.
+    pub terminal: bool,
+    /// Fresh simulations over all steps.
+    pub sims: u64,
+    /// Time spent in `plan`.
+    pub plan_time: Duration,
+    /// Wall time of the whole episode.
+    pub elapsed: Duration,
+    /// Where the belief particles came from, summed over steps.
+    pub belief: BeliefUpdate,
+}
+
+/// Why an episode could not run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EpisodeError {
+    /// The planner refused the configuration.
+    Config(ConfigError),
+    /// Planning failed.
+    Plan(PlanError),
+}
+
+impl fmt::Display for EpisodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "invalid planner config: {e}"),
+            Self::Plan(e) => write!(f, "planning failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for EpisodeError {}
+
+impl From<ConfigError> for EpisodeError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl From<PlanError> for EpisodeError {
+    fn from(e: PlanError) -> Self {
+        Self::Plan(e)
+    }
+}
+
+/// Runs one POMCP episode on `problem` with `cfg`; `seed` fixes it.
+pub fn run_episode<P: Pomdp>(
+    problem: Arc<P>,
+    cfg: &PlannerConfig,
+    ep: &EpisodeConfig,
+    seed: u64,
+) -> Result<EpisodeResult, EpisodeError> {
+    let started = Instant::now();
+    let mut world_rng = rng_from_seed(mix_seed(seed, 1));
+    let mut plan_rng = rng_from_seed(mix_seed(seed, 2));
+    let mut belief_rng = rng_from_seed(mix_seed(seed, 3));
+    let mut planner = Planner::new(problem.clone(), cfg.clone())?;
+    let mut state = problem.sample_initial(&mut world_rng);
+    let mut belief = Belief::from_prior(&*problem, ep.belief_particles, &mut belief_rng);
+    let gamma = problem.discount();
+    let mut out = EpisodeResult::default();
+    let mut discount = 1.0;
+    while out.steps < ep.max_steps {
+        let plan = planner.plan(&belief.particles, ep.budget, &mut plan_rng)?;
+        out.sims += plan.sims;
+        out.plan_time += plan.elapsed;
+        let step = problem.step(&mut state, plan.action, &mut world_rng);
+        out.discounted_return += discount * step.reward;
+        out.undiscounted_return += step.reward;
+        discount *= gamma;
+        out.steps += 1;
+        if step.terminal {
+            out.terminal = true;
+            break;
+        }
+        let survivors = planner.advance(plan.action, &step.obs).unwrap_or(&[]);
+        let (next, stats) = belief.updated(
+            &*problem,
+            survivors,
+            plan.action,
+            &step.obs,
+            ep.belief_particles,
+            ep.rejection_tries,
+            &mut belief_rng,
+        );
+        out.belief.accumulate(&stats);
+        belief = next;
+    }
+    out.elapsed = started.elapsed();
+    Ok(out)
+}
+
+/// The uniform random policy over legal actions, as a baseline; `seed`
+/// fixes it.
+pub fn run_random_episode<P: Pomdp>(problem: &P, max_steps: usize, seed: u64) -> EpisodeResult {
+    let started = Instant::now();
+    let mut rng = rng_from_seed(mix_seed(seed, 1));
+    let mut state = problem.sample_initial(&mut rng);
+    let gamma = problem.discount();
+    let mut out = EpisodeResult::default();
+    let mut discount = 1.0;
+    let mut legal = Vec::new();
+    while out.steps < max_steps {
+        legal.clear();
+        problem.actions(&state, &mut legal);
+        if legal.is_empty() {
+            break;
+        }
+        let a = legal[uniform_index(&mut rng, legal.len())];
+        let step = problem.step(&mut state, a, &mut rng);
+        out.discounted_return += discount * step.reward;
+        out.undiscounted_return += step.reward;
+        discount *= gamma;
+        out.steps += 1;
+        if step.terminal {
+            out.terminal = true;
+            break;
+        }
+    }
+    out.elapsed = started.elapsed();
+    out
+}

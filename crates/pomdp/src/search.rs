@@ -1,0 +1,533 @@
+//! One search tree: POMCP simulations (Algorithms 4 and 6), the history list
+//! `H` of GPOMCP, re-rooting, and the replay that rebuilds the tree when
+//! sub-states are added (Algorithms 2, 3 and 5).
+//!
+//! [`crate::Planner`] holds one of these per root-parallel thread.
+
+use crate::config::{Budget, Knowledge, PlannerConfig};
+use crate::model::{GrowingPomdp, Pomdp};
+use crate::tree::{NONE, ObsTable, ROOT, Tree};
+use crate::util::{addition_rng, tree_step_rng, uniform_index};
+use rand::Rng;
+use rand_pcg::Pcg64Mcg;
+use std::time::Instant;
+
+/// UCB1 plus Algorithm 4's belief-difference term:
+/// `Q + c sqrt(ln N(h) / N(h,a)) + C_b n_differs / N(h,a)`, where
+/// `n_differs / N(h,a)` estimates the share of the node's visits whose
+/// two-way replay would have observed differently (fresh visits dilute it).
+#[inline]
+pub fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b: f64) -> f64 {
+    let n = f64::from(n);
+    q + c * (log_nh / n).sqrt() + c_b * f64::from(n_differs) / n
+}
+
+/// The stored simulations `H` (struct of arrays; the steps of all histories
+/// share two flat vectors, so recording allocates nothing per simulation
+/// in steady state beyond the start state's own clone).
+#[derive(Clone, Debug)]
+pub(crate) struct Histories<S, A> {
+    /// The root particle the simulation began from.
+    pub start: Vec<S>,
+    /// The simulation's seed: tree step `i` used `tree_step_rng(seed, offset + i)`.
+    pub seed: Vec<u64>,
+    /// Depth of the current root in the simulation's original tree.
+    pub offset: Vec<u32>,
+    /// Discounted return of the rollout after the tree part (0 after a
+    /// terminal step or at the depth limit).
+    pub rollout: Vec<f64>,
+    /// `(first step, number of steps)` in `actions`/`obs`.
+    pub span: Vec<(u32, u32)>,
+    /// Actions of the tree parts.
+    pub actions: Vec<A>,
+    /// Interned observations of the tree parts.
+    pub obs: Vec<u32>,
+}
+
+impl<S, A> Default for Histories<S, A> {
+    fn default() -> Self {
+        Self {
+            start: Vec::new(),
+            seed: Vec::new(),
+            offset: Vec::new(),
+            rollout: Vec::new(),
+            span: Vec::new(),
+            actions: Vec::new(),
+            obs: Vec::new(),
+        }
+    }
+}
+
+impl<S, A: Copy> Histories<S, A> {
+    pub fn len(&self) -> usize {
+        self.start.len()
+    }
+
+    fn clear(&mut self) {
+        self.start.clear();
+        self.seed.clear();
+        self.offset.clear();
+        self.rollout.clear();
+        self.span.clear();
+        self.actions.clear();
+        self.obs.clear();
+    }
+
+    fn push(
+        &mut self,
+        start: S,
+        seed: u64,
+        offset: u32,
+        rollout: f64,
+        steps: impl Iterator<Item = (A, u32)>,
+    ) {
+        let first = self.actions.len() as u32;
+        for (a, o) in steps {
+            self.actions.push(a);
+            self.obs.push(o);
+        }
+        self.span.push((first, self.actions.len() as u32 - first));
+        self.start.push(start);
+        self.seed.push(seed);
+        self.offset.push(offset);
+        self.rollout.push(rollout);
+    }
+
+    fn steps(&self, i: usize) -> (&[A], &[u32]) {
+        let (f, n) = self.span[i];
+        let r = f as usize..(f + n) as usize;
+        (&self.actions[r.clone()], &self.obs[r])
+    }
+}
+
+/// One replayed tree step (Algorithm 2 lines 4-8).
+#[derive(Clone, Copy, Debug)]
+struct ReplayedStep<A> {
+    action: A,
+    reward: f64,
+    obs_id: u32,
+    differs: bool,
+    terminal: bool,
+}
+
+/// What one tree's rebuild did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct RebuildCounts {
+    pub replayed: u64,
+    pub truncated: u64,
+    pub steps: u64,
+    pub differing_steps: u64,
+}
+
+/// A search tree with its observation tables, its history list and scratch
+/// buffers reused across simulations.
+pub(crate) struct SearchTree<P: Pomdp> {
+    pub tree: Tree<P::State, P::Action>,
+    pub table: ObsTable<P::Obs>,
+    pub hist: Histories<P::State, P::Action>,
+    grow_round: u32,
+    path: Vec<(u32, u32, f64)>,
+    legal: Vec<P::Action>,
+    preferred: Vec<P::Action>,
+    replay_steps: Vec<ReplayedStep<P::Action>>,
+    replay_states: Vec<P::State>,
+}
+
+impl<P: Pomdp> SearchTree<P> {
+    pub fn new() -> Self {
+        Self {
+            tree: Tree::new(),
+            table: ObsTable::default(),
+            hist: Histories::default(),
+            grow_round: 0,
+            path: Vec::new(),
+            legal: Vec::new(),
+            preferred: Vec::new(),
+            replay_steps: Vec::new(),
+            replay_states: Vec::new(),
+        }
+    }
+
+    /// Forgets tree, observations and histories.
+    pub fn clear(&mut self) {
+        self.tree.clear();
+        self.table.clear();
+        self.hist.clear();
+    }
+
+    /// Runs fresh simulations from particles of `belief` until `budget` is
+    /// spent (`Budget::Sims` counts simulations, `Budget::Time` a deadline);
+    /// returns how many ran. Each simulation's seed is drawn from `rng`.
+    pub fn search(
+        &mut self,
+        p: &P,
+        cfg: &PlannerConfig,
+        belief: &[P::State],
+        budget: Budget,
+        rng: &mut Pcg64Mcg,
+    ) -> u64 {
+        let mut sims = 0u64;
+        match budget {
+            Budget::Sims(n) => {
+                while sims < n {
+                    self.one_simulation(p, cfg, belief, rng);
+                    sims += 1;
+                }
+            }
+            Budget::Time(t) => {
+                let deadline = Instant::now() + t;
+                loop {
+                    self.one_simulation(p, cfg, belief, rng);
+                    sims += 1;
+                    if Instant::now() >= deadline {
+                        break;
+                    }
+                }
+            }
+        }
+        sims
+    }
+
+    fn one_simulation(
+        &mut self,
+        p: &P,
+        cfg: &PlannerConfig,
+        belief: &[P::State],
+        rng: &mut Pcg64Mcg,
+    ) {
+        let s = belief[uniform_index(rng, belief.len())].clone();
+        let seed = rng.next_u64();
+        self.simulate(p, cfg, s, seed, rng);
+    }
+
+    /// Algorithm 4, SIMULATE (iteratively): descend by UCB, step with the
+    /// per-depth rng of `seed`, create the first unseen observation node,
+    /// expand it and roll out (Algorithm 6), then back up. With reuse on,
+    /// the simulation is appended to the history list.
+    pub fn simulate(
+        &mut self,
+        p: &P,
+        cfg: &PlannerConfig,
+        mut s: P::State,
+        seed: u64,
+        rng: &mut Pcg64Mcg,
+    ) {
+        let gamma = p.discount();
+        let start = if cfg.reuse { Some(s.clone()) } else { None };
+        let steps_before = self.hist.actions.len();
+        self.path.clear();
+        let mut h = ROOT;
+        let mut depth = 0u32;
+        let (leaf, leaf_value) = loop {
+            if depth >= cfg.max_depth {
+                break (h, 0.0);
+            }
+            if !self.tree.obs_nodes[h as usize].is_expanded() {
+                self.expand(p, cfg, h, &s);
+                let v = self.rollout(p, cfg, &mut s, depth, rng);
+                break (h, v);
+            }
+            let Some(ha) = self.select(h, cfg) else {
+                break (h, 0.0);
+            };
+            let a = self.tree.action_nodes[ha as usize].action;
+            let step = p.step(&mut s, a, &mut tree_step_rng(seed, depth));
+            let oid = self.table.intern(&step.obs);
+            if cfg.reuse {
+                self.hist.actions.push(a);
+                self.hist.obs.push(oid);
+            }
+            self.path.push((h, ha, step.reward));
+            if step.terminal {
+                break (NONE, 0.0);
+            }
+            let c = self.tree.child_or_insert(ha, oid);
+            self.tree.add_particle(c, &s, cfg.node_particles);
+            h = c;
+            depth += 1;
+        };
+        if let Some(start) = start {
+            let n = self.hist.actions.len() - steps_before;
+            self.hist.span.push((steps_before as u32, n as u32));
+            self.hist.start.push(start);
+            self.hist.seed.push(seed);
+            self.hist.offset.push(0);
+            self.hist.rollout.push(leaf_value);
+        }
+        self.tree.backup(&self.path, leaf, leaf_value, gamma);
+    }
+
+    /// Creates the action nodes of `h` from the legal actions of `s`, with
+    /// POMCP's smart initialisation at the `Preferred` level.
+    fn expand(&mut self, p: &P, cfg: &PlannerConfig, h: u32, s: &P::State) {
+        self.legal.clear();
+        p.actions(s, &mut self.legal);
+        self.preferred.clear();
+        if cfg.knowledge == Knowledge::Preferred {
+            p.preferred_actions(s, &mut self.preferred);
+        }
+        self.tree.expand(
+            h,
+            &self.legal,
+            &self.preferred,
+            cfg.prior_count,
+            cfg.prior_value,
+        );
+    }
+
+    /// UCB1 (+ belief difference) over the action nodes of `h`; an action
+    /// never tried goes first. `None` when `h` has no actions.
+    fn select(&self, h: u32, cfg: &PlannerConfig) -> Option<u32> {
+        let range = self.tree.actions_of(h);
+        let log_nh = f64::from(self.tree.obs_nodes[h as usize].visits.max(1)).ln();
+        let mut best = None;
+        let mut best_score = f64::NEG_INFINITY;
+        for ha in range {
+            let an = &self.tree.action_nodes[ha as usize];
+            if an.visits == 0 {
+                return Some(ha);
+            }
+            let score = ucb_score(
+                an.value,
+                an.visits,
+                an.n_replay_differs,
+                log_nh,
+                cfg.exploration,
+                cfg.belief_difference,
+            );
+            if score > best_score {
+                best_score = score;
+                best = Some(ha);
+            }
+        }
+        best
+    }
+
+    /// Algorithm 6, ROLLOUT: uniform random legal actions (`Legal`) or the
+    /// problem's `rollout_action` (`Preferred`) until `gamma^depth < C_r`,
+    /// the depth passes `C_max` or a terminal state.
+    fn rollout(
+        &mut self,
+        p: &P,
+        cfg: &PlannerConfig,
+        s: &mut P::State,
+        depth: u32,
+        rng: &mut Pcg64Mcg,
+    ) -> f64 {
+        let gamma = p.discount();
+        let mut gamma_d = gamma.powi(depth as i32);
+        let mut discount = 1.0;
+        let mut total = 0.0;
+        let mut d = depth;
+        while gamma_d >= cfg.rollout_cutoff && d <= cfg.max_depth {
+            self.legal.clear();
+            p.actions(s, &mut self.legal);
+            if self.legal.is_empty() {
+                break;
+            }
+            let a = match cfg.knowledge {
+                Knowledge::Legal => self.legal[uniform_index(rng, self.legal.len())],
+                Knowledge::Preferred => p.rollout_action(s, &self.legal, rng),
+            };
+            let step = p.step(s, a, rng);
+            total += discount * step.reward;
+            if step.terminal {
+                break;
+            }
+            discount *= gamma;
+            gamma_d *= gamma;
+            d += 1;
+        }
+        total
+    }
+
+    /// Re-roots at the child `(a, o)` of the root, keeping its subtree
+    /// (counts, values, particles) and the histories that went through it,
+    /// minus their first step. `false` (and a cleared tree) if the branch
+    /// does not exist.
+    pub fn reroot(&mut self, p: &P, a: P::Action, o: &P::Obs) -> bool {
+        let child = self.table.get(o).and_then(|oid| {
+            self.tree
+                .find_action(ROOT, a)
+                .and_then(|ha| self.tree.find_child(ha, oid))
+                .map(|c| (oid, c))
+        });
+        let Some((oid, c)) = child else {
+            self.clear();
+            return false;
+        };
+        self.tree = self.tree.take_subtree(c);
+        self.cut_histories(p, a, oid);
+        true
+    }
+
+    /// Algorithm 2 line 2: keeps the histories that went through `(a, o)`;
+    /// their start state becomes the state after step 0, re-run with its
+    /// own seed, and their depth offset grows by one.
+    fn cut_histories(&mut self, p: &P, a: P::Action, oid: u32) {
+        let old = core::mem::take(&mut self.hist);
+        for i in 0..old.len() {
+            let (acts, obs) = old.steps(i);
+            if acts.first() != Some(&a) || obs[0] != oid {
+                continue;
+            }
+            let mut s = old.start[i].clone();
+            let _ = p.step(&mut s, a, &mut tree_step_rng(old.seed[i], old.offset[i]));
+            let steps = acts[1..].iter().copied().zip(obs[1..].iter().copied());
+            self.hist
+                .push(s, old.seed[i], old.offset[i] + 1, old.rollout[i], steps);
+        }
+    }
+
+    /// Greedy statistics of the root's actions: `(action, real visits, Q)`.
+    pub fn root_stats(&self, out: &mut Vec<(P::Action, u32, f64)>) {
+        for ha in self.tree.actions_of(ROOT) {
+            let an = &self.tree.action_nodes[ha as usize];
+            out.push((an.action, an.real_visits(), an.value));
+        }
+    }
+}
+
+impl<P: GrowingPomdp> SearchTree<P> {
+    /// Algorithms 2, 3 and 5: rebuilds the tree from the stored histories.
+    /// Each history's start state gets the added sub-states (rng from its
+    /// seed and the grow round), its tree part is replayed one-way with the
+    /// same per-depth rngs, and the replayed steps are inserted into a fresh
+    /// tree (new observations split old nodes: "observation nodes
+    /// decoupled"; expanded nodes list the replayed states' legal actions,
+    /// new ones included). Backups use the replayed rewards plus
+    /// `gamma^len` times the stored rollout return (ROLLOUT_NEW_OBJECTS).
+    /// With `add = None` nothing is added: the replay reproduces the tree.
+    pub fn rebuild(
+        &mut self,
+        p: &P,
+        cfg: &PlannerConfig,
+        add: Option<&P::Addition>,
+    ) -> RebuildCounts {
+        let old = core::mem::take(&mut self.hist);
+        let round = self.grow_round;
+        self.grow_round += 1;
+        self.tree.clear();
+        let mut counts = RebuildCounts::default();
+        for i in 0..old.len() {
+            let mut s = old.start[i].clone();
+            if let Some(add) = add {
+                p.add_substates(&mut s, add, &mut addition_rng(old.seed[i], round));
+            }
+            self.replay_history(p, &old, i, s, &mut counts);
+            self.insert_replay(p, cfg, &old, i, &mut counts);
+        }
+        counts.replayed = old.len() as u64;
+        counts
+    }
+
+    /// Algorithm 2 lines 4-8 for history `i`: replays its tree part from
+    /// `s` into the scratch buffers (states before/after each step).
+    fn replay_history(
+        &mut self,
+        p: &P,
+        old: &Histories<P::State, P::Action>,
+        i: usize,
+        mut s: P::State,
+        counts: &mut RebuildCounts,
+    ) {
+        self.replay_steps.clear();
+        self.replay_states.clear();
+        self.replay_states.push(s.clone());
+        let (acts, _) = old.steps(i);
+        for (j, &a) in acts.iter().enumerate() {
+            let mut rng = tree_step_rng(old.seed[i], old.offset[i] + j as u32);
+            let (step, differs) = p.replay_step(&mut s, a, &mut rng);
+            let obs_id = self.table.intern(&step.obs);
+            counts.steps += 1;
+            counts.differing_steps += u64::from(differs);
+            self.replay_steps.push(ReplayedStep {
+                action: a,
+                reward: step.reward,
+                obs_id,
+                differs,
+                terminal: step.terminal,
+            });
+            self.replay_states.push(s.clone());
+            if step.terminal {
+                break;
+            }
+        }
+    }
+
+    /// Algorithm 3, SIMULATE_NEW_OBJECTS, for the replayed history in the
+    /// scratch buffers: follows it through the new tree, creating nodes,
+    /// adding settled states to `B(h)`, counting belief differences, and
+    /// backs it up; stores the replayed history for later grows.
+    fn insert_replay(
+        &mut self,
+        p: &P,
+        cfg: &PlannerConfig,
+        old: &Histories<P::State, P::Action>,
+        i: usize,
+        counts: &mut RebuildCounts,
+    ) {
+        let gamma = p.discount();
+        self.path.clear();
+        let mut start = self.replay_states[0].clone();
+        p.settle(&mut start);
+        self.tree.add_particle(ROOT, &start, cfg.node_particles);
+        let n = self.replay_steps.len();
+        let mut h = ROOT;
+        let mut j = 0usize;
+        let (leaf, leaf_value, kept) = loop {
+            if j == n {
+                if (j as u32) < cfg.max_depth && !self.tree.obs_nodes[h as usize].is_expanded() {
+                    let s = self.replay_states[j].clone();
+                    self.expand(p, cfg, h, &s);
+                }
+                break (h, old.rollout[i], j);
+            }
+            if !self.tree.obs_nodes[h as usize].is_expanded() {
+                let s = self.replay_states[j].clone();
+                self.expand(p, cfg, h, &s);
+            }
+            let st = self.replay_steps[j];
+            let Some(ha) = self.tree.find_action(h, st.action) else {
+                counts.truncated += 1;
+                break (h, self.tail_return(j, old.rollout[i], gamma), j);
+            };
+            self.path.push((h, ha, st.reward));
+            if st.differs {
+                self.tree.action_nodes[ha as usize].n_replay_differs += 1;
+            }
+            if st.terminal {
+                break (NONE, 0.0, j + 1);
+            }
+            let c = self.tree.child_or_insert(ha, st.obs_id);
+            if self.tree.obs_nodes[c as usize].particles.len() < cfg.node_particles {
+                let mut s = self.replay_states[j + 1].clone();
+                p.settle(&mut s);
+                self.tree.obs_nodes[c as usize].particles.push(s);
+            }
+            h = c;
+            j += 1;
+        };
+        self.tree.backup(&self.path, leaf, leaf_value, gamma);
+        let steps = self.replay_steps[..kept]
+            .iter()
+            .map(|s| (s.action, s.obs_id));
+        self.hist
+            .push(start, old.seed[i], old.offset[i], leaf_value, steps);
+    }
+
+    /// Algorithm 5, ROLLOUT_NEW_OBJECTS, from step `j`: the replayed rewards
+    /// from `j` on plus the stored rollout return, discounted.
+    fn tail_return(&self, j: usize, rollout: f64, gamma: f64) -> f64 {
+        let steps = &self.replay_steps[j..];
+        let mut ret = if steps.last().is_some_and(|s| s.terminal) {
+            0.0
+        } else {
+            rollout
+        };
+        for st in steps.iter().rev() {
+            ret = st.reward + gamma * ret;
+        }
+        ret
+    }
+}

@@ -1,0 +1,331 @@
+//! The search tree as an arena (appendix G).
+//!
+//! Observation nodes `h` and action nodes `ha` live in two `Vec`s and point
+//! at each other by `u32` index. The action nodes of one observation node
+//! are contiguous (created together on expansion, Algorithm 4 lines 2-4);
+//! the observation children of one action node form a singly linked list
+//! (`first_child` / `next_sibling`), so nothing is allocated per node
+//! besides the node's particle set `B(h)`.
+//!
+//! Observations are interned in two tables, observation -> id and
+//! id -> observation, as appendix G prescribes; the tree stores ids only.
+
+use core::hash::Hash;
+use rustc_hash::FxHashMap;
+
+/// "No node" in the arena.
+pub const NONE: u32 = u32::MAX;
+
+/// The two observation tables of appendix G.
+#[derive(Clone, Debug)]
+pub struct ObsTable<O> {
+    ids: FxHashMap<O, u32>,
+    obs: Vec<O>,
+}
+
+impl<O: Clone + Eq + Hash> Default for ObsTable<O> {
+    fn default() -> Self {
+        Self {
+            ids: FxHashMap::default(),
+            obs: Vec::new(),
+        }
+    }
+}
+
+impl<O: Clone + Eq + Hash> ObsTable<O> {
+    /// The id of `o`, interning it on first sight.
+    #[inline]
+    pub fn intern(&mut self, o: &O) -> u32 {
+        if let Some(&id) = self.ids.get(o) {
+            return id;
+        }
+        let id = self.obs.len() as u32;
+        self.obs.push(o.clone());
+        self.ids.insert(o.clone(), id);
+        id
+    }
+
+    /// The id of `o` if it was ever seen.
+    pub fn get(&self, o: &O) -> Option<u32> {
+        self.ids.get(o).copied()
+    }
+
+    /// The observation with id `id`.
+    pub fn obs(&self, id: u32) -> &O {
+        &self.obs[id as usize]
+    }
+
+    /// Number of distinct observations seen.
+    pub fn len(&self) -> usize {
+        self.obs.len()
+    }
+
+    /// Whether nothing was interned yet.
+    pub fn is_empty(&self) -> bool {
+        self.obs.is_empty()
+    }
+
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        self.ids.clear();
+        self.obs.clear();
+    }
+}
+
+/// An observation node `h`: visit count `N(h)`, its action nodes, its
+/// particles `B(h)`.
+#[derive(Clone, Debug)]
+pub struct ObsNode<S> {
+    /// `N(h)`.
+    pub visits: u32,
+    /// First of the contiguous action nodes; `NONE` until expanded.
+    pub first_action: u32,
+    /// Number of action nodes.
+    pub n_actions: u32,
+    /// Interned observation on the edge from the parent action node.
+    pub obs_id: u32,
+    /// Next child of the same parent action node.
+    pub next_sibling: u32,
+    /// `B(h)`: states that reached this node (bounded).
+    pub particles: Vec<S>,
+}
+
+impl<S> ObsNode<S> {
+    fn new(obs_id: u32) -> Self {
+        Self {
+            visits: 0,
+            first_action: NONE,
+            n_actions: 0,
+            obs_id,
+            next_sibling: NONE,
+            particles: Vec::new(),
+        }
+    }
+
+    /// Whether the action nodes exist (Algorithm 4, "if Not Node(ha)").
+    #[inline]
+    pub fn is_expanded(&self) -> bool {
+        self.first_action != NONE
+    }
+}
+
+/// An action node `ha`: `N(h,a)`, `Q(h,a)` and the belief-difference count.
+#[derive(Clone, Debug)]
+pub struct ActionNode<A> {
+    /// The action.
+    pub action: A,
+    /// `N(h,a)`, including a smart-initialisation prior.
+    pub visits: u32,
+    /// `Q(h,a)`, the running mean of returns (prior included).
+    pub value: f64,
+    /// Prior visits put in at creation (smart initialisation).
+    pub prior_visits: u32,
+    /// Replayed visits whose two-way replay would have observed differently
+    /// (Algorithm 4's belief-difference estimate).
+    pub n_replay_differs: u32,
+    /// First observation child; `NONE` if none.
+    pub first_child: u32,
+}
+
+impl<A> ActionNode<A> {
+    /// Visits by simulations (fresh or replayed), prior excluded.
+    #[inline]
+    pub fn real_visits(&self) -> u32 {
+        self.visits - self.prior_visits
+    }
+}
+
+/// The arena.
+#[derive(Clone, Debug)]
+pub struct Tree<S, A> {
+    /// Observation nodes; index 0 is the root.
+    pub obs_nodes: Vec<ObsNode<S>>,
+    /// Action nodes.
+    pub action_nodes: Vec<ActionNode<A>>,
+}
+
+/// The root's index.
+pub const ROOT: u32 = 0;
+
+impl<S: Clone, A: Copy + Eq> Default for Tree<S, A> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<S: Clone, A: Copy + Eq> Tree<S, A> {
+    /// A tree with a bare root.
+    pub fn new() -> Self {
+        Self {
+            obs_nodes: vec![ObsNode::new(NONE)],
+            action_nodes: Vec::new(),
+        }
+    }
+
+    /// Back to a bare root, keeping the arenas' capacity.
+    pub fn clear(&mut self) {
+        self.obs_nodes.clear();
+        self.action_nodes.clear();
+        self.obs_nodes.push(ObsNode::new(NONE));
+    }
+
+    /// Observation plus action nodes.
+    pub fn len(&self) -> usize {
+        self.obs_nodes.len() + self.action_nodes.len()
+    }
+
+    /// Whether the tree is a bare, unexpanded root.
+    pub fn is_empty(&self) -> bool {
+        self.obs_nodes.len() == 1 && self.action_nodes.is_empty()
+    }
+
+    /// The action nodes of `h` as an index range.
+    #[inline]
+    pub fn actions_of(&self, h: u32) -> core::ops::Range<u32> {
+        let n = &self.obs_nodes[h as usize];
+        if n.first_action == NONE {
+            0..0
+        } else {
+            n.first_action..n.first_action + n.n_actions
+        }
+    }
+
+    /// Creates the action nodes of `h` (Algorithm 4 lines 2-4): one per
+    /// legal action, preferred ones with the smart-initialisation prior.
+    pub fn expand(
+        &mut self,
+        h: u32,
+        legal: &[A],
+        preferred: &[A],
+        prior_count: u32,
+        prior_value: f64,
+    ) {
+        let first = self.action_nodes.len() as u32;
+        for &a in legal {
+            let p = preferred.contains(&a);
+            self.action_nodes.push(ActionNode {
+                action: a,
+                visits: if p { prior_count } else { 0 },
+                value: if p { prior_value } else { 0.0 },
+                prior_visits: if p { prior_count } else { 0 },
+                n_replay_differs: 0,
+                first_child: NONE,
+            });
+        }
+        let node = &mut self.obs_nodes[h as usize];
+        node.first_action = first;
+        node.n_actions = legal.len() as u32;
+    }
+
+    /// The action node of `h` for action `a`, if `h` has one.
+    pub fn find_action(&self, h: u32, a: A) -> Option<u32> {
+        self.actions_of(h)
+            .find(|&i| self.action_nodes[i as usize].action == a)
+    }
+
+    /// The child of action node `ha` for observation id `obs_id`, if any.
+    #[inline]
+    pub fn find_child(&self, ha: u32, obs_id: u32) -> Option<u32> {
+        let mut c = self.action_nodes[ha as usize].first_child;
+        while c != NONE {
+            let n = &self.obs_nodes[c as usize];
+            if n.obs_id == obs_id {
+                return Some(c);
+            }
+            c = n.next_sibling;
+        }
+        None
+    }
+
+    /// The child of `ha` for `obs_id`, created if missing.
+    #[inline]
+    pub fn child_or_insert(&mut self, ha: u32, obs_id: u32) -> u32 {
+        if let Some(c) = self.find_child(ha, obs_id) {
+            return c;
+        }
+        let c = self.obs_nodes.len() as u32;
+        let mut node = ObsNode::new(obs_id);
+        node.next_sibling = self.action_nodes[ha as usize].first_child;
+        self.obs_nodes.push(node);
+        self.action_nodes[ha as usize].first_child = c;
+        c
+    }
+
+    /// Adds `s` to `B(h)` unless it holds `cap` particles already.
+    #[inline]
+    pub fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
+        let p = &mut self.obs_nodes[h as usize].particles;
+        if p.len() < cap {
+            p.push(s.clone());
+        }
+    }
+
+    /// Monte Carlo backup of one simulation (Algorithm 4 lines 12-15):
+    /// `path` holds `(h, ha, r)` from the root down, `leaf` the node where
+    /// the simulation stopped (or `NONE` after a terminal step) with the
+    /// value `leaf_value` estimated there. Fresh and replayed simulations
+    /// share this function so that a replay reproduces values bit for bit.
+    pub fn backup(&mut self, path: &[(u32, u32, f64)], leaf: u32, leaf_value: f64, gamma: f64) {
+        if leaf != NONE {
+            self.obs_nodes[leaf as usize].visits += 1;
+        }
+        let mut ret = leaf_value;
+        for &(h, ha, r) in path.iter().rev() {
+            ret = r + gamma * ret;
+            let an = &mut self.action_nodes[ha as usize];
+            an.visits += 1;
+            an.value += (ret - an.value) / f64::from(an.visits);
+            self.obs_nodes[h as usize].visits += 1;
+        }
+    }
+
+    /// A copy of the subtree under `h` as a new tree rooted at `h`; the
+    /// particles are moved out of `self` (which is about to be dropped).
+    pub fn take_subtree(&mut self, h: u32) -> Self {
+        let mut out = Tree {
+            obs_nodes: Vec::new(),
+            action_nodes: Vec::new(),
+        };
+        self.copy_linked(h, &mut out);
+        out
+    }
+
+    fn copy_linked(&mut self, h: u32, out: &mut Self) {
+        // Iterative DFS with an explicit stack of (old obs, new obs).
+        let mut root = ObsNode::new(NONE);
+        root.visits = self.obs_nodes[h as usize].visits;
+        out.obs_nodes.push(root);
+        let mut stack: Vec<(u32, u32)> = vec![(h, 0)];
+        while let Some((old, new)) = stack.pop() {
+            let range = self.actions_of(old);
+            if self.obs_nodes[old as usize].is_expanded() {
+                let first = out.action_nodes.len() as u32;
+                out.obs_nodes[new as usize].first_action = first;
+                out.obs_nodes[new as usize].n_actions = range.len() as u32;
+                for ha in range.clone() {
+                    let mut an = self.action_nodes[ha as usize].clone();
+                    an.first_child = NONE;
+                    out.action_nodes.push(an);
+                }
+            }
+            for (k, ha) in range.enumerate() {
+                let new_ha = out.obs_nodes[new as usize].first_action + k as u32;
+                let mut c = self.action_nodes[ha as usize].first_child;
+                while c != NONE {
+                    let src = &self.obs_nodes[c as usize];
+                    let mut node = ObsNode::new(src.obs_id);
+                    node.visits = src.visits;
+                    let next = src.next_sibling;
+                    let idx = out.obs_nodes.len() as u32;
+                    node.next_sibling = out.action_nodes[new_ha as usize].first_child;
+                    out.action_nodes[new_ha as usize].first_child = idx;
+                    out.obs_nodes.push(node);
+                    stack.push((c, idx));
+                    c = next;
+                }
+            }
+            out.obs_nodes[new as usize].particles =
+                core::mem::take(&mut self.obs_nodes[old as usize].particles);
+        }
+    }
+}
