@@ -1,0 +1,148 @@
+//! Algorithm 7, line 4: Euclidean clustering of the filtered, fused cloud
+//! with the k-d tree (region growing over neighbours within `radius`).
+
+use nalgebra::Point3;
+
+use crate::{PerceptionError, PointIndex};
+
+/// Clustering parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClusterConfig {
+    /// Neighbour radius (m); about 2-3 voxel sizes.
+    pub radius: f32,
+    /// Clusters with fewer points are noise and dropped.
+    pub min_size: usize,
+    /// Clusters with more points are not objects (unmapped structure) and dropped.
+    pub max_size: usize,
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        Self {
+            radius: 0.025,
+            min_size: 30,
+            max_size: 60_000,
+        }
+    }
+}
+
+/// Algorithm 7, line 4: index lists of the clusters of `points`, in order of
+/// their lowest point index (deterministic). `index` must index `points`.
+pub fn euclidean_clusters(
+    points: &[Point3<f32>],
+    index: &PointIndex,
+    cfg: &ClusterConfig,
+) -> Result<Vec<Vec<usize>>, PerceptionError> {
+    if index.len() != points.len() {
+        return Err(PerceptionError::InvalidConfig(
+            "index does not match the cloud".into(),
+        ));
+    }
+    if cfg.radius <= 0.0 || cfg.min_size > cfg.max_size {
+        return Err(PerceptionError::InvalidConfig(format!(
+            "clustering: {cfg:?}"
+        )));
+    }
+    let mut visited = vec![false; points.len()];
+    let mut clusters = Vec::new();
+    let mut queue: Vec<usize> = Vec::with_capacity(1024);
+    for seed in 0..points.len() {
+        if visited[seed] {
+            continue;
+        }
+        visited[seed] = true;
+        queue.clear();
+        queue.push(seed);
+        let mut head = 0;
+        while head < queue.len() {
+            let p = points[queue[head]];
+            head += 1;
+            index.for_each_within(&p, cfg.radius, |j, _| {
+                if !visited[j] {
+                    visited[j] = true;
+                    queue.push(j);
+                }
+            });
+        }
+        if (cfg.min_size..=cfg.max_size).contains(&queue.len()) {
+            let mut c = queue.clone();
+            c.sort_unstable();
+            clusters.push(c);
+        }
+    }
+    Ok(clusters)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::sample_box_surface;
+    use nalgebra::Vector3;
+    use world::OBox;
+
+    #[test]
+    fn three_separated_boxes_give_three_clusters_of_the_right_size() {
+        let boxes = [
+            OBox::new(Point3::new(0.0, 0.0, 0.1), 0.0, Vector3::new(0.1, 0.1, 0.2)),
+            OBox::new(
+                Point3::new(0.3, 0.0, 0.05),
+                0.5,
+                Vector3::new(0.2, 0.1, 0.1),
+            ),
+            OBox::new(
+                Point3::new(0.0, 0.4, 0.05),
+                0.0,
+                Vector3::new(0.05, 0.05, 0.1),
+            ),
+        ];
+        let mut pts = Vec::new();
+        let mut sizes = Vec::new();
+        for b in &boxes {
+            let s = sample_box_surface(b, 0.01);
+            sizes.push(s.len());
+            pts.extend(s);
+        }
+        pts.push(Point3::new(1.0, 1.0, 1.0)); // an isolated speck: noise
+        let idx = PointIndex::new(&pts).unwrap();
+        let cl = euclidean_clusters(
+            &pts,
+            &idx,
+            &ClusterConfig {
+                radius: 0.02,
+                min_size: 10,
+                max_size: 100_000,
+            },
+        )
+        .unwrap();
+        assert_eq!(cl.len(), 3);
+        let got: Vec<usize> = cl.iter().map(|c| c.len()).collect();
+        assert_eq!(got, sizes);
+    }
+
+    #[test]
+    fn max_size_drops_big_structure() {
+        let b = OBox::new(Point3::new(0.0, 0.0, 0.0), 0.0, Vector3::new(1.0, 1.0, 0.1));
+        let pts = sample_box_surface(&b, 0.01);
+        let idx = PointIndex::new(&pts).unwrap();
+        let cl = euclidean_clusters(
+            &pts,
+            &idx,
+            &ClusterConfig {
+                radius: 0.02,
+                min_size: 10,
+                max_size: 1000,
+            },
+        )
+        .unwrap();
+        assert!(cl.is_empty());
+        assert!(
+            euclidean_clusters(
+                &[],
+                &PointIndex::new(&[]).unwrap(),
+                &ClusterConfig::default()
+            )
+            .unwrap()
+            .is_empty()
+        );
+    }
+}
