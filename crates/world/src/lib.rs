@@ -7,6 +7,7 @@
 //! visibility queries the planner runs in every simulation ([`visibility`],
 //! [`grid`]), RGB-D rendering for perception ([`render`]) and pictures ([`topdown`]).
 
+pub mod analysis;
 pub mod camera;
 pub mod furniture;
 pub mod geometry;

@@ -1,3 +1,4 @@
+use world::analysis::target_coverage;
 use world::*;
 
 #[test]
@@ -7,4 +8,34 @@ fn builtins_load() {
             panic!("{e}");
         }
     }
+}
+
+#[test]
+fn builtins_are_hard_but_fair() {
+    let mut failures = Vec::new();
+    for n in Scene::builtin_names() {
+        let s = Scene::builtin(n).expect("loads");
+        let c = target_coverage(&s);
+        println!(
+            "{n}: start {:08b} ({} cells), no removal {:08b}, with removal {:08b}, removable {:?}",
+            c.start,
+            c.start.count_ones(),
+            c.without_removal,
+            c.with_removal,
+            c.removable
+        );
+        if c.start == 0xFF {
+            failures.push(format!("{n}: the target is fully visible from the start"));
+        }
+        if c.with_removal != 0xFF {
+            failures.push(format!("{n}: cells {:08b} are never seen", !c.with_removal));
+        }
+        if n.starts_with("hidden") && c.start != 0 {
+            failures.push(format!(
+                "{n}: hidden scenes should show nothing of the target at the start, got {:08b}",
+                c.start
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
