@@ -846,7 +846,13 @@ fn check_object_overlaps(
     furniture: &[Furniture],
 ) -> Result<(), SceneError> {
     for (i, o) in objects.iter().enumerate() {
-        let span = raw[i].name.span();
+        let r = &raw[i];
+        let span =
+            r.at.as_ref()
+                .map(|a| a.span())
+                .or(r.position.as_ref().map(|p| p.span()))
+                .or(r.on.as_ref().map(|o| o.span()))
+                .unwrap_or(r.name.span());
         for f in furniture {
             if f.boxes.iter().any(|b| b.overlaps(&o.obox, OVERLAP_TOL)) {
                 return src.err(
