@@ -20,11 +20,11 @@
 
 //pub mod association;
 pub mod cloud;
-//pub mod detector;
+pub mod detector;
 pub mod error;
 pub mod filter;
 pub mod fusion;
-//pub mod grasp;
+pub mod grasp;
 pub mod icp;
 pub mod image;
 pub mod kdtree;
