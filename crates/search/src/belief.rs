@@ -51,7 +51,7 @@ impl KnownObject {
         if self.obstacle { 0.0 } else { sigmoid(mean_extreme(&self.log_odds, 8, true)) }
     }
 
-    fn as_new_object(&self) -> NewObject {
+    pub fn as_new_object(&self) -> NewObject {
         NewObject {
             obox: self.obox,
             r_move: self.movable.map_or(self.r_move, |m| if m { 1.0 } else { 0.0 }),

@@ -344,3 +344,43 @@ impl GrowingPomdp for ObjectSearch {
         s.n_old = s.n;
     }
 }
+
+/// Why a problem could not be built from a scene.
+#[derive(Debug, thiserror::Error)]
+pub enum ProblemError {
+    #[error("invalid search parameters: {0}")]
+    Params(String),
+    #[error("scene '{0}' has {1} waypoints, {2} lifts and {3} heads: each must be 1..=255 (and at most 64 waypoints)")]
+    Robot(String, usize, usize, usize),
+}
+
+impl ObjectSearch {
+    /// The problem on a scene's furniture and robot; `has_guess = false` is
+    /// the `pomcp` baseline without the guessed target object.
+    pub fn new(scene: &world::Scene, params: SearchParams, rollout: RolloutPolicy, has_guess: bool) -> Result<Self, ProblemError> {
+        params.validate().map_err(ProblemError::Params)?;
+        let r = &scene.robot;
+        let (nw, nl, nh) = (r.waypoints.len(), r.lifts.len(), r.heads.len());
+        let ok = |n: usize| (1..=255).contains(&n);
+        if !(ok(nw) && ok(nl) && ok(nh)) || nw > 64 {
+            return Err(ProblemError::Robot(scene.name.clone(), nw, nl, nh));
+        }
+        let sight = Sight { views: r.all_views(), occluders: world::visibility::Occluders::from_scene(scene) };
+        let t = scene.target_size;
+        let prior = SearchState {
+            conf: RobotConf { waypoint: r.start.waypoint as u8, lift: r.start.lift as u8, head: r.start.head as u8 },
+            objects: [ObjState::fresh(0, false); MAX_OBJECTS],
+            boxes: [OBox::new(nalgebra::Point3::origin(), 0.0, t); MAX_OBJECTS],
+            n: 0,
+            n_old: 0,
+            guess: ObjState::fresh(0, false),
+            guess_box: OBox::new(nalgebra::Point3::origin(), 0.0, t),
+            guess_cell: 0,
+            has_guess,
+            target: if has_guess { Target::Guess } else { Target::Unknown },
+            step: 0,
+            depth: 0,
+        };
+        Ok(Self { params, sight, n_waypoints: nw as u8, n_lifts: nl as u8, n_heads: nh as u8, rollout, prior })
+    }
+}

@@ -1,0 +1,555 @@
+//! The episode loop (Algorithm 1): plan, execute on a robot, observe, filter,
+//! until the target is declared or the step limit passes; and the four
+//! planners of MODEL.md section 7.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use perception::Observation;
+use pomdp::{Budget, GrowStats, Knowledge, Planner, PlannerConfig};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
+use world::{OBox, Scene, SurfaceGrid, View};
+
+use crate::belief::{Belief, Known, KnownObject};
+use crate::grid::{CellCase, GuessGrid};
+use crate::params::SearchParams;
+use crate::perceive::{PerceiveError, Perceiver};
+use crate::problem::{Discovery, ObjectSearch, ProblemError, RolloutPolicy};
+use crate::robot::{Command, Robot, RobotError, SensorFrame};
+use crate::state::{Action, MAX_OBJECTS, ObsKey, Outcome, Target};
+
+/// The planners compared in the paper's tables (MODEL.md section 7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannerKind {
+    /// POMCP: no guess object, tree rebuilt when objects appear.
+    Pomcp,
+    /// POMCP with the guess object, tree rebuilt when objects appear.
+    PomcpF,
+    /// GPOMCP: guess object, tree kept by replaying histories, UCB1.
+    GpomcpB,
+    /// GPOMCP with the belief-difference UCB (Algorithm 4).
+    GpomcpM,
+}
+
+impl PlannerKind {
+    pub const ALL: [PlannerKind; 4] = [PlannerKind::Pomcp, PlannerKind::PomcpF, PlannerKind::GpomcpB, PlannerKind::GpomcpM];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PlannerKind::Pomcp => "pomcp",
+            PlannerKind::PomcpF => "pomcp_f",
+            PlannerKind::GpomcpB => "gpomcp_b",
+            PlannerKind::GpomcpM => "gpomcp_m",
+        }
+    }
+
+    /// Parses a planner name as the CLI and scenario files spell it.
+    pub fn from_name(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown planner '{s}': expected one of pomcp, pomcp_f, gpomcp_b, gpomcp_m"))
+    }
+
+    pub fn uses_guess(self) -> bool {
+        self != PlannerKind::Pomcp
+    }
+
+    pub fn reuses_tree(self) -> bool {
+        matches!(self, PlannerKind::GpomcpB | PlannerKind::GpomcpM)
+    }
+}
+
+/// Everything that fixes an episode (with the scene and the seed).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeConfig {
+    pub planner: PlannerKind,
+    /// Simulations per step (`sims`), or planning time per step when `time_ms` is set.
+    pub sims: u64,
+    pub time_ms: Option<u64>,
+    /// Particles N of the belief.
+    pub particles: usize,
+    pub params: SearchParams,
+    /// Guess-grid resolution (m): 0.02 by default, 0.10 for the ablation.
+    pub grid_resolution: f32,
+    /// Guess-grid log-odds step `Delta_g`.
+    pub delta_g: f32,
+    /// UCB1 exploration constant.
+    pub exploration: f64,
+    /// Belief-difference weight `C_b` (used by `gpomcp_m` only).
+    pub c_b: f64,
+    pub rollout: RolloutPolicy,
+    /// Root-parallel trees.
+    pub threads: usize,
+    pub seed: u64,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            planner: PlannerKind::GpomcpM,
+            sims: 2000,
+            time_ms: None,
+            particles: 1000,
+            params: SearchParams::default(),
+            grid_resolution: 0.02,
+            delta_g: 0.85,
+            exploration: 50_000.0,
+            c_b: 50_000.0,
+            rollout: RolloutPolicy::DeclareOrMove,
+            threads: 1,
+            seed: 0,
+        }
+    }
+}
+
+impl EpisodeConfig {
+    /// Applies a scene's `[reward]` and `[solver]` overrides.
+    pub fn with_scene_overrides(mut self, scene: &Scene) -> Self {
+        let r = &scene.reward;
+        let p = &mut self.params;
+        macro_rules! set {
+            ($dst:expr, $src:expr) => {
+                if let Some(v) = $src {
+                    $dst = v.into();
+                }
+            };
+        }
+        set!(p.r_max, r.r_max);
+        set!(p.r_min, r.r_min);
+        set!(p.r_wrong, r.r_wrong);
+        set!(p.gamma, r.gamma);
+        if let Some(v) = r.c_t {
+            p.c_t = v as f32;
+        }
+        if let Some(v) = r.c_d {
+            p.c_d = v as f32;
+        }
+        if let Some(v) = r.n_odds {
+            p.n_odds = v as usize;
+        }
+        if let Some(v) = r.max_steps {
+            p.max_steps = v as u32;
+        }
+        let s = &scene.solver;
+        if let Some(v) = s.sims {
+            self.sims = v as u64;
+        }
+        if let Some(v) = s.time_ms {
+            self.time_ms = Some(v as u64);
+        }
+        set!(self.exploration, s.exploration);
+        set!(self.c_b, s.c_b);
+        if let Some(v) = s.particles {
+            self.particles = v as usize;
+        }
+        if let Some(v) = s.grid_resolution {
+            self.grid_resolution = v as f32;
+        }
+        self
+    }
+
+    pub fn budget(&self) -> Budget {
+        match self.time_ms {
+            Some(ms) => Budget::Time(Duration::from_millis(ms)),
+            None => Budget::Sims(self.sims),
+        }
+    }
+
+    fn planner_config(&self) -> PlannerConfig {
+        PlannerConfig {
+            exploration: self.exploration,
+            belief_difference: if self.planner == PlannerKind::GpomcpM { self.c_b } else { 0.0 },
+            max_depth: self.params.max_steps,
+            rollout_cutoff: 0.01,
+            node_particles: self.particles,
+            threads: self.threads.max(1),
+            reuse: self.planner.reuses_tree(),
+            // `Preferred` makes rollouts use the problem's rollout policy;
+            // the problem names no preferred actions, so no priors are added.
+            knowledge: if self.rollout == RolloutPolicy::Random { Knowledge::Legal } else { Knowledge::Preferred },
+            prior_count: 0,
+            prior_value: 0.0,
+            count_replayed: false,
+            seed: self.seed,
+        }
+    }
+}
+
+/// Why an episode could not run or stopped early. Steps already taken are
+/// kept in the log that comes with it.
+#[derive(Debug, thiserror::Error)]
+pub enum EpisodeError {
+    #[error(transparent)]
+    Problem(#[from] ProblemError),
+    #[error("planner configuration: {0}")]
+    Planner(String),
+    #[error("guess grid: {0}")]
+    Grid(#[from] crate::grid::GridError),
+    #[error("robot: {0}")]
+    Robot(#[from] RobotError),
+    #[error("perception: {0}")]
+    Perception(#[from] PerceiveError),
+}
+
+/// One object as a step's log reports it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SeenObject {
+    pub id: usize,
+    pub score: f32,
+    pub seen_cells: u8,
+    pub new: bool,
+}
+
+/// One step of an episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepLog {
+    pub step: u32,
+    pub action: String,
+    pub reward: f64,
+    pub planning_ms: f64,
+    pub sims: u64,
+    pub replayed: u64,
+    pub tree_nodes: usize,
+    pub seen: Vec<SeenObject>,
+    pub removed: Option<bool>,
+    /// Share of particles per target hypothesis ("guess", "object_i", "unknown").
+    pub belief: Vec<(String, f32)>,
+    /// Particles the filter had to draw afresh.
+    pub reinvigorated: usize,
+    /// Whether the tree held the real branch (re-rooted) or started fresh.
+    pub reused_branch: bool,
+    pub grow_ms: Option<f64>,
+    pub grow_replayed: Option<u64>,
+    pub grow_differs: Option<f64>,
+    /// Best root value after planning.
+    pub root_value: f64,
+}
+
+/// A whole episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeLog {
+    pub scene: String,
+    pub planner: String,
+    pub perception: String,
+    pub seed: u64,
+    pub steps: Vec<StepLog>,
+    pub discounted_return: f64,
+    pub n_steps: u32,
+    /// Declared the true target (needs simulator truth).
+    pub success: bool,
+    pub declared: Option<usize>,
+    /// Set when the episode stopped on an error; the steps before it stand.
+    pub error: Option<String>,
+    pub objects_detected: usize,
+}
+
+/// What an observer of the loop sees after each step (for printing and pictures).
+pub struct StepView<'a> {
+    pub log: &'a StepLog,
+    pub scene: &'a Scene,
+    pub known: &'a Known,
+    pub belief: &'a Belief,
+    pub grid: &'a GuessGrid,
+    pub frame: &'a SensorFrame,
+    pub observation: &'a Observation,
+}
+
+/// The state of a running episode: everything Algorithm 1 carries between steps.
+struct Loop<'s> {
+    scene: &'s Scene,
+    cfg: EpisodeConfig,
+    problem: Arc<ObjectSearch>,
+    planner: Planner<ObjectSearch>,
+    known: Known,
+    /// Perception id -> index in `known.objects`.
+    ids: Vec<Option<usize>>,
+    grid: GuessGrid,
+    belief: Belief,
+    grid_view_cells: Vec<u32>,
+    cells_seen: Vec<bool>,
+    cases: Vec<CellCase>,
+    rng: Pcg64Mcg,
+    target_size: [f32; 3],
+    dropped_objects: usize,
+}
+
+/// Runs one episode. Errors before the first step come back as `Err`; an
+/// error later (robot or perception) ends the episode with the steps taken
+/// so far and the error recorded in the log.
+pub fn run_episode(
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    robot: &mut dyn Robot,
+    perceiver: &mut dyn Perceiver,
+    observer: &mut dyn FnMut(&StepView),
+) -> Result<EpisodeLog, EpisodeError> {
+    let mut lp = Loop::new(scene, cfg.clone())?;
+    let mut log = EpisodeLog {
+        scene: scene.name.clone(),
+        planner: cfg.planner.name().into(),
+        perception: perceiver.name().into(),
+        seed: cfg.seed,
+        steps: Vec::new(),
+        discounted_return: 0.0,
+        n_steps: 0,
+        success: false,
+        declared: None,
+        error: None,
+        objects_detected: 0,
+    };
+    let frame = robot.sense()?;
+    let obs = perceiver.perceive(&frame)?;
+    lp.integrate(&obs, None);
+    lp.belief = Belief::initial(&lp.problem, &lp.known, &lp.grid, lp.target_size, cfg.particles, &mut lp.rng);
+    let mut discount = 1.0;
+    while log.n_steps < cfg.params.max_steps {
+        match lp.step(robot, perceiver, &mut log, observer) {
+            Ok((reward, done)) => {
+                log.discounted_return += discount * reward;
+                discount *= cfg.params.gamma;
+                log.n_steps += 1;
+                if done {
+                    break;
+                }
+            }
+            Err(e) => {
+                log.error = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    log.objects_detected = lp.known.objects.len();
+    Ok(log)
+}
+
+impl<'s> Loop<'s> {
+    fn new(scene: &'s Scene, cfg: EpisodeConfig) -> Result<Self, EpisodeError> {
+        let problem = Arc::new(ObjectSearch::new(scene, cfg.params, cfg.rollout, cfg.planner.uses_guess())?);
+        let planner = Planner::new(problem.clone(), cfg.planner_config()).map_err(|e| EpisodeError::Planner(e.to_string()))?;
+        let t = scene.target_size;
+        let target_size = [t.x, t.y, t.z];
+        let grid = GuessGrid::new(SurfaceGrid::new(scene, cfg.grid_resolution), &scene.surfaces, target_size, cfg.delta_g, cfg.params.l_max)?;
+        let n = grid.len();
+        let known = Known { conf: problem.prior.conf, step: 0, objects: Vec::new() };
+        let rng = Pcg64Mcg::seed_from_u64(pomdp::util::mix_seed(cfg.seed, 0x9e37));
+        Ok(Self {
+            scene,
+            problem,
+            planner,
+            known,
+            ids: Vec::new(),
+            grid,
+            belief: Belief { particles: Vec::new(), size: cfg.particles, reinvigorated: 0 },
+            grid_view_cells: Vec::new(),
+            cells_seen: vec![false; n],
+            cases: Vec::with_capacity(n),
+            rng,
+            target_size,
+            dropped_objects: 0,
+            cfg,
+        })
+    }
+
+    /// One pass of Algorithm 1's loop. Returns the real reward and whether the episode ended.
+    fn step(
+        &mut self,
+        robot: &mut dyn Robot,
+        perceiver: &mut dyn Perceiver,
+        log: &mut EpisodeLog,
+        observer: &mut dyn FnMut(&StepView),
+    ) -> Result<(f64, bool), EpisodeError> {
+        let p = self.cfg.params;
+        let plan = self
+            .planner
+            .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)
+            .map_err(|e| EpisodeError::Planner(e.to_string()))?;
+        let a = plan.action;
+        let root_value = plan.root.iter().filter(|r| r.visits > 0).map(|r| r.value).fold(f64::MIN, f64::max);
+        // Execute: a declare whose rule does not hold on the real log-odds is
+        // a no-op that costs R_min (the robot only re-senses).
+        let (frame, mut reward, mut done) = match a {
+            Action::DeclareObject(i) => {
+                let k = &self.known.objects[i as usize];
+                if self.problem.declarable(&ObjStateView::of(k)) {
+                    let f = robot.execute(Command::Declare(k.obox))?;
+                    let hit = f.truth.as_ref().and_then(|t| t.declared_target).unwrap_or(false);
+                    log.success = hit;
+                    log.declared = Some(i as usize);
+                    (f, if hit { p.r_max } else { p.r_wrong }, true)
+                } else {
+                    (robot.sense()?, p.r_min, false)
+                }
+            }
+            _ => (robot.execute(self.command(a))?, p.r_min, false),
+        };
+        self.known.conf = frame.conf;
+        self.known.step += 1;
+        if let (Action::RemoveObject(i), Some(ok)) = (a, frame.removed) {
+            let k = &mut self.known.objects[i as usize];
+            k.movable = Some(ok);
+            k.removed |= ok;
+        }
+        let obs = perceiver.perceive(&frame)?;
+        let n_before = self.known.objects.len();
+        let real_key = self.integrate(&obs, Some(n_before));
+        if done {
+            reward = reward.max(p.r_wrong);
+        }
+        // Filter (MODEL.md section 6): survivors of the matched node(s), known
+        // parts overwritten, guesses redrawn where contradicted, reinvigorated.
+        let survivors = self.planner.advance_where(a, |o: &ObsKey| o.restricted(n_before) == real_key);
+        let reused_branch = survivors.is_some();
+        let survivors = survivors.unwrap_or_default();
+        self.belief.update(&survivors, &self.problem, &self.known, n_before, &self.grid, &self.cells_seen, self.target_size, &mut self.rng);
+        let grow: Option<GrowStats> = (self.known.objects.len() > n_before && !done).then(|| {
+            let discovery = Discovery { objects: self.known.objects[n_before..].iter().map(KnownObject::as_new_object).collect() };
+            self.planner.grow(&discovery)
+        });
+        if self.known.step >= p.max_steps {
+            done = true;
+        }
+        let step_log = StepLog {
+            step: self.known.step,
+            action: a.to_string(),
+            reward,
+            planning_ms: plan.elapsed.as_secs_f64() * 1e3,
+            sims: plan.sims,
+            replayed: plan.replayed,
+            tree_nodes: plan.tree_nodes,
+            seen: obs
+                .objects
+                .iter()
+                .map(|r| SeenObject { id: r.id, score: r.score, seen_cells: r.seen_cells, new: obs.new_objects.contains(&r.id) })
+                .collect(),
+            removed: frame.removed,
+            belief: self.belief_summary(),
+            reinvigorated: self.belief.reinvigorated,
+            reused_branch,
+            grow_ms: grow.map(|g| g.elapsed.as_secs_f64() * 1e3),
+            grow_replayed: grow.map(|g| g.histories_replayed),
+            grow_differs: grow.map(|g| g.differs_share),
+            root_value,
+        };
+        observer(&StepView {
+            log: &step_log,
+            scene: self.scene,
+            known: &self.known,
+            belief: &self.belief,
+            grid: &self.grid,
+            frame: &frame,
+            observation: &obs,
+        });
+        log.steps.push(step_log);
+        Ok((reward, done))
+    }
+
+    fn command(&self, a: Action) -> Command {
+        match a {
+            Action::MoveBase(i) => Command::MoveBase(i as usize),
+            Action::MoveLift(k) => Command::MoveLift(k as usize),
+            Action::MoveHead(j) => Command::MoveHead(j as usize),
+            Action::RemoveObject(i) => Command::Remove(self.known.objects[i as usize].obox),
+            Action::DeclareObject(i) => Command::Declare(self.known.objects[i as usize].obox),
+            // Never legal at the root (depth 0), so the planner cannot pick it.
+            Action::DeclareGuess => Command::MoveHead(self.known.conf.head as usize),
+        }
+    }
+
+    /// Folds one real observation into the known state and the guess grid.
+    /// Returns the coarse key of the objects known before it (`n_before`),
+    /// the part of the observation the old tree could have predicted.
+    fn integrate(&mut self, obs: &Observation, n_before: Option<usize>) -> ObsKey {
+        let p = self.cfg.params;
+        let mut key = ObsKey::default();
+        let mut seen_boxes: Vec<(OBox, bool)> = Vec::new();
+        for r in &obs.objects {
+            if r.id >= self.ids.len() {
+                self.ids.resize(r.id + 1, None);
+            }
+            let idx = match self.ids[r.id] {
+                Some(i) => i,
+                None if self.known.objects.len() < MAX_OBJECTS => {
+                    let grasp_from = (0..self.scene.robot.waypoints.len())
+                        .filter(|&w| self.scene.robot.can_grasp_from(w, &r.obox))
+                        .fold(0u64, |m, w| m | (1u64 << w));
+                    self.known.objects.push(KnownObject {
+                        obox: r.obox,
+                        r_move: r.r_move,
+                        log_odds: [0.0; 8],
+                        removed: false,
+                        movable: None,
+                        obstacle: false,
+                        grasp_from,
+                        mean_score: 0.0,
+                        reports: 0,
+                    });
+                    self.ids[r.id] = Some(self.known.objects.len() - 1);
+                    self.known.objects.len() - 1
+                }
+                None => {
+                    self.dropped_objects += 1;
+                    tracing::warn!("more than {MAX_OBJECTS} objects detected: ignoring perception id {}", r.id);
+                    continue;
+                }
+            };
+            let k = &mut self.known.objects[idx];
+            let was_obstacle = k.obstacle;
+            k.obox = r.obox;
+            k.r_move = r.r_move;
+            k.report(r.score, r.seen_cells, &p);
+            seen_boxes.push((r.obox, r.score >= 0.5));
+            if n_before.is_some_and(|n| idx < n) && !was_obstacle && r.seen_cells != 0 {
+                let o = if r.score >= 0.5 { Outcome::Target } else { Outcome::NonTarget };
+                key.set(ObsKey::object_slot(idx), o);
+            }
+        }
+        self.update_grid(&obs.camera_pose, &seen_boxes);
+        key
+    }
+
+    /// Appendix A's grid update from the corrected camera pose: cells seen
+    /// past furniture and the detected (non-removed) objects.
+    fn update_grid(&mut self, camera: &nalgebra::Isometry3<f32>, seen_boxes: &[(OBox, bool)]) {
+        let view = View::new(*camera, &self.scene.robot.intrinsics());
+        let boxes: Vec<OBox> = self.known.objects.iter().map(|k| k.obox).collect();
+        let active = self.known.objects.iter().enumerate().filter(|(_, k)| !k.removed).fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
+        world::visible_grid_cells(&view, &self.grid.grid, &self.problem.sight.occluders, &boxes, active, &mut self.grid_view_cells);
+        self.cells_seen.iter_mut().for_each(|c| *c = false);
+        for &c in &self.grid_view_cells {
+            self.cells_seen[c as usize] = true;
+        }
+        let mut cases = std::mem::take(&mut self.cases);
+        self.grid.classify(&self.cells_seen, seen_boxes, &mut cases);
+        self.grid.update(&cases);
+        self.cases = cases;
+    }
+
+    fn belief_summary(&self) -> Vec<(String, f32)> {
+        let mut out = Vec::new();
+        if self.cfg.planner.uses_guess() {
+            out.push(("guess".into(), self.belief.target_share(Target::Guess)));
+        } else {
+            out.push(("unknown".into(), self.belief.target_share(Target::Unknown)));
+        }
+        for i in 0..self.known.objects.len() {
+            out.push((format!("object_{i}"), self.belief.target_share(Target::Object(i as u8))));
+        }
+        out
+    }
+}
+
+/// The declaring rule applies to real log-odds as to particle ones.
+struct ObjStateView;
+
+impl ObjStateView {
+    fn of(k: &KnownObject) -> crate::state::ObjState {
+        let mut o = crate::state::ObjState::fresh(k.grasp_from, k.movable.unwrap_or(false));
+        o.log_odds = k.log_odds;
+        o.obstacle = k.obstacle;
+        o
+    }
+}
