@@ -237,3 +237,120 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::problem::RolloutPolicy;
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64Mcg;
+    use world::{Scene, SurfaceGrid};
+
+    fn setup() -> (Scene, ObjectSearch, GuessGrid, [f32; 3]) {
+        let scene = Scene::builtin("hidden_2").unwrap();
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true).unwrap();
+        let t = scene.target_size;
+        let ts = [t.x, t.y, t.z];
+        let g = GuessGrid::new(SurfaceGrid::new(&scene, 0.02), &scene.surfaces, ts, 0.85, 10.0).unwrap();
+        (scene, p, g, ts)
+    }
+
+    fn known_object(scene: &Scene, i: usize, lo: f32) -> KnownObject {
+        KnownObject {
+            obox: scene.objects[i].obox,
+            r_move: 0.5,
+            log_odds: [lo; 8],
+            removed: false,
+            movable: None,
+            obstacle: false,
+            grasp_from: 0,
+            mean_score: 0.5,
+            reports: 1,
+        }
+    }
+
+    #[test]
+    fn the_filter_never_runs_out_of_particles() {
+        let (scene, p, g, ts) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(1);
+        let mut known = Known::default();
+        let mut b = Belief::initial(&p, &known, &g, ts, 300, &mut rng);
+        assert_eq!(b.particles.len(), 300);
+        assert!(b.particles.iter().all(|s| s.target == Target::Guess && g.usable[s.guess_cell as usize]));
+        known.objects.push(known_object(&scene, 0, 0.0));
+        known.step = 3;
+        let seen = vec![false; g.len()];
+        b.update(&[], &p, &known, 0, &g, &seen, ts, &mut rng);
+        assert_eq!(b.particles.len(), 300, "no survivor: all drawn afresh");
+        assert_eq!(b.reinvigorated, 300);
+        assert!(b.particles.iter().all(|s| s.n == 1 && s.step == 3 && s.depth == 0));
+    }
+
+    #[test]
+    fn survivors_get_the_known_parts_and_new_objects() {
+        let (scene, p, g, ts) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(2);
+        let mut known = Known::default();
+        known.objects.push(known_object(&scene, 0, 1.0));
+        let mut b = Belief::initial(&p, &known, &g, ts, 100, &mut rng);
+        let mut survivors = b.particles.clone();
+        for s in &mut survivors {
+            s.objects[0].log_odds = [-4.0; 8]; // simulated values, to be overwritten
+            s.conf.waypoint = 2;
+            s.depth = 3;
+        }
+        known.objects[0].log_odds = [1.5; 8];
+        known.conf.waypoint = 1;
+        known.objects.push(known_object(&scene, 1, 0.0));
+        let seen = vec![false; g.len()];
+        b.update(&survivors, &p, &known, 1, &g, &seen, ts, &mut rng);
+        assert_eq!(b.reinvigorated, 0, "every survivor is consistent");
+        for s in &b.particles {
+            assert_eq!(s.n, 2);
+            assert_eq!(s.objects[0].log_odds, [1.5; 8]);
+            assert_eq!((s.conf.waypoint, s.depth, s.n_old), (1, 0, 2));
+        }
+    }
+
+    #[test]
+    fn ruled_out_targets_are_filtered_and_weights_follow_log_odds() {
+        let (scene, p, g, ts) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let mut known = Known::default();
+        known.objects.push(known_object(&scene, 0, 4.0));
+        known.objects.push(known_object(&scene, 1, -1.0));
+        let b = Belief::initial(&p, &known, &g, ts, 2000, &mut rng);
+        let s0 = b.target_share(Target::Object(0));
+        let s1 = b.target_share(Target::Object(1));
+        let sg = b.target_share(Target::Guess);
+        // Weights sigma(4) = 0.982, sigma(-1) = 0.269, unseen share 1.0.
+        let total = 0.982 + 0.269 + 1.0;
+        assert!((s0 as f64 - 0.982 / total).abs() < 0.04, "{s0}");
+        assert!((s1 as f64 - 0.269 / total).abs() < 0.04, "{s1}");
+        assert!((sg as f64 - 1.0 / total).abs() < 0.04, "{sg}");
+        // Object 1 becomes an obstacle: particles targeting it do not survive.
+        known.objects[1].obstacle = true;
+        let mut b2 = b.clone();
+        let seen = vec![false; g.len()];
+        b2.update(&b.particles, &p, &known, 2, &g, &seen, ts, &mut rng);
+        let kept = b2.particles.len() - b2.reinvigorated;
+        assert_eq!(kept, b.particles.iter().filter(|s| s.target != Target::Object(1)).count());
+        assert_eq!(b2.target_share(Target::Object(1)), 0.0);
+    }
+
+    #[test]
+    fn a_guess_on_a_cell_seen_empty_is_redrawn() {
+        let (_, p, g, ts) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(4);
+        let known = Known::default();
+        let mut b = Belief::initial(&p, &known, &g, ts, 200, &mut rng);
+        let survivors = b.particles.clone();
+        let mut seen = vec![false; g.len()];
+        for s in &survivors[..50] {
+            seen[s.guess_cell as usize] = true;
+        }
+        b.update(&survivors, &p, &known, 0, &g, &seen, ts, &mut rng);
+        let moved = b.particles.iter().zip(&survivors).filter(|(a, b)| a.guess_cell != b.guess_cell).count();
+        assert!(moved >= 45, "guesses on cells seen empty are redrawn: {moved}");
+    }
+}

@@ -384,3 +384,246 @@ impl ObjectSearch {
         Ok(Self { params, sight, n_waypoints: nw as u8, n_lifts: nl as u8, n_heads: nh as u8, rollout, prior })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_pcg::Pcg64Mcg;
+    use world::Scene;
+
+    fn setup() -> (Scene, ObjectSearch) {
+        let scene = Scene::builtin("hidden_1").unwrap();
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true).unwrap();
+        (scene, p)
+    }
+
+    fn new_object(scene: &Scene, name: &str) -> NewObject {
+        let o = scene.objects.iter().find(|o| o.name == name).unwrap();
+        let grasp_from = (0..scene.robot.waypoints.len()).filter(|&w| scene.robot.can_grasp_from(w, &o.obox)).fold(0, |m, w| m | 1 << w);
+        NewObject { obox: o.obox, r_move: 1.0, target_weight: 0.0, grasp_from, log_odds: [0.0; 8] }
+    }
+
+    fn with_objects(p: &ObjectSearch, objs: &[NewObject]) -> SearchState {
+        let mut s = p.prior;
+        let mut rng = Pcg64Mcg::seed_from_u64(0);
+        for o in objs {
+            p.add_object(&mut s, o, &mut rng);
+        }
+        s.n_old = s.n;
+        s
+    }
+
+    #[test]
+    fn moves_cost_r_min_and_change_the_configuration() {
+        let (_, p) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(1);
+        for a in [Action::MoveBase(2), Action::MoveLift(1), Action::MoveHead(4)] {
+            let mut s = p.prior;
+            let st = p.step(&mut s, a, &mut rng);
+            assert_eq!(st.reward, -20.0);
+            assert!(!st.terminal);
+            assert_eq!(s.step, 1);
+        }
+        let mut s = p.prior;
+        p.step(&mut s, Action::MoveBase(3), &mut rng);
+        p.step(&mut s, Action::MoveLift(2), &mut rng);
+        p.step(&mut s, Action::MoveHead(5), &mut rng);
+        assert_eq!(s.conf, RobotConf { waypoint: 3, lift: 2, head: 5 });
+    }
+
+    #[test]
+    fn declare_follows_the_rule_and_the_target() {
+        let (scene, p) = setup();
+        let mut s = with_objects(&p, &[new_object(&scene, "big_box"), new_object(&scene, "cup_t")]);
+        s.target = Target::Object(1);
+        let mut rng = Pcg64Mcg::seed_from_u64(2);
+        // Below C_t: a declare is a no-op that costs R_min.
+        s.objects[1].log_odds = [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 1.0, 2.5];
+        let mut t = s;
+        let st = p.step(&mut t, Action::DeclareObject(1), &mut rng);
+        assert_eq!((st.reward, st.terminal), (-20.0, false), "mean of the 2 smallest is 1.75 < 2");
+        // Above C_t on the target: R_max, terminal.
+        s.objects[1].log_odds = [2.5; 8];
+        let mut t = s;
+        let st = p.step(&mut t, Action::DeclareObject(1), &mut rng);
+        assert_eq!((st.reward, st.terminal), (100_000.0, true));
+        // Above C_t on a non-target: R_wrong, terminal.
+        s.objects[0].log_odds = [2.5; 8];
+        let mut t = s;
+        let st = p.step(&mut t, Action::DeclareObject(0), &mut rng);
+        assert_eq!((st.reward, st.terminal), (-100_000.0, true));
+        // n_odds = 4 is stricter: two low cells now sink the mean.
+        let p4 = ObjectSearch { params: SearchParams { n_odds: 4, ..p.params }, ..ObjectSearch::new(&scene, p.params, RolloutPolicy::Random, true).unwrap() };
+        // A larger n_odds averages more cells, so two unseen cells hurt less.
+        let mut o = s.objects[1];
+        o.log_odds = [0.5, 0.5, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0];
+        assert!(!p.declarable(&o), "2 smallest: 0.5");
+        assert!(p4.declarable(&o), "4 smallest: 2.75");
+        o.log_odds = [3.0, 3.0, 1.5, 5.0, 5.0, 5.0, 5.0, 5.0];
+        assert!(p.declarable(&o), "2 smallest: (1.5 + 3) / 2 = 2.25");
+    }
+
+    #[test]
+    fn guess_declare_is_legal_inside_the_tree_only() {
+        let (_, p) = setup();
+        let mut s = p.prior;
+        let mut out = Vec::new();
+        p.actions(&s, &mut out);
+        assert!(!out.contains(&Action::DeclareGuess));
+        s.depth = 1;
+        out.clear();
+        p.actions(&s, &mut out);
+        assert!(out.contains(&Action::DeclareGuess));
+        assert!(!out.contains(&Action::MoveBase(s.conf.waypoint)), "staying put is not a move");
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        s.target = Target::Guess;
+        s.guess.log_odds = [3.0; 8];
+        let st = p.step(&mut s, Action::DeclareGuess, &mut rng);
+        assert_eq!((st.reward, st.terminal), (100_000.0, true));
+    }
+
+    #[test]
+    fn remove_needs_reach_size_and_movability() {
+        let (scene, p) = setup();
+        let big = new_object(&scene, "big_box");
+        assert_eq!(big.grasp_from, 0, "the big box is wider than the gripper");
+        // Some built-in scene has an obstacle the arm can reach.
+        let (scene, name) = Scene::builtin_names()
+            .into_iter()
+            .map(|n| Scene::builtin(n).unwrap())
+            .find_map(|sc| {
+                let name = sc.objects.iter().find(|o| new_object(&sc, &o.name).grasp_from != 0)?.name.clone();
+                Some((sc, name))
+            })
+            .expect("some built-in scene has a graspable object");
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true).unwrap();
+        let cup = new_object(&scene, &name);
+        let w = (0..64).find(|w| cup.grasp_from & (1 << w) != 0).expect("the cup is reachable from some waypoint") as u8;
+        let far = (0..p.n_waypoints).find(|w| cup.grasp_from & (1 << w) == 0);
+        let mut rng = Pcg64Mcg::seed_from_u64(4);
+        let mut s = with_objects(&p, &[big, cup]);
+        s.conf.waypoint = w;
+        s.objects[1].movable = false;
+        let mut t = s;
+        assert_eq!(p.step(&mut t, Action::RemoveObject(1), &mut rng).reward, -20.0);
+        assert!(!t.objects[1].removed, "immovable in this particle");
+        s.objects[1].movable = true;
+        let mut t = s;
+        p.step(&mut t, Action::RemoveObject(1), &mut rng);
+        assert!(t.objects[1].removed);
+        let mut out = Vec::new();
+        p.actions(&s, &mut out);
+        assert!(out.contains(&Action::RemoveObject(1)) && !out.contains(&Action::RemoveObject(0)));
+        if let Some(far) = far {
+            let mut t = s;
+            t.conf.waypoint = far;
+            p.step(&mut t, Action::RemoveObject(1), &mut rng);
+            assert!(!t.objects[1].removed, "out of reach from waypoint {far}");
+        }
+    }
+
+    #[test]
+    fn detection_moves_seen_cells_by_delta_and_marks_obstacles() {
+        let (_, p) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let mut o = ObjState::fresh(0, true);
+        let d = p.params.delta();
+        let (mut targets, mut n) = (0, 0);
+        for _ in 0..400 {
+            let mut x = ObjState::fresh(0, true);
+            if p.detect(&mut x, 0b0000_0011, false, &mut rng) == Outcome::Target {
+                targets += 1;
+                assert_eq!(x.log_odds[0], d);
+            } else {
+                assert_eq!(x.log_odds[0], -d);
+            }
+            assert_eq!(x.log_odds[2], 0.0, "unseen cells keep their log-odds");
+            n += 1;
+        }
+        let rate = targets as f64 / n as f64;
+        assert!((rate - 0.2).abs() < 0.06, "a non-target reads as target with 1 - p_d: {rate}");
+        assert_eq!(p.detect(&mut o, 0, true, &mut rng), Outcome::Unseen);
+        for _ in 0..40 {
+            o.obstacle = false;
+            o.log_odds = [-3.0; 8];
+            p.detect(&mut o, 0xff, false, &mut rng);
+            assert!(o.obstacle || o.log_odds[0] > -2.0);
+        }
+    }
+
+    /// A configuration where the big box hides part of the cup.
+    fn occluding_conf(p: &ObjectSearch, s: &SearchState) -> Option<RobotConf> {
+        let n = s.n as usize;
+        for w in 0..p.n_waypoints {
+            for l in 0..p.n_lifts {
+                for h in 0..p.n_heads {
+                    let c = RobotConf { waypoint: w, lift: l, head: h };
+                    let cfg = p.conf_index(c);
+                    let alone = p.sight.cells(cfg, &s.boxes[1], &s.boxes[..n], 0, 1);
+                    let behind = p.sight.cells(cfg, &s.boxes[1], &s.boxes[..n], 0b01, 1);
+                    if alone != 0 && alone != behind {
+                        return Some(c);
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn one_way_replay_leaves_old_observations_and_rewards_unchanged() {
+        let (scene, p) = setup();
+        let big = new_object(&scene, "big_box");
+        let cup = new_object(&scene, "cup_t");
+        let full = with_objects(&p, &[big, cup]);
+        let conf = occluding_conf(&p, &full).expect("hidden_1 has a view where the box hides the cup");
+        // The old state knows the cup only (index 0 there); the box is discovered later.
+        let mut old = with_objects(&p, &[cup]);
+        old.target = Target::Object(0);
+        old.conf = RobotConf { waypoint: (conf.waypoint + 1) % p.n_waypoints, ..conf };
+        old.guess_box = world::OBox::new(nalgebra::Point3::new(4.0, 0.9, 0.5), 0.0, scene.target_size);
+        let a = Action::MoveBase(conf.waypoint);
+        let seed = 99;
+        let mut s1 = old;
+        let st = p.step(&mut s1, a, &mut Pcg64Mcg::seed_from_u64(seed));
+        // Replay without additions reproduces the step bit for bit.
+        let mut s2 = old;
+        let (st2, differs2) = p.replay_step(&mut s2, a, &mut Pcg64Mcg::seed_from_u64(seed));
+        assert_eq!(st, st2);
+        assert_eq!(s1, s2);
+        assert!(!differs2);
+        // One-way replay with the box added: the cup's slot and the reward stand.
+        let mut s3 = old;
+        p.add_substates(&mut s3, &Discovery { objects: vec![big] }, &mut Pcg64Mcg::seed_from_u64(7));
+        assert_eq!((s3.n, s3.n_old), (2, 1));
+        let (st3, differs3) = p.replay_step(&mut s3, a, &mut Pcg64Mcg::seed_from_u64(seed));
+        assert_eq!(st3.reward, st.reward);
+        assert_eq!(st3.obs.restricted(1), st.obs.restricted(1), "old objects observe as before");
+        assert_eq!(st3.obs.get(ObsKey::GUESS), st.obs.get(ObsKey::GUESS));
+        assert_eq!(s3.objects[0].log_odds, s1.objects[0].log_odds);
+        assert!(differs3, "two-way, the new box would have hidden part of the cup");
+        assert_ne!(st3.obs.get(ObsKey::object_slot(1)), Outcome::Unseen, "the new box itself is observed");
+        // After settling, an ordinary step lets the box occlude the cup.
+        p.settle(&mut s3);
+        assert_eq!(s3.n_old, 2);
+    }
+
+    #[test]
+    fn a_guess_under_a_new_object_hands_over_the_target() {
+        let (scene, p) = setup();
+        let mut cup = new_object(&scene, "cup_t");
+        let mut s = p.prior;
+        s.target = Target::Guess;
+        s.guess_box = world::OBox::new(cup.obox.center, 0.0, scene.target_size);
+        let mut rng = Pcg64Mcg::seed_from_u64(8);
+        let mut t = s;
+        p.add_object(&mut t, &cup, &mut rng);
+        assert_eq!(t.target, Target::Object(0), "the guess predicted this discovery");
+        cup.target_weight = 0.0;
+        let mut far = s;
+        far.guess_box.center.x += 1.0;
+        p.add_object(&mut far, &cup, &mut rng);
+        assert_eq!(far.target, Target::Guess, "elsewhere, weight 0: keep the guess");
+    }
+}
