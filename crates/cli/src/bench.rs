@@ -1,8 +1,379 @@
-//! `gpomcp bench` (being built).
+//! `gpomcp bench`: the solver on classic POMDPs (return, simulations per
+//! second, peak memory), to validate it against published figures.
+//!
+//! Episodes can run in parallel (`--jobs`) for throughput sweeps; each
+//! episode's seed is derived from `--seed` and its index, so results do not
+//! depend on `--jobs`. `--threads` is the planner's own (root-parallel)
+//! thread count.
 
-#[derive(clap::Args)]
-pub struct BenchArgs {}
+use anyhow::{Context, bail};
+use domains::{RockSample, Tag, Tiger};
+use indicatif::{ProgressBar, ProgressStyle};
+use pomdp::util::mix_seed;
+use pomdp::{
+    Belief, Budget, EpisodeConfig, Knowledge, Planner, PlannerConfig, Pomdp, RunningStats,
+    run_episode,
+};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
-pub fn run(_args: BenchArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`gpomcp bench` is not built yet")
+/// Arguments of `gpomcp bench`.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// tiger | rocksample-7-8 | rocksample-11-11 | rocksample-15-15 | tag
+    #[arg(long, default_value = "rocksample-7-8")]
+    problem: String,
+    /// legal (uniform rollouts, no priors) | preferred (smart init + rollouts)
+    #[arg(long, default_value = "legal")]
+    knowledge: String,
+    /// Simulations per real step.
+    #[arg(long, conflicts_with = "time_ms")]
+    sims: Option<u64>,
+    /// Planning time per real step, milliseconds.
+    #[arg(long)]
+    time_ms: Option<u64>,
+    /// Episodes per point.
+    #[arg(long, default_value_t = 100)]
+    episodes: u64,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Search threads per planner (root-parallel trees).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Episodes run in parallel (results do not depend on it).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// UCB exploration constant (default: the problem's reward range).
+    #[arg(long)]
+    c: Option<f64>,
+    /// Maximum tree and rollout depth C_max.
+    #[arg(long, default_value_t = 90)]
+    max_depth: u32,
+    /// Smart initialisation: prior visits of preferred actions.
+    #[arg(long, default_value_t = 10)]
+    prior_count: u32,
+    /// Smart initialisation: prior value of preferred actions (default: the
+    /// problem's, see docs/results-solver.md).
+    #[arg(long)]
+    prior_value: Option<f64>,
+    /// Particles of the root belief.
+    #[arg(long, default_value_t = 1000)]
+    particles: usize,
+    /// Maximum real steps per episode (default 90; Tiger 20).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Sweep simulations per step over 2^a .. 2^b, e.g. `8..16`.
+    #[arg(long)]
+    sweep: Option<String>,
+    /// Measure raw simulations per second from the initial belief instead of
+    /// playing episodes (`--episodes` plans of `--sims` each, fresh trees).
+    #[arg(long)]
+    throughput: bool,
+    /// Print JSON lines instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// One measured point.
+#[derive(Serialize, Debug)]
+struct Point {
+    problem: String,
+    knowledge: String,
+    budget: String,
+    sims_per_step: Option<u64>,
+    episodes: u64,
+    threads: usize,
+    c: f64,
+    mean_discounted: f64,
+    ci95_discounted: f64,
+    median_discounted: f64,
+    mean_undiscounted: f64,
+    mean_steps: f64,
+    sims_per_sec: f64,
+    prior_fallbacks: usize,
+    wall_s: f64,
+    peak_mib: f64,
+}
+
+/// `gpomcp bench`.
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let knowledge = match args.knowledge.as_str() {
+        "legal" => Knowledge::Legal,
+        "preferred" => Knowledge::Preferred,
+        k => bail!("unknown knowledge level {k:?} (legal | preferred)"),
+    };
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    match args.problem.as_str() {
+        "tiger" => bench(Arc::new(Tiger), &args, knowledge, 110.0, 20),
+        "rocksample-7-8" => bench(Arc::new(RockSample::new_7_8()), &args, knowledge, 20.0, 90),
+        "rocksample-11-11" => bench(
+            Arc::new(RockSample::new_11_11()),
+            &args,
+            knowledge,
+            20.0,
+            90,
+        ),
+        "rocksample-15-15" => bench(
+            Arc::new(RockSample::new_15_15()),
+            &args,
+            knowledge,
+            20.0,
+            90,
+        ),
+        "tag" => bench(Arc::new(Tag::new()), &args, knowledge, 20.0, 90),
+        p => bail!(
+            "unknown problem {p:?} (tiger | rocksample-7-8 | rocksample-11-11 | rocksample-15-15 | tag)"
+        ),
+    }
+}
+
+/// Parses `a..b` into the budgets 2^a ..= 2^b.
+fn parse_sweep(s: &str) -> anyhow::Result<Vec<u64>> {
+    let (a, b) = s
+        .split_once("..")
+        .with_context(|| format!("--sweep wants `a..b`, got {s:?}"))?;
+    let a: u32 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("bad sweep start {a:?}"))?;
+    let b: u32 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("bad sweep end {b:?}"))?;
+    if a > b || b > 30 {
+        bail!("--sweep wants 0 <= a <= b <= 30, got {a}..{b}");
+    }
+    Ok((a..=b).map(|k| 1u64 << k).collect())
+}
+
+fn bench<P: Pomdp + Send + 'static>(
+    problem: Arc<P>,
+    args: &BenchArgs,
+    knowledge: Knowledge,
+    default_c: f64,
+    default_steps: usize,
+) -> anyhow::Result<()> {
+    let cfg = PlannerConfig {
+        exploration: args.c.unwrap_or(default_c),
+        max_depth: args.max_depth,
+        threads: args.threads,
+        knowledge,
+        prior_count: args.prior_count,
+        prior_value: args.prior_value.unwrap_or(default_c),
+        seed: args.seed,
+        ..Default::default()
+    };
+    cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let budgets: Vec<Budget> = match (&args.sweep, args.sims, args.time_ms) {
+        (Some(s), _, _) => parse_sweep(s)?.into_iter().map(Budget::Sims).collect(),
+        (None, _, Some(t)) => vec![Budget::Time(Duration::from_millis(t))],
+        (None, n, None) => vec![Budget::Sims(n.unwrap_or(1024))],
+    };
+    if args.sweep.is_some() && !args.json {
+        println!(
+            "| sims/step | episodes | mean discounted return | 95 % CI | median | mean steps | sims/s | peak MiB |"
+        );
+        println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    }
+    for budget in budgets {
+        let point = if args.throughput {
+            throughput(&problem, &cfg, args, budget)?
+        } else {
+            let ep = EpisodeConfig {
+                budget,
+                max_steps: args.steps.unwrap_or(default_steps),
+                belief_particles: args.particles,
+                ..Default::default()
+            };
+            episodes(&problem, &cfg, &ep, args)?
+        };
+        report(&point, args);
+    }
+    Ok(())
+}
+
+fn progress(n: u64) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(n);
+    if let Ok(style) =
+        ProgressStyle::with_template("{bar:40} {pos}/{len} episodes {elapsed_precise} (eta {eta})")
+    {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn episodes<P: Pomdp + Send + 'static>(
+    problem: &Arc<P>,
+    cfg: &PlannerConfig,
+    ep: &EpisodeConfig,
+    args: &BenchArgs,
+) -> anyhow::Result<Point> {
+    let started = Instant::now();
+    let bar = progress(args.episodes);
+    let run_one = |i: u64| {
+        let r = run_episode(problem.clone(), cfg, ep, mix_seed(args.seed, i));
+        bar.inc(1);
+        r
+    };
+    let results: Vec<_> = if args.jobs <= 1 {
+        (0..args.episodes).map(run_one).collect()
+    } else {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(args.jobs)
+            .build()
+            .context("building the episode thread pool")?;
+        pool.install(|| (0..args.episodes).into_par_iter().map(run_one).collect())
+    };
+    bar.finish_and_clear();
+    let mut disc = RunningStats::new();
+    let mut undisc = RunningStats::new();
+    let mut steps = RunningStats::new();
+    let mut all = Vec::new();
+    let (mut sims, mut plan_time, mut prior) = (0u64, Duration::ZERO, 0usize);
+    for r in results {
+        let r = r.map_err(|e| anyhow::anyhow!("{e}"))?;
+        disc.push(r.discounted_return);
+        undisc.push(r.undiscounted_return);
+        steps.push(r.steps as f64);
+        all.push(r.discounted_return);
+        sims += r.sims;
+        plan_time += r.plan_time;
+        prior += r.belief.prior;
+    }
+    Ok(Point {
+        problem: args.problem.clone(),
+        knowledge: args.knowledge.clone(),
+        budget: format!("{:?}", ep.budget),
+        sims_per_step: match ep.budget {
+            Budget::Sims(n) => Some(n),
+            Budget::Time(_) => None,
+        },
+        episodes: args.episodes,
+        threads: cfg.threads,
+        c: cfg.exploration,
+        mean_discounted: disc.mean(),
+        ci95_discounted: disc.ci95(),
+        median_discounted: pomdp::stats::median(&all),
+        mean_undiscounted: undisc.mean(),
+        mean_steps: steps.mean(),
+        // Per planner: simulations over time spent planning (with --jobs > 1
+        // this is per job, i.e. per `threads` cores).
+        sims_per_sec: sims as f64 / plan_time.as_secs_f64().max(1e-9),
+        prior_fallbacks: prior,
+        wall_s: started.elapsed().as_secs_f64(),
+        peak_mib: peak_mib(),
+    })
+}
+
+/// Raw planning speed: `episodes` plans of `budget` from the initial belief,
+/// each on a fresh tree.
+fn throughput<P: Pomdp + Send + 'static>(
+    problem: &Arc<P>,
+    cfg: &PlannerConfig,
+    args: &BenchArgs,
+    budget: Budget,
+) -> anyhow::Result<Point> {
+    let started = Instant::now();
+    let mut rng = pomdp::util::rng_from_seed(args.seed);
+    let belief = Belief::from_prior(&**problem, args.particles, &mut rng);
+    let mut planner =
+        Planner::new(problem.clone(), cfg.clone()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (mut sims, mut time) = (0u64, Duration::ZERO);
+    let bar = progress(args.episodes);
+    for _ in 0..args.episodes {
+        planner.reset();
+        let out = planner
+            .plan(&belief.particles, budget, &mut rng)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        sims += out.sims;
+        time += out.elapsed;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(Point {
+        problem: args.problem.clone(),
+        knowledge: args.knowledge.clone(),
+        budget: format!("{budget:?} (throughput)"),
+        sims_per_step: match budget {
+            Budget::Sims(n) => Some(n),
+            Budget::Time(_) => None,
+        },
+        episodes: args.episodes,
+        threads: cfg.threads,
+        c: cfg.exploration,
+        mean_discounted: f64::NAN,
+        ci95_discounted: f64::NAN,
+        median_discounted: f64::NAN,
+        mean_undiscounted: f64::NAN,
+        mean_steps: f64::NAN,
+        sims_per_sec: sims as f64 / time.as_secs_f64().max(1e-9),
+        prior_fallbacks: 0,
+        wall_s: started.elapsed().as_secs_f64(),
+        peak_mib: peak_mib(),
+    })
+}
+
+fn report(p: &Point, args: &BenchArgs) {
+    if args.json {
+        match serde_json::to_string(p) {
+            Ok(s) => println!("{s}"),
+            Err(e) => eprintln!("error: cannot serialise the result: {e}"),
+        }
+    } else if args.sweep.is_some() {
+        println!(
+            "| {} | {} | {:.2} | ± {:.2} | {:.2} | {:.1} | {:.0} | {:.1} |",
+            p.sims_per_step.unwrap_or(0),
+            p.episodes,
+            p.mean_discounted,
+            p.ci95_discounted,
+            p.median_discounted,
+            p.mean_steps,
+            p.sims_per_sec,
+            p.peak_mib
+        );
+    } else if args.throughput {
+        println!(
+            "{} [{}] {}: {:.0} simulations/s ({} threads), peak memory {:.1} MiB",
+            p.problem, p.knowledge, p.budget, p.sims_per_sec, p.threads, p.peak_mib
+        );
+    } else {
+        println!(
+            "{} [{}] {} x {} episodes (c = {}, {} threads): discounted return {:.2} ± {:.2} (95 % CI), median {:.2}, undiscounted {:.2}, mean steps {:.1}, {:.0} simulations/s, peak memory {:.1} MiB, {:.1} s",
+            p.problem,
+            p.knowledge,
+            p.budget,
+            p.episodes,
+            p.c,
+            p.threads,
+            p.mean_discounted,
+            p.ci95_discounted,
+            p.median_discounted,
+            p.mean_undiscounted,
+            p.mean_steps,
+            p.sims_per_sec,
+            p.peak_mib,
+            p.wall_s
+        );
+    }
+}
+
+/// Peak resident memory (VmHWM of /proc/self/status), MiB; NaN elsewhere.
+fn peak_mib() -> f64 {
+    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+        return f64::NAN;
+    };
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
 }

@@ -68,17 +68,59 @@ pub struct RockSample {
 }
 
 /// The (7, 8) layout of `BENCHMARKS.md`: start and rocks as `(x, y)`.
-pub const LAYOUT_7_8: ((u8, u8), [(u8, u8); 8]) = ((0, 3), [(2, 0), (0, 1), (3, 1), (6, 3), (2, 4), (3, 4), (5, 5), (1, 6)]);
+pub const LAYOUT_7_8: ((u8, u8), [(u8, u8); 8]) = (
+    (0, 3),
+    [
+        (2, 0),
+        (0, 1),
+        (3, 1),
+        (6, 3),
+        (2, 4),
+        (3, 4),
+        (5, 5),
+        (1, 6),
+    ],
+);
 
 /// The (11, 11) layout of `BENCHMARKS.md`.
-pub const LAYOUT_11_11: ((u8, u8), [(u8, u8); 11]) =
-    ((0, 5), [(0, 3), (0, 7), (1, 8), (2, 4), (3, 3), (3, 8), (4, 3), (5, 8), (6, 1), (9, 3), (9, 9)]);
+pub const LAYOUT_11_11: ((u8, u8), [(u8, u8); 11]) = (
+    (0, 5),
+    [
+        (0, 3),
+        (0, 7),
+        (1, 8),
+        (2, 4),
+        (3, 3),
+        (3, 8),
+        (4, 3),
+        (5, 8),
+        (6, 1),
+        (9, 3),
+        (9, 9),
+    ],
+);
 
 /// Our published (15, 15) layout: start (0, 7); rocks drawn by
 /// [`layout_15_15_from_seed`] with seed 15, written out literally.
 pub const LAYOUT_15_15: ((u8, u8), [(u8, u8); 15]) = (
     (0, 7),
-    [(11, 5), (9, 13), (9, 2), (0, 9), (4, 7), (7, 6), (3, 14), (13, 3), (14, 6), (10, 2), (12, 8), (14, 5), (7, 12), (6, 11), (2, 3)],
+    [
+        (11, 5),
+        (9, 13),
+        (9, 2),
+        (0, 9),
+        (4, 7),
+        (7, 6),
+        (3, 14),
+        (13, 3),
+        (14, 6),
+        (10, 2),
+        (12, 8),
+        (14, 5),
+        (7, 12),
+        (6, 11),
+        (2, 3),
+    ],
 );
 
 /// How [`LAYOUT_15_15`] was generated: iterate SplitMix64 from `seed`;
@@ -157,12 +199,20 @@ impl RockSample {
         for y in 0..n {
             for x in 0..n {
                 for (i, &(rx, ry)) in rocks.iter().enumerate() {
-                    let d = ((x as f64 - f64::from(rx)).powi(2) + (y as f64 - f64::from(ry)).powi(2)).sqrt();
+                    let d = ((x as f64 - f64::from(rx)).powi(2)
+                        + (y as f64 - f64::from(ry)).powi(2))
+                    .sqrt();
                     eta[(y * n + x) * k + i] = check_accuracy(d);
                 }
             }
         }
-        Ok(Self { n: n as u8, start, rocks: rocks.to_vec(), rock_at, eta })
+        Ok(Self {
+            n: n as u8,
+            start,
+            rocks: rocks.to_vec(),
+            rock_at,
+            eta,
+        })
     }
 
     /// RockSample(7, 8).
@@ -218,7 +268,8 @@ impl RockSample {
                 return;
             }
         }
-        let (mut all_bad, mut north, mut south, mut east, mut west) = (true, false, false, false, false);
+        let (mut all_bad, mut north, mut south, mut east, mut west) =
+            (true, false, false, false, false);
         for (i, &(rx, ry)) in self.rocks.iter().enumerate() {
             if s.collected & (1 << i) == 0 && s.evidence[i] >= 0 {
                 all_bad = false;
@@ -255,7 +306,11 @@ impl RockSample {
     fn check<R: Rng + ?Sized>(&self, s: &RockState, i: usize, rng: &mut R) -> RockObs {
         let correct = rng.random::<f64>() < self.eta(s.x, s.y, i);
         let good = s.good & (1 << i) != 0;
-        if good == correct { RockObs::Good } else { RockObs::Bad }
+        if good == correct {
+            RockObs::Good
+        } else {
+            RockObs::Bad
+        }
     }
 }
 
@@ -293,8 +348,17 @@ impl Pomdp for RockSample {
         }
     }
 
-    fn step<R: Rng + ?Sized>(&self, s: &mut RockState, a: RockAction, rng: &mut R) -> Step<RockObs> {
-        let none = |reward, terminal| Step { obs: RockObs::None, reward, terminal };
+    fn step<R: Rng + ?Sized>(
+        &self,
+        s: &mut RockState,
+        a: RockAction,
+        rng: &mut R,
+    ) -> Step<RockObs> {
+        let none = |reward, terminal| Step {
+            obs: RockObs::None,
+            reward,
+            terminal,
+        };
         match a {
             RockAction::North if s.y + 1 < self.n => {
                 s.y += 1;
@@ -331,8 +395,13 @@ impl Pomdp for RockSample {
                 }
                 let obs = self.check(s, i, rng);
                 s.checks[i] = s.checks[i].saturating_add(1);
-                s.evidence[i] = s.evidence[i].saturating_add(if obs == RockObs::Good { 1 } else { -1 });
-                Step { obs, reward: 0.0, terminal: false }
+                s.evidence[i] =
+                    s.evidence[i].saturating_add(if obs == RockObs::Good { 1 } else { -1 });
+                Step {
+                    obs,
+                    reward: 0.0,
+                    terminal: false,
+                }
             }
         }
     }
@@ -356,21 +425,36 @@ impl Pomdp for RockSample {
     /// Uniform among the preferred actions (POMCP's smart rollouts), or
     /// among the legal ones when none is preferred. No allocation: the
     /// preferred set fits a fixed array.
-    fn rollout_action<R: Rng + ?Sized>(&self, s: &RockState, legal: &[RockAction], rng: &mut R) -> RockAction {
+    fn rollout_action<R: Rng + ?Sized>(
+        &self,
+        s: &RockState,
+        legal: &[RockAction],
+        rng: &mut R,
+    ) -> RockAction {
         let mut buf = [RockAction::East; MAX_ROCKS + 5];
         let mut len = 0;
         self.for_each_preferred(s, |a| {
             buf[len] = a;
             len += 1;
         });
-        if len == 0 { legal[uniform_index(rng, legal.len())] } else { buf[uniform_index(rng, len)] }
+        if len == 0 {
+            legal[uniform_index(rng, legal.len())]
+        } else {
+            buf[uniform_index(rng, len)]
+        }
     }
 
     /// POMCP's local transformation: a random survivor with one random
     /// uncollected rock flipped; if the real action checked that rock, the
     /// flip is kept only when a fresh check of it agrees with the real
     /// observation (otherwise the survivor is returned unchanged).
-    fn reinvigorate<R: Rng + ?Sized>(&self, survivors: &[RockState], a: RockAction, o: &RockObs, rng: &mut R) -> Option<RockState> {
+    fn reinvigorate<R: Rng + ?Sized>(
+        &self,
+        survivors: &[RockState],
+        a: RockAction,
+        o: &RockObs,
+        rng: &mut R,
+    ) -> Option<RockState> {
         if survivors.is_empty() {
             return None;
         }
@@ -380,7 +464,10 @@ impl Pomdp for RockSample {
             return Some(s);
         }
         let pick = uniform_index(rng, open.count_ones() as usize);
-        let rock = (0..self.rocks.len()).filter(|&i| open & (1 << i) != 0).nth(pick).unwrap_or(0);
+        let rock = (0..self.rocks.len())
+            .filter(|&i| open & (1 << i) != 0)
+            .nth(pick)
+            .unwrap_or(0);
         let mut t = s;
         t.good ^= 1 << rock;
         if a == RockAction::Check(rock as u8) && self.check(&t, rock, rng) != *o {
@@ -396,7 +483,14 @@ mod tests {
 
     fn state(rs: &RockSample, x: u8, y: u8, good: u16) -> RockState {
         let _ = rs;
-        RockState { x, y, good, collected: 0, evidence: [0; MAX_ROCKS], checks: [0; MAX_ROCKS] }
+        RockState {
+            x,
+            y,
+            good,
+            collected: 0,
+            evidence: [0; MAX_ROCKS],
+            checks: [0; MAX_ROCKS],
+        }
     }
 
     struct Fixed(u64);
@@ -439,7 +533,10 @@ mod tests {
         let mut s = state(&rs, 3, 0, 0);
         assert_eq!(rs.step(&mut s, RockAction::South, &mut rng).reward, PENALTY);
         let st = rs.step(&mut s, RockAction::North, &mut rng);
-        assert_eq!((st.reward, st.terminal, st.obs, s.y), (0.0, false, RockObs::None, 1));
+        assert_eq!(
+            (st.reward, st.terminal, st.obs, s.y),
+            (0.0, false, RockObs::None, 1)
+        );
         let mut s = state(&rs, 5, 2, 0);
         let st = rs.step(&mut s, RockAction::East, &mut rng);
         assert_eq!((st.reward, st.terminal, s.x), (0.0, false, 6));
@@ -457,12 +554,18 @@ mod tests {
         assert_eq!(st.reward, GOOD);
         assert_eq!((s.collected, s.good), (1 << 3, 0));
         // Collected: sampling again is sampling off an uncollected rock.
-        assert_eq!(rs.step(&mut s, RockAction::Sample, &mut rng).reward, PENALTY);
+        assert_eq!(
+            rs.step(&mut s, RockAction::Sample, &mut rng).reward,
+            PENALTY
+        );
         // Rock 1 at (0, 1), bad.
         let mut s = state(&rs, 0, 1, 0);
         assert_eq!(rs.step(&mut s, RockAction::Sample, &mut rng).reward, BAD);
         let mut s = state(&rs, 1, 1, 0xFF);
-        assert_eq!(rs.step(&mut s, RockAction::Sample, &mut rng).reward, PENALTY);
+        assert_eq!(
+            rs.step(&mut s, RockAction::Sample, &mut rng).reward,
+            PENALTY
+        );
     }
 
     #[test]
@@ -484,7 +587,10 @@ mod tests {
         assert!((rate - eta).abs() < 0.01, "rate {rate} eta {eta}");
         // On the rock, a check is always right.
         let mut s = state(&rs, 9, 9, 0);
-        assert_eq!(rs.step(&mut s, RockAction::Check(10), &mut rng).obs, RockObs::Bad);
+        assert_eq!(
+            rs.step(&mut s, RockAction::Check(10), &mut rng).obs,
+            RockObs::Bad
+        );
     }
 
     #[test]
@@ -498,8 +604,14 @@ mod tests {
         assert_eq!(layout_15_15_from_seed(15), LAYOUT_15_15.1.to_vec());
         let rs = RockSample::new_15_15();
         assert_eq!((rs.size(), rs.rocks().len(), rs.start), (15, 15, (0, 7)));
-        assert_eq!(RockSample::new(3, (0, 0), &[(1, 1), (1, 1)]).unwrap_err(), RockSampleError::Duplicate((1, 1)));
-        assert_eq!(RockSample::new(3, (0, 0), &[(3, 1)]).unwrap_err(), RockSampleError::OffGrid((3, 1)));
+        assert_eq!(
+            RockSample::new(3, (0, 0), &[(1, 1), (1, 1)]).unwrap_err(),
+            RockSampleError::Duplicate((1, 1))
+        );
+        assert_eq!(
+            RockSample::new(3, (0, 0), &[(3, 1)]).unwrap_err(),
+            RockSampleError::OffGrid((3, 1))
+        );
     }
 
     #[test]
@@ -535,9 +647,14 @@ mod tests {
         let rs = RockSample::new_7_8();
         let mut rng = rand_pcg::Pcg64Mcg::new(3);
         let s = state(&rs, 2, 2, 0b1010_1010);
-        assert_eq!(rs.reinvigorate(&[], RockAction::North, &RockObs::None, &mut rng), None);
+        assert_eq!(
+            rs.reinvigorate(&[], RockAction::North, &RockObs::None, &mut rng),
+            None
+        );
         for _ in 0..100 {
-            let t = rs.reinvigorate(&[s], RockAction::North, &RockObs::None, &mut rng).unwrap();
+            let t = rs
+                .reinvigorate(&[s], RockAction::North, &RockObs::None, &mut rng)
+                .unwrap();
             assert_eq!((t.good ^ s.good).count_ones(), 1);
             assert_eq!((t.x, t.y), (2, 2));
         }

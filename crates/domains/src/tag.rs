@@ -33,7 +33,12 @@ pub enum TagAction {
     Tag,
 }
 
-const MOVES: [TagAction; 4] = [TagAction::North, TagAction::South, TagAction::East, TagAction::West];
+const MOVES: [TagAction; 4] = [
+    TagAction::North,
+    TagAction::South,
+    TagAction::East,
+    TagAction::West,
+];
 
 /// One particle: the robot's and the opponent's cells.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -71,7 +76,11 @@ impl Tag {
             }
         }
         let at = |c: i32, r: i32| {
-            if (0..COLS as i32).contains(&c) && (0..ROWS as i32).contains(&r) { index[r as usize][c as usize] } else { NO_CELL }
+            if (0..COLS as i32).contains(&c) && (0..ROWS as i32).contains(&r) {
+                index[r as usize][c as usize]
+            } else {
+                NO_CELL
+            }
         };
         let next = coords
             .iter()
@@ -95,7 +104,10 @@ impl Tag {
 
     /// The cell at `(column, row)`, if free.
     pub fn cell(&self, col: u8, row: u8) -> Option<u8> {
-        self.coords.iter().position(|&x| x == (col, row)).map(|i| i as u8)
+        self.coords
+            .iter()
+            .position(|&x| x == (col, row))
+            .map(|i| i as u8)
     }
 
     /// Number of free cells.
@@ -174,7 +186,13 @@ impl Pomdp for Tag {
     }
 
     fn actions(&self, _s: &TagState, out: &mut Vec<TagAction>) {
-        out.extend_from_slice(&[TagAction::North, TagAction::South, TagAction::East, TagAction::West, TagAction::Tag]);
+        out.extend_from_slice(&[
+            TagAction::North,
+            TagAction::South,
+            TagAction::East,
+            TagAction::West,
+            TagAction::Tag,
+        ]);
     }
 
     /// Tag: +10 and terminal when co-located, else -10; moves cost 1. Then
@@ -183,7 +201,11 @@ impl Pomdp for Tag {
     fn step<R: Rng + ?Sized>(&self, s: &mut TagState, a: TagAction, rng: &mut R) -> Step<u8> {
         let reward = if a == TagAction::Tag {
             if s.robot == s.opponent {
-                return Step { obs: SAME_CELL, reward: TAG_REWARD, terminal: true };
+                return Step {
+                    obs: SAME_CELL,
+                    reward: TAG_REWARD,
+                    terminal: true,
+                };
             }
             -TAG_REWARD
         } else {
@@ -191,8 +213,16 @@ impl Pomdp for Tag {
         };
         s.opponent = self.opponent_move(s.robot, s.opponent, rng);
         s.robot = self.moved(s.robot, a);
-        let obs = if s.robot == s.opponent { SAME_CELL } else { s.robot };
-        Step { obs, reward, terminal: false }
+        let obs = if s.robot == s.opponent {
+            SAME_CELL
+        } else {
+            s.robot
+        };
+        Step {
+            obs,
+            reward,
+            terminal: false,
+        }
     }
 
     fn sample_initial<R: Rng + ?Sized>(&self, rng: &mut R) -> TagState {
@@ -206,24 +236,43 @@ impl Pomdp for Tag {
     }
 
     /// Uniform among the preferred actions (chase the opponent), else legal.
-    fn rollout_action<R: Rng + ?Sized>(&self, s: &TagState, legal: &[TagAction], rng: &mut R) -> TagAction {
+    fn rollout_action<R: Rng + ?Sized>(
+        &self,
+        s: &TagState,
+        legal: &[TagAction],
+        rng: &mut R,
+    ) -> TagAction {
         let mut buf = [TagAction::Tag; 5];
         let mut len = 0;
         self.for_each_preferred(s, |a| {
             buf[len] = a;
             len += 1;
         });
-        if len == 0 { legal[uniform_index(rng, legal.len())] } else { buf[uniform_index(rng, len)] }
+        if len == 0 {
+            legal[uniform_index(rng, legal.len())]
+        } else {
+            buf[uniform_index(rng, len)]
+        }
     }
 
     /// The robot's cell is known from the observation (or, after
     /// `SAME_CELL`, from any survivor); the opponent is a survivor's
     /// opponent nudged to a random neighbour, kept consistent with the
     /// observation; with no survivor, uniform over the other cells.
-    fn reinvigorate<R: Rng + ?Sized>(&self, survivors: &[TagState], _a: TagAction, o: &u8, rng: &mut R) -> Option<TagState> {
-        let survivor = (!survivors.is_empty()).then(|| survivors[uniform_index(rng, survivors.len())]);
+    fn reinvigorate<R: Rng + ?Sized>(
+        &self,
+        survivors: &[TagState],
+        _a: TagAction,
+        o: &u8,
+        rng: &mut R,
+    ) -> Option<TagState> {
+        let survivor =
+            (!survivors.is_empty()).then(|| survivors[uniform_index(rng, survivors.len())]);
         if *o == SAME_CELL {
-            return survivor.map(|s| TagState { robot: s.robot, opponent: s.robot });
+            return survivor.map(|s| TagState {
+                robot: s.robot,
+                opponent: s.robot,
+            });
         }
         let robot = *o;
         if usize::from(robot) >= CELLS {
@@ -274,12 +323,20 @@ mod tests {
 
     fn frequencies(t: &Tag, robot: (u8, u8), opp: (u8, u8), n: usize) -> Vec<(u8, f64)> {
         let mut rng = Pcg64Mcg::new(11);
-        let (r, o) = (t.cell(robot.0, robot.1).unwrap(), t.cell(opp.0, opp.1).unwrap());
+        let (r, o) = (
+            t.cell(robot.0, robot.1).unwrap(),
+            t.cell(opp.0, opp.1).unwrap(),
+        );
         let mut counts = vec![0usize; CELLS];
         for _ in 0..n {
             counts[usize::from(t.opponent_move(r, o, &mut rng))] += 1;
         }
-        counts.iter().enumerate().filter(|x| *x.1 > 0).map(|(c, &k)| (c as u8, k as f64 / n as f64)).collect()
+        counts
+            .iter()
+            .enumerate()
+            .filter(|x| *x.1 > 0)
+            .map(|(c, &k)| (c as u8, k as f64 / n as f64))
+            .collect()
     }
 
     fn assert_dist(t: &Tag, got: &[(u8, f64)], want: &[((u8, u8), f64)]) {
@@ -300,7 +357,11 @@ mod tests {
         assert_dist(&t, &got, &[((7, 3), 0.4), ((6, 2), 0.4), ((6, 3), 0.2)]);
         // Same column: east 0.2, west 0.2; north 0.4; stay 0.2.
         let got = frequencies(&t, (6, 4), (6, 3), n);
-        assert_dist(&t, &got, &[((7, 3), 0.2), ((5, 3), 0.2), ((6, 2), 0.4), ((6, 3), 0.2)]);
+        assert_dist(
+            &t,
+            &got,
+            &[((7, 3), 0.2), ((5, 3), 0.2), ((6, 2), 0.4), ((6, 3), 0.2)],
+        );
         // Cornered at (9, 3): east and north blocked: stays 0.8, south 0.2.
         let got = frequencies(&t, (0, 3), (9, 3), n);
         assert_dist(&t, &got, &[((9, 3), 0.8), ((9, 4), 0.2)]);
@@ -311,19 +372,34 @@ mod tests {
         let t = Tag::new();
         let mut rng = Pcg64Mcg::new(1);
         let c = t.cell(3, 4).unwrap();
-        let mut s = TagState { robot: c, opponent: c };
+        let mut s = TagState {
+            robot: c,
+            opponent: c,
+        };
         let st = t.step(&mut s, TagAction::Tag, &mut rng);
-        assert_eq!((st.reward, st.terminal, st.obs), (TAG_REWARD, true, SAME_CELL));
+        assert_eq!(
+            (st.reward, st.terminal, st.obs),
+            (TAG_REWARD, true, SAME_CELL)
+        );
         let far = t.cell(9, 3).unwrap();
-        let mut s = TagState { robot: c, opponent: far };
+        let mut s = TagState {
+            robot: c,
+            opponent: far,
+        };
         let st = t.step(&mut s, TagAction::Tag, &mut rng);
-        assert_eq!((st.reward, st.terminal, st.obs, s.robot), (-TAG_REWARD, false, c, c));
+        assert_eq!(
+            (st.reward, st.terminal, st.obs, s.robot),
+            (-TAG_REWARD, false, c, c)
+        );
         let st = t.step(&mut s, TagAction::North, &mut rng);
         assert_eq!((st.reward, st.obs), (MOVE_COST, t.cell(3, 3).unwrap()));
         // Moving onto the opponent's (unmoving, cornered) cell observes SAME_CELL.
         let mut hits = 0;
         for _ in 0..1000 {
-            let mut s = TagState { robot: t.cell(8, 3).unwrap(), opponent: far };
+            let mut s = TagState {
+                robot: t.cell(8, 3).unwrap(),
+                opponent: far,
+            };
             let st = t.step(&mut s, TagAction::East, &mut rng);
             hits += usize::from(st.obs == SAME_CELL);
             assert_eq!(st.obs == SAME_CELL, s.robot == s.opponent);
@@ -337,12 +413,23 @@ mod tests {
         let mut rng = Pcg64Mcg::new(2);
         let robot = t.cell(2, 4).unwrap();
         for _ in 0..200 {
-            let s = t.reinvigorate(&[], TagAction::North, &robot, &mut rng).unwrap();
+            let s = t
+                .reinvigorate(&[], TagAction::North, &robot, &mut rng)
+                .unwrap();
             assert_eq!(s.robot, robot);
             assert_ne!(s.opponent, robot);
         }
-        let surv = [TagState { robot: 4, opponent: 4 }];
-        assert_eq!(t.reinvigorate(&surv, TagAction::Tag, &SAME_CELL, &mut rng), Some(surv[0]));
-        assert_eq!(t.reinvigorate(&[], TagAction::Tag, &SAME_CELL, &mut rng), None);
+        let surv = [TagState {
+            robot: 4,
+            opponent: 4,
+        }];
+        assert_eq!(
+            t.reinvigorate(&surv, TagAction::Tag, &SAME_CELL, &mut rng),
+            Some(surv[0])
+        );
+        assert_eq!(
+            t.reinvigorate(&[], TagAction::Tag, &SAME_CELL, &mut rng),
+            None
+        );
     }
 }

@@ -45,26 +45,51 @@ impl Pomdp for Tiger {
     }
 
     fn actions(&self, _s: &TigerState, out: &mut Vec<TigerAction>) {
-        out.extend_from_slice(&[TigerAction::Listen, TigerAction::OpenLeft, TigerAction::OpenRight]);
+        out.extend_from_slice(&[
+            TigerAction::Listen,
+            TigerAction::OpenLeft,
+            TigerAction::OpenRight,
+        ]);
     }
 
-    fn step<R: Rng + ?Sized>(&self, s: &mut TigerState, a: TigerAction, rng: &mut R) -> Step<TigerObs> {
-        let hear = |left| if left { TigerObs::HearLeft } else { TigerObs::HearRight };
+    fn step<R: Rng + ?Sized>(
+        &self,
+        s: &mut TigerState,
+        a: TigerAction,
+        rng: &mut R,
+    ) -> Step<TigerObs> {
+        let hear = |left| {
+            if left {
+                TigerObs::HearLeft
+            } else {
+                TigerObs::HearRight
+            }
+        };
         match a {
             TigerAction::Listen => {
                 let correct = rng.random::<f64>() < ACCURACY;
-                Step { obs: hear(s.tiger_left == correct), reward: -1.0, terminal: false }
+                Step {
+                    obs: hear(s.tiger_left == correct),
+                    reward: -1.0,
+                    terminal: false,
+                }
             }
             TigerAction::OpenLeft | TigerAction::OpenRight => {
                 let opened_tiger = (a == TigerAction::OpenLeft) == s.tiger_left;
                 s.tiger_left = rng.random_bool(0.5);
-                Step { obs: hear(rng.random_bool(0.5)), reward: if opened_tiger { -100.0 } else { 10.0 }, terminal: false }
+                Step {
+                    obs: hear(rng.random_bool(0.5)),
+                    reward: if opened_tiger { -100.0 } else { 10.0 },
+                    terminal: false,
+                }
             }
         }
     }
 
     fn sample_initial<R: Rng + ?Sized>(&self, rng: &mut R) -> TigerState {
-        TigerState { tiger_left: rng.random_bool(0.5) }
+        TigerState {
+            tiger_left: rng.random_bool(0.5),
+        }
     }
 }
 
@@ -87,7 +112,10 @@ mod tests {
         }
         assert!((right as f64 / n as f64 - ACCURACY).abs() < 0.01);
         let mut s = TigerState { tiger_left: true };
-        assert_eq!(Tiger.step(&mut s, TigerAction::OpenLeft, &mut rng).reward, -100.0);
+        assert_eq!(
+            Tiger.step(&mut s, TigerAction::OpenLeft, &mut rng).reward,
+            -100.0
+        );
         let mut s = TigerState { tiger_left: true };
         let st = Tiger.step(&mut s, TigerAction::OpenRight, &mut rng);
         assert_eq!((st.reward, st.terminal), (10.0, false));

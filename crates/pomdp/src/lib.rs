@@ -16,6 +16,7 @@
 
 pub mod belief;
 pub mod config;
+mod matching;
 pub mod model;
 pub mod planner;
 pub mod runner;

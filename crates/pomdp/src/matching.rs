@@ -16,7 +16,11 @@ impl<P: Pomdp> Planner<P> {
     /// matching children over all trees (they all agree with the real
     /// observation). `None` when no tree holds a matching child (the trees
     /// then start fresh).
-    pub fn advance_where(&mut self, a: P::Action, matches: impl Fn(&P::Obs) -> bool) -> Option<Vec<P::State>> {
+    pub fn advance_where(
+        &mut self,
+        a: P::Action,
+        matches: impl Fn(&P::Obs) -> bool,
+    ) -> Option<Vec<P::State>> {
         let mut particles = Vec::new();
         let mut best_per_tree = Vec::with_capacity(self.trees.len());
         for t in &self.trees {
