@@ -18,7 +18,7 @@
 //! [`world::RgbdFrame`] into the planner's [`Observation`]. [`synthetic`] holds
 //! the deterministic scenes, textures and ray-caster the tests and benches use.
 
-//pub mod association;
+pub mod association;
 pub mod cloud;
 pub mod detector;
 pub mod error;
@@ -30,13 +30,19 @@ pub mod image;
 pub mod kdtree;
 pub mod obb;
 pub mod observation;
-//pub mod pipeline;
-//pub mod ply;
+pub mod pipeline;
+pub mod ply;
 pub mod segment;
 pub mod synthetic;
 
+pub use association::{KnownObject, ObjectTracker};
+pub use detector::{SemanticScorer, SizeColorScorer, TargetClass};
 pub use error::PerceptionError;
 pub use filter::{Surface, Workspace};
+pub use grasp::{BasePose, ReachModel};
+pub use icp::{IcpConfig, IcpDof, IcpMetric, IcpResult, PriorMap};
 pub use image::{GrayImage, RgbImage};
 pub use kdtree::PointIndex;
 pub use observation::{ObjectReport, Observation};
+pub use pipeline::{FrameDebug, Pipeline, PipelineConfig, StageTimings};
+pub use ply::write_ply;

@@ -301,6 +301,75 @@ impl SynthScene {
     }
 }
 
+impl SynthScene {
+    /// A reference image of object `i` as the caller would supply it: the
+    /// object alone (grey background) seen from `eye`, cropped to its pixels
+    /// plus `margin`.
+    pub fn reference_view(
+        &self,
+        i: usize,
+        eye: Point3<f32>,
+        k: Intrinsics,
+        margin: u32,
+    ) -> Option<RgbImage> {
+        let obj = self.objects.get(i)?;
+        let solo = SynthScene {
+            furniture: vec![],
+            objects: vec![obj.clone()],
+            ..self.clone()
+        };
+        let pose = look_at(eye, obj.obox.center);
+        let (w, h) = (k.width as usize, k.height as usize);
+        let mut img = vec![[128u8; 3]; w * h];
+        let (mut u0, mut v0, mut u1, mut v1) = (w, h, 0, 0);
+        for v in 0..h {
+            for u in 0..w {
+                let dc = Vector3::new(
+                    (u as f32 + 0.5 - k.cx) / k.fx,
+                    (v as f32 + 0.5 - k.cy) / k.fy,
+                    1.0,
+                );
+                let dw = pose.rotation * dc;
+                let o = Point3::from(pose.translation.vector);
+                if let Some((_, lp, axis)) = ray_box(&obj.obox, &o, &dw) {
+                    img[v * w + u] = solo.object_color(obj, &lp, axis);
+                    (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+                }
+            }
+        }
+        if u1 < u0 || v1 < v0 {
+            return None;
+        }
+        let m = margin as usize;
+        let (u0, v0, u1, v1) = (
+            u0.saturating_sub(m),
+            v0.saturating_sub(m),
+            (u1 + 1 + m).min(w),
+            (v1 + 1 + m).min(h),
+        );
+        let mut pixels = Vec::with_capacity((u1 - u0) * (v1 - v0));
+        for v in v0..v1 {
+            pixels.extend_from_slice(&img[v * w + u0..v * w + u1]);
+        }
+        Some(RgbImage {
+            width: (u1 - u0) as u32,
+            height: (v1 - v0) as u32,
+            pixels,
+        })
+    }
+
+    /// The colour of an object's face at local point `lp` on face axis `axis`.
+    fn object_color(&self, o: &SynthObject, lp: &Point3<f32>, axis: usize) -> [u8; 3] {
+        let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
+        let s = self.texture_density;
+        texture_color(
+            o.texture_seed,
+            lp[a1] * s + 50.0 + axis as f32 * 13.0,
+            lp[a2] * s + 50.0,
+        )
+    }
+}
+
 /// Slab test of a ray (origin `o`, direction `d`, any length) against a
 /// yaw box: `(t, local hit point, hit face axis)` of the entry point.
 fn ray_box(b: &OBox, o: &Point3<f32>, d: &Vector3<f32>) -> Option<(f32, Point3<f32>, usize)> {

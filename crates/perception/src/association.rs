@@ -1,0 +1,273 @@
+//! Algorithm 7, line 8: data association across frames and the per-frame
+//! seen-cell masks.
+//!
+//! Known objects keep a stable id (index in discovery order). Each frame's
+//! cluster boxes are matched to them by 3D IoU (centre distance for tiny
+//! boxes, whose IoU is too sensitive to a voxel of noise), greedily, best
+//! first; unmatched boxes become new objects. A matched object's box is
+//! replaced by the new estimate (the fused cloud only grows, so the latest
+//! box is the refined one), with its yaw re-expressed in the old box's
+//! quarter-turn so that its octants keep their meaning.
+
+use std::f32::consts::FRAC_PI_2;
+
+use nalgebra::{Point3, Vector3};
+use world::OBox;
+
+use crate::obb::{box_iou, wrap_pi};
+
+/// Association parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AssociationConfig {
+    /// Least IoU for a match.
+    pub min_iou: f32,
+    /// Boxes smaller than this volume (m^3) are matched by centre distance.
+    pub tiny_volume: f32,
+    /// Largest centre distance of a tiny-box match (m).
+    pub max_center_distance: f32,
+    /// Points within this of a box face lie on its face patches (m; capped at the half extent).
+    pub face_tolerance: f32,
+    /// Points needed on an octant's patches for it to count as seen.
+    pub min_cell_points: usize,
+    /// Margin by which boxes are grown when collecting their frame points (m).
+    pub box_margin: f32,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        Self {
+            min_iou: 0.2,
+            tiny_volume: 0.06 * 0.06 * 0.06,
+            max_center_distance: 0.05,
+            face_tolerance: 0.02,
+            min_cell_points: 3,
+            box_margin: 0.015,
+        }
+    }
+}
+
+/// An object perception knows of.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KnownObject {
+    pub id: usize,
+    pub obox: OBox,
+    /// Sum and count of the per-frame detection scores.
+    pub score_sum: f32,
+    pub score_count: u32,
+    /// Latest move-ability estimate.
+    pub r_move: f32,
+    pub first_frame: u32,
+    pub last_frame: u32,
+}
+
+impl KnownObject {
+    /// Mean detection score over the frames it was scored in (0.5 before any).
+    pub fn mean_score(&self) -> f32 {
+        if self.score_count == 0 {
+            0.5
+        } else {
+            self.score_sum / self.score_count as f32
+        }
+    }
+}
+
+/// The list of known objects and the matching rule.
+#[derive(Clone, Debug, Default)]
+pub struct ObjectTracker {
+    pub objects: Vec<KnownObject>,
+    pub cfg: AssociationConfig,
+}
+
+/// Result of associating one box.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Association {
+    pub id: usize,
+    pub is_new: bool,
+}
+
+impl ObjectTracker {
+    pub fn new(cfg: AssociationConfig) -> Self {
+        Self {
+            objects: Vec::new(),
+            cfg,
+        }
+    }
+
+    /// Match quality in (0, 1], `None` when `a` and `b` cannot be the same object.
+    fn affinity(&self, a: &OBox, b: &OBox) -> Option<f32> {
+        let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
+        if vol(a).min(vol(b)) < self.cfg.tiny_volume {
+            let d = (a.center - b.center).norm();
+            return (d < self.cfg.max_center_distance)
+                .then(|| 1.0 - d / self.cfg.max_center_distance);
+        }
+        let iou = box_iou(a, b);
+        (iou >= self.cfg.min_iou).then_some(iou)
+    }
+
+    /// Algorithm 7, line 8: ids for this frame's boxes (new objects appended),
+    /// updating the matched objects' boxes.
+    pub fn associate(&mut self, boxes: &[OBox], frame: u32) -> Vec<Association> {
+        let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
+        for (i, b) in boxes.iter().enumerate() {
+            for (j, o) in self.objects.iter().enumerate() {
+                if let Some(a) = self.affinity(b, &o.obox) {
+                    pairs.push((a, i, j));
+                }
+            }
+        }
+        pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+        let mut out: Vec<Option<Association>> = vec![None; boxes.len()];
+        let mut taken = vec![false; self.objects.len()];
+        for (_, i, j) in pairs {
+            if out[i].is_none() && !taken[j] {
+                taken[j] = true;
+                let o = &mut self.objects[j];
+                o.obox = align_yaw(&boxes[i], &o.obox);
+                o.last_frame = frame;
+                out[i] = Some(Association {
+                    id: o.id,
+                    is_new: false,
+                });
+            }
+        }
+        out.iter()
+            .enumerate()
+            .map(|(i, a)| {
+                a.unwrap_or_else(|| {
+                    let id = self.objects.len();
+                    self.objects.push(KnownObject {
+                        id,
+                        obox: boxes[i],
+                        score_sum: 0.0,
+                        score_count: 0,
+                        r_move: 0.0,
+                        first_frame: frame,
+                        last_frame: frame,
+                    });
+                    Association { id, is_new: true }
+                })
+            })
+            .collect()
+    }
+}
+
+/// `b` re-expressed with the yaw (among `b.yaw + k pi/2`, half extents
+/// swapped accordingly) closest to `reference.yaw`.
+pub fn align_yaw(b: &OBox, reference: &OBox) -> OBox {
+    let mut best = *b;
+    let mut best_d = f32::INFINITY;
+    let mut cand = *b;
+    for _ in 0..4 {
+        let d = wrap_pi(cand.yaw - reference.yaw).abs();
+        if d < best_d {
+            best_d = d;
+            best = cand;
+        }
+        cand = OBox {
+            yaw: wrap_pi(cand.yaw + FRAC_PI_2),
+            half: Vector3::new(cand.half.y, cand.half.x, cand.half.z),
+            ..cand
+        };
+    }
+    best
+}
+
+/// Which octants of `b` the frame saw: its frame points (grown box) on the
+/// outer-face patches (within `face_tolerance` of a face) of each octant,
+/// octant index `ix + 2 iy + 4 iz` with `ix = 1` on the box's +x half.
+pub fn seen_cells(b: &OBox, frame_points: &[Point3<f32>], cfg: &AssociationConfig) -> u8 {
+    let mut counts = [0usize; 8];
+    let grown = b.half + Vector3::repeat(cfg.box_margin);
+    let tol = b.half.map(|h| cfg.face_tolerance.min(h));
+    for p in frame_points {
+        let l = b.to_local(p);
+        if l.x.abs() > grown.x || l.y.abs() > grown.y || l.z.abs() > grown.z {
+            continue;
+        }
+        let on_face = (0..3).any(|a| l[a].abs() >= b.half[a] - tol[a]);
+        if !on_face {
+            continue;
+        }
+        let cell = (l.x > 0.0) as usize + 2 * (l.y > 0.0) as usize + 4 * (l.z > 0.0) as usize;
+        counts[cell] += 1;
+    }
+    counts.iter().enumerate().fold(0u8, |m, (i, &c)| {
+        if c >= cfg.min_cell_points {
+            m | (1 << i)
+        } else {
+            m
+        }
+    })
+}
+
+/// Number of points of `pts` inside `b` grown by `margin`.
+pub fn points_in_box(b: &OBox, pts: &[Point3<f32>], margin: f32) -> usize {
+    let g = b.half + Vector3::repeat(margin);
+    pts.iter()
+        .filter(|p| {
+            let l = b.to_local(p);
+            l.x.abs() <= g.x && l.y.abs() <= g.y && l.z.abs() <= g.z
+        })
+        .count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::sample_box_surface;
+
+    fn b(x: f32, y: f32, yaw: f32, s: f32) -> OBox {
+        OBox::new(Point3::new(x, y, 0.8), yaw, Vector3::new(s, s * 0.8, 0.1))
+    }
+
+    #[test]
+    fn ids_are_stable_over_two_noisy_frames() {
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        let f0 = [
+            b(0.0, 0.0, 0.1, 0.2),
+            b(0.5, 0.0, 0.0, 0.15),
+            b(0.0, 0.5, 0.3, 0.04),
+        ];
+        let a0 = t.associate(&f0, 0);
+        assert_eq!(
+            a0.iter().map(|a| (a.id, a.is_new)).collect::<Vec<_>>(),
+            vec![(0, true), (1, true), (2, true)]
+        );
+        // same scene, small noise, other order, one yaw expressed a quarter turn off, one new object
+        let f1 = [
+            b(0.51, 0.005, 0.02, 0.15),
+            OBox {
+                yaw: 0.1 + FRAC_PI_2 + 0.01,
+                half: Vector3::new(0.08, 0.1, 0.05),
+                center: Point3::new(0.01, -0.01, 0.8),
+            },
+            b(0.0, 0.51, 0.3, 0.04),
+            b(1.0, 1.0, 0.0, 0.1),
+        ];
+        let a1 = t.associate(&f1, 1);
+        assert_eq!(
+            a1.iter().map(|a| (a.id, a.is_new)).collect::<Vec<_>>(),
+            vec![(1, false), (0, false), (2, false), (3, true)]
+        );
+        let o0 = &t.objects[0].obox;
+        assert!(
+            (o0.yaw - 0.11).abs() < 1e-4 && (o0.half.x - 0.1).abs() < 1e-5,
+            "{o0:?}"
+        );
+    }
+
+    #[test]
+    fn front_view_sees_the_front_octants_only() {
+        let obox = OBox::new(Point3::new(0.0, 0.0, 0.1), 0.0, Vector3::new(0.2, 0.2, 0.2));
+        // points on the -x face and the top face only (a view from -x, above)
+        let pts: Vec<Point3<f32>> = sample_box_surface(&obox, 0.01)
+            .into_iter()
+            .filter(|p| p.x < -0.099 || p.z > 0.199)
+            .collect();
+        let m = seen_cells(&obox, &pts, &AssociationConfig::default());
+        // -x face: octants with ix = 0: 0, 2, 4, 6; top: iz = 1: 4, 5, 6, 7
+        assert_eq!(m, 0b1111_0101);
+        assert_eq!(seen_cells(&obox, &[], &AssociationConfig::default()), 0);
+    }
+}

@@ -1,0 +1,495 @@
+//! Algorithm 7 end to end: one RGB-D frame in, one [`Observation`] out.
+//!
+//! `Pipeline::process` runs lines 1-8 in order; each stage is a function of
+//! its own module, and this file only moves data between them and times
+//! them. The pipeline keeps the state that spans frames: the fused cloud,
+//! the known objects, the visited base poses, its rng.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point2, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use world::RgbdFrame;
+
+use crate::association::{AssociationConfig, ObjectTracker, seen_cells};
+use crate::cloud::{FrameCloud, frame_points};
+use crate::detector::{
+    Candidate, DetectorConfig, PixelRect, RgbView, SemanticScorer, SiftMatcher, SizeColorScorer,
+    TargetClass, associate_proposals, crop_gray, project_cluster,
+};
+use crate::filter::{crop_to_workspace, remove_map_explained};
+use crate::fusion::VoxelCloud;
+use crate::grasp::{BasePose, GraspConfig, Obstacles, ReachModel, estimate_move_ability};
+use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
+use crate::obb::{ObbConfig, fit_obox};
+use crate::segment::{ClusterConfig, euclidean_clusters};
+use crate::{
+    GrayImage, ObjectReport, Observation, PerceptionError, PointIndex, RgbImage, Surface, Workspace,
+};
+
+/// Every stage's parameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PipelineConfig {
+    /// Run ICP (line 1); off means the believed pose is taken as is.
+    pub icp_enabled: bool,
+    pub icp: IcpConfig,
+    /// Neighbour radius of the map's PCA normals (m).
+    pub map_normal_radius: f32,
+    /// Use every `pixel_stride`-th pixel of the frame in both directions.
+    pub pixel_stride: usize,
+    /// Fusion voxel (m), 1 cm for objects.
+    pub fusion_voxel: f32,
+    /// Points within this of a map point are explained by the map (m).
+    pub map_distance: f32,
+    /// Points this close above a support surface are the surface (m).
+    pub min_height: f32,
+    pub cluster: ClusterConfig,
+    pub obb: ObbConfig,
+    pub detector: DetectorConfig,
+    pub grasp: GraspConfig,
+    pub association: AssociationConfig,
+    /// An object counts as seen in a frame with this many of the frame's points in its box.
+    pub min_frame_points: usize,
+    /// Base poses closer than this (m, and same lift) count as one visited pose.
+    pub visited_merge_distance: f32,
+    /// Seed of the pipeline's own rng (`process`); `process_with_rng` takes one instead.
+    pub seed: u64,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self {
+            icp_enabled: true,
+            icp: IcpConfig::default(),
+            map_normal_radius: 0.05,
+            pixel_stride: 1,
+            fusion_voxel: 0.01,
+            map_distance: 0.02,
+            min_height: 0.01,
+            cluster: ClusterConfig::default(),
+            obb: ObbConfig::default(),
+            detector: DetectorConfig::default(),
+            grasp: GraspConfig::default(),
+            association: AssociationConfig::default(),
+            min_frame_points: 20,
+            visited_merge_distance: 0.05,
+            seed: 0x5EED,
+        }
+    }
+}
+
+/// Wall-clock milliseconds per stage of the last `process` call.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimings {
+    pub backproject_ms: f64,
+    pub icp_ms: f64,
+    pub filter_ms: f64,
+    pub fusion_ms: f64,
+    pub segmentation_ms: f64,
+    pub obb_ms: f64,
+    pub detector_ms: f64,
+    pub grasp_ms: f64,
+    pub association_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The last frame's intermediate clouds, for [`crate::ply::write_ply`].
+#[derive(Clone, Debug, Default)]
+pub struct FrameDebug {
+    /// The frame's points under the corrected pose.
+    pub frame: FrameCloud,
+    /// Those that passed the filter.
+    pub filtered: FrameCloud,
+    /// The fused (filtered) cloud and its cluster label per point (`usize::MAX`: none).
+    pub fused: FrameCloud,
+    pub labels: Vec<usize>,
+    pub icp: Option<IcpResult>,
+}
+
+/// Algorithm 7 with its cross-frame state.
+pub struct Pipeline {
+    cfg: PipelineConfig,
+    map: PriorMap,
+    ws: Workspace,
+    matcher: SiftMatcher,
+    semantic: Option<Box<dyn SemanticScorer>>,
+    target_class: Option<TargetClass>,
+    reach: ReachModel,
+    fused: VoxelCloud,
+    tracker: ObjectTracker,
+    visited: Vec<BasePose>,
+    rng: Pcg64Mcg,
+    frame_index: u32,
+    timings: StageTimings,
+    debug: FrameDebug,
+    gray: GrayImage,
+    idx: Vec<usize>,
+}
+
+/// One cluster of the fused cloud in this frame.
+struct ClusterView {
+    points: Vec<Point3<f32>>,
+    obox: world::OBox,
+    frame_points: Vec<Point3<f32>>,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl Pipeline {
+    /// Builds the map's k-d tree and normals and the reference features once.
+    /// With a `target_class`, the semantic scorer is the [`SizeColorScorer`]
+    /// (replace it with [`Pipeline::set_semantic_scorer`]).
+    pub fn new(
+        cfg: PipelineConfig,
+        prior_map: Vec<Point3<f32>>,
+        surfaces: Vec<Surface>,
+        room: ((f32, f32), (f32, f32)),
+        target_refs: Vec<RgbImage>,
+        target_class: Option<TargetClass>,
+        reach: ReachModel,
+    ) -> Result<Self, PerceptionError> {
+        let ((x0, y0), (x1, y1)) = room;
+        if !(x0 < x1 && y0 < y1) {
+            return Err(PerceptionError::InvalidConfig(format!("room {room:?}")));
+        }
+        let map = PriorMap::new(prior_map, cfg.map_normal_radius)?;
+        let ws = Workspace {
+            room_min: Point2::new(x0, y0),
+            room_max: Point2::new(x1, y1),
+            surfaces,
+            min_height: cfg.min_height,
+        };
+        let matcher = SiftMatcher::new(cfg.detector.clone(), &target_refs)?;
+        let semantic: Option<Box<dyn SemanticScorer>> = target_class
+            .as_ref()
+            .map(|_| Box::new(SizeColorScorer::new(&target_refs, 0.3)) as Box<dyn SemanticScorer>);
+        Ok(Self {
+            fused: VoxelCloud::new(cfg.fusion_voxel),
+            tracker: ObjectTracker::new(cfg.association.clone()),
+            rng: Pcg64Mcg::seed_from_u64(cfg.seed),
+            cfg,
+            map,
+            ws,
+            matcher,
+            semantic,
+            target_class,
+            reach,
+            visited: Vec::new(),
+            frame_index: 0,
+            timings: StageTimings::default(),
+            debug: FrameDebug::default(),
+            gray: GrayImage::default(),
+            idx: Vec::new(),
+        })
+    }
+
+    /// Replaces the semantic scorer (e.g. a learned detector).
+    pub fn set_semantic_scorer(&mut self, s: Box<dyn SemanticScorer>) {
+        self.semantic = Some(s);
+    }
+
+    /// Per-stage timings of the last `process` call.
+    pub fn timings(&self) -> StageTimings {
+        self.timings
+    }
+
+    /// The last frame's intermediate clouds.
+    pub fn debug(&self) -> &FrameDebug {
+        &self.debug
+    }
+
+    /// The known objects (all frames).
+    pub fn tracker(&self) -> &ObjectTracker {
+        &self.tracker
+    }
+
+    /// The visited base configurations move-ability is judged from.
+    pub fn visited(&self) -> &[BasePose] {
+        &self.visited
+    }
+
+    /// Forget an object's points (after `remove_object_i` took it away).
+    pub fn forget_region(&mut self, b: &world::OBox) {
+        self.fused.clear_box(b, self.cfg.fusion_voxel * 2.0);
+    }
+
+    /// Algorithm 7 on one frame with the pipeline's own rng.
+    pub fn process(
+        &mut self,
+        frame: &RgbdFrame,
+        base_pose_believed: (f32, f32, f32),
+        lift: f32,
+    ) -> Result<Observation, PerceptionError> {
+        let mut rng = std::mem::replace(&mut self.rng, Pcg64Mcg::seed_from_u64(0));
+        let r = self.process_with_rng(frame, base_pose_believed, lift, &mut rng);
+        self.rng = rng;
+        r
+    }
+
+    /// Algorithm 7 on one frame; every random draw (grasp sampling, k-means) from `rng`.
+    pub fn process_with_rng<R: Rng + ?Sized>(
+        &mut self,
+        frame: &RgbdFrame,
+        base_pose_believed: (f32, f32, f32),
+        lift: f32,
+        rng: &mut R,
+    ) -> Result<Observation, PerceptionError> {
+        let t_all = Instant::now();
+        let mut tm = StageTimings::default();
+        self.frame_index += 1;
+
+        let t = Instant::now();
+        let mut cloud = frame_points(frame, &frame.camera_pose, self.cfg.pixel_stride)?;
+        tm.backproject_ms = ms(t);
+
+        // line 1: localization correction
+        let t = Instant::now();
+        let icp = self.localize(&cloud.points)?;
+        let corr = icp.as_ref().map_or(Isometry3::identity(), |r| r.correction);
+        if corr != Isometry3::identity() {
+            cloud.points.iter_mut().for_each(|p| *p = corr * *p);
+        }
+        let camera_pose = corr * frame.camera_pose;
+        self.record_visit(&corr, base_pose_believed, lift);
+        tm.icp_ms = ms(t);
+
+        // line 3 (per frame, see fusion's module doc): crop, then map removal
+        let t = Instant::now();
+        crop_to_workspace(&cloud.points, &self.ws, &mut self.idx);
+        remove_map_explained(
+            &cloud.points,
+            &mut self.idx,
+            &self.map.index,
+            self.cfg.map_distance,
+        );
+        let filtered = FrameCloud {
+            points: self.idx.iter().map(|&i| cloud.points[i]).collect(),
+            colors: self.idx.iter().map(|&i| cloud.colors[i]).collect(),
+        };
+        tm.filter_ms = ms(t);
+
+        // line 2: fusion
+        let t = Instant::now();
+        self.fused.insert(&filtered.points, &filtered.colors);
+        let mut fused = FrameCloud::default();
+        self.fused.points(&mut fused.points, &mut fused.colors);
+        tm.fusion_ms = ms(t);
+
+        // line 4: segmentation of the fused cloud
+        let t = Instant::now();
+        let fused_index = PointIndex::new(&fused.points)?;
+        let clusters = euclidean_clusters(&fused.points, &fused_index, &self.cfg.cluster)?;
+        let mut labels = vec![usize::MAX; fused.points.len()];
+        for (c, members) in clusters.iter().enumerate() {
+            members.iter().for_each(|&i| labels[i] = c);
+        }
+        tm.segmentation_ms = ms(t);
+
+        // line 5: boxes; a cluster is seen in this frame when enough filtered frame points fall in its box
+        let t = Instant::now();
+        let mut views = Vec::with_capacity(clusters.len());
+        for members in &clusters {
+            let obox = fit_obox(&fused.points, members, Some(&self.ws), &self.cfg.obb)?;
+            let margin = self.cfg.association.box_margin;
+            let g = obox.half + Vector3::repeat(margin);
+            let fp: Vec<Point3<f32>> = filtered
+                .points
+                .iter()
+                .filter(|p| {
+                    let l = obox.to_local(p);
+                    l.x.abs() <= g.x && l.y.abs() <= g.y && l.z.abs() <= g.z
+                })
+                .copied()
+                .collect();
+            views.push(ClusterView {
+                points: members.iter().map(|&i| fused.points[i]).collect(),
+                obox,
+                frame_points: fp,
+            });
+        }
+        tm.obb_ms = ms(t);
+
+        // line 8 (first half): identities
+        let t = Instant::now();
+        let boxes: Vec<world::OBox> = views.iter().map(|v| v.obox).collect();
+        let assoc = self.tracker.associate(&boxes, self.frame_index);
+        for (v, a) in views.iter_mut().zip(&assoc) {
+            v.obox = self.tracker.objects[a.id].obox; // yaw aligned with the known box
+        }
+        let reported: Vec<usize> = (0..views.len())
+            .filter(|&c| {
+                views[c].frame_points.len() >= self.cfg.min_frame_points || assoc[c].is_new
+            })
+            .collect();
+        tm.association_ms = ms(t);
+
+        // line 6: detection scores of the reported clusters
+        let t = Instant::now();
+        let scores = self.detect(frame, &camera_pose, &views, &reported)?;
+        tm.detector_ms = ms(t);
+
+        // line 7: move-ability
+        let t = Instant::now();
+        let obstacles = Obstacles {
+            map: &self.map.index,
+            objects: &fused_index,
+            labels: &labels,
+        };
+        let mut r_moves = Vec::with_capacity(reported.len());
+        for &c in &reported {
+            let r = estimate_move_ability(
+                &views[c].points,
+                &views[c].obox,
+                c,
+                &obstacles,
+                &self.visited,
+                &self.reach,
+                &self.cfg.grasp,
+                rng,
+            )
+            .map(|m| m.r_move)
+            .unwrap_or(0.0);
+            r_moves.push(r);
+        }
+        tm.grasp_ms = ms(t);
+
+        // line 8 (second half): summarise
+        let t = Instant::now();
+        let mut objects = Vec::with_capacity(reported.len());
+        let mut new_objects = Vec::new();
+        for (k, &c) in reported.iter().enumerate() {
+            let a = assoc[c];
+            let o = &mut self.tracker.objects[a.id];
+            if let Some(s) = scores[k] {
+                o.score_sum += s;
+                o.score_count += 1;
+            }
+            o.r_move = r_moves[k];
+            let mask = seen_cells(&o.obox, &views[c].frame_points, &self.cfg.association);
+            objects.push(ObjectReport {
+                id: a.id,
+                obox: o.obox,
+                score: scores[k].unwrap_or_else(|| o.mean_score()),
+                r_move: r_moves[k],
+                seen_cells: mask,
+            });
+            if a.is_new {
+                new_objects.push(a.id);
+            }
+        }
+        tm.association_ms += ms(t);
+
+        tm.total_ms = ms(t_all);
+        self.timings = tm;
+        self.debug = FrameDebug {
+            frame: cloud,
+            filtered,
+            fused,
+            labels,
+            icp,
+        };
+        Ok(Observation {
+            camera_pose,
+            objects,
+            new_objects,
+        })
+    }
+
+    /// Line 1, tolerant of frames ICP cannot use (too few points: keep the believed pose).
+    fn localize(&self, points: &[Point3<f32>]) -> Result<Option<IcpResult>, PerceptionError> {
+        if !self.cfg.icp_enabled || self.map.index.is_empty() {
+            return Ok(None);
+        }
+        match icp_align(&self.map, points, &self.cfg.icp) {
+            Ok(r) => Ok(Some(r)),
+            Err(PerceptionError::TooFewPoints { .. }) | Err(PerceptionError::EmptyCloud(_)) => {
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The corrected base pose joins the visited set (appendix D uses only those).
+    fn record_visit(&mut self, corr: &Isometry3<f32>, (x, y, yaw): (f32, f32, f32), lift: f32) {
+        let p = corr * Point3::new(x, y, 0.0);
+        let dyaw = corr.rotation.euler_angles().2;
+        let pose = BasePose {
+            x: p.x,
+            y: p.y,
+            yaw: yaw + dyaw,
+            lift,
+        };
+        let d = self.cfg.visited_merge_distance;
+        let known = self
+            .visited
+            .iter()
+            .any(|v| (v.x - pose.x).hypot(v.y - pose.y) < d && (v.lift - lift).abs() < 1e-3);
+        if !known && pose.x.is_finite() && pose.y.is_finite() {
+            self.visited.push(pose);
+        }
+    }
+
+    /// Line 6 / appendix C on the reported clusters: `Some(score)` where the
+    /// cluster has a visible sub-image this frame.
+    fn detect(
+        &mut self,
+        frame: &RgbdFrame,
+        camera_pose: &Isometry3<f32>,
+        views: &[ClusterView],
+        reported: &[usize],
+    ) -> Result<Vec<Option<f32>>, PerceptionError> {
+        let k = &frame.intrinsics;
+        let img = RgbView {
+            width: k.width,
+            height: k.height,
+            pixels: &frame.color,
+        };
+        let mut rects: Vec<Option<PixelRect>> = Vec::with_capacity(reported.len());
+        let mut sd: Vec<Option<f32>> = Vec::with_capacity(reported.len());
+        for &c in reported {
+            let r = project_cluster(
+                &views[c].points,
+                camera_pose,
+                k,
+                &frame.depth,
+                &self.cfg.detector,
+            )
+            .map(|(r, _)| r);
+            let s = match r {
+                Some(rect) => {
+                    crop_gray(img, &rect, &mut self.gray);
+                    Some(self.matcher.score(&self.gray)?.score)
+                }
+                None => None,
+            };
+            rects.push(r);
+            sd.push(s);
+        }
+        let (Some(sem), Some(class)) = (self.semantic.as_mut(), self.target_class.as_ref()) else {
+            return Ok(sd);
+        };
+        let cand_idx: Vec<usize> = (0..reported.len())
+            .filter(|&i| rects[i].is_some())
+            .collect();
+        let cands: Vec<Candidate> = cand_idx
+            .iter()
+            .filter_map(|&i| {
+                rects[i].map(|rect| Candidate {
+                    rect,
+                    obox: views[reported[i]].obox,
+                })
+            })
+            .collect();
+        let props = sem.propose(img, &cands, class);
+        let cand_rects: Vec<PixelRect> = cands.iter().map(|c| c.rect).collect();
+        let assoc = associate_proposals(&cand_rects, &props, self.cfg.detector.min_iou);
+        for (ci, &i) in cand_idx.iter().enumerate() {
+            let sy = assoc[ci].map_or(self.cfg.detector.unmatched_semantic, |j| props[j].score);
+            sd[i] = sd[i].map(|d| 0.5 * (d + sy));
+        }
+        Ok(sd)
+    }
+}
