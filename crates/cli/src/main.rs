@@ -5,7 +5,11 @@
 //! (pictures of a scene).
 
 mod bench;
+mod experiment;
 mod render;
+mod report;
+mod run;
+mod table;
 
 use clap::{Parser, Subcommand};
 
@@ -18,6 +22,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run one object-search episode in the simulator and write a report folder.
+    Run(run::RunArgs),
+    /// Planners x scenes x trials: trials.jsonl (resumable) and the paper's tables.
+    Experiment(experiment::ExperimentArgs),
     /// Benchmark a planner on a classic POMDP (or the world's hot paths).
     Bench(bench::BenchArgs),
     /// Draw a scene: top-down map, camera colour or depth image.
@@ -27,6 +35,8 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Experiment(args) => experiment::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Render(args) => render::run(args),
     };

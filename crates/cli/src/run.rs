@@ -1,0 +1,392 @@
+//! `gpomcp run`: one object-search episode in the simulator, printed step by
+//! step, with a report folder (`episode.json`, one picture per step,
+//! `index.html`).
+//!
+//! The solver flags shared with `gpomcp experiment` live here too
+//! ([`SolverArgs`], [`PerceptionKind`], [`episode_config`], [`make_perceiver`]).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use search::episode::{EpisodeConfig, EpisodeLog, PlannerKind, StepLog, StepView, run_episode};
+use search::perceive::{OracleNoise, OraclePerception, Perceiver};
+use search::sim::{LocalizationNoise, SimRobot};
+use world::Scene;
+
+use crate::report::{EpisodeReport, ReportWriter};
+
+/// Which perception turns the robot's frames into observations.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum PerceptionKind {
+    /// Simulator truth with noisy scores and boxes (no rendering).
+    Oracle,
+    /// Algorithm 7 on rendered RGB-D frames.
+    Pointcloud,
+}
+
+impl PerceptionKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            PerceptionKind::Oracle => "oracle",
+            PerceptionKind::Pointcloud => "pointcloud",
+        }
+    }
+}
+
+/// Solver and perception settings shared by `run` and `experiment`. Each flag
+/// left out keeps the scene's `[solver]`/`[reward]` override, else the default.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SolverArgs {
+    /// Simulations per planning step (default 2000, or the scene's `[solver] sims`).
+    #[arg(long, conflicts_with = "time_ms")]
+    pub sims: Option<u64>,
+    /// Planning time per step in milliseconds instead of a simulation count.
+    #[arg(long = "time-ms")]
+    pub time_ms: Option<u64>,
+    /// Perception: `oracle` (simulator truth, noisy) or `pointcloud` (RGB-D pipeline).
+    #[arg(long, value_enum, default_value = "oracle")]
+    pub perception: PerceptionKind,
+    /// Particles in the belief (default 1000).
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// `n_odds`: how many of an object's 8 log-odds the declare/obstacle rules average (default 2).
+    #[arg(long = "n-odds")]
+    pub n_odds: Option<usize>,
+    /// Guess-grid resolution in metres (default 0.02).
+    #[arg(long = "grid-resolution")]
+    pub grid_resolution: Option<f32>,
+}
+
+/// The episode configuration: defaults, then the scene's overrides, then the flags.
+pub fn episode_config(
+    scene: &Scene,
+    planner: PlannerKind,
+    s: &SolverArgs,
+    seed: u64,
+    threads: usize,
+) -> anyhow::Result<EpisodeConfig> {
+    let mut cfg = EpisodeConfig {
+        planner,
+        seed,
+        threads: threads.max(1),
+        ..EpisodeConfig::default()
+    }
+    .with_scene_overrides(scene);
+    if let Some(n) = s.sims {
+        anyhow::ensure!(n >= 1, "--sims must be at least 1");
+        cfg.sims = n;
+        cfg.time_ms = None;
+    }
+    if let Some(t) = s.time_ms {
+        anyhow::ensure!(t >= 1, "--time-ms must be at least 1");
+        cfg.time_ms = Some(t);
+    }
+    if let Some(p) = s.particles {
+        anyhow::ensure!(p >= 1, "--particles must be at least 1");
+        cfg.particles = p;
+    }
+    if let Some(k) = s.n_odds {
+        anyhow::ensure!(
+            (1..=8).contains(&k),
+            "--n-odds must be in 1..=8 (an object has 8 log-odds), got {k}"
+        );
+        cfg.params.n_odds = k;
+    }
+    if let Some(r) = s.grid_resolution {
+        anyhow::ensure!(
+            r.is_finite() && (0.005..=1.0).contains(&r),
+            "--grid-resolution must be in [0.005, 1] m, got {r}"
+        );
+        cfg.grid_resolution = r;
+    }
+    cfg.params
+        .validate()
+        .map_err(|e| anyhow::anyhow!("invalid search parameters for scene {}: {e}", scene.name))?;
+    Ok(cfg)
+}
+
+/// Seeds of the robot and the perception, derived from the episode seed.
+pub fn robot_seed(seed: u64) -> u64 {
+    pomdp::util::mix_seed(seed, 0x0b07)
+}
+
+pub fn perception_seed(seed: u64) -> u64 {
+    pomdp::util::mix_seed(seed, 0x0e7e)
+}
+
+/// The perceiver of that kind for this scene.
+pub fn make_perceiver(
+    kind: PerceptionKind,
+    scene: &Scene,
+    seed: u64,
+) -> anyhow::Result<Box<dyn Perceiver>> {
+    match kind {
+        PerceptionKind::Oracle => Ok(Box::new(OraclePerception::new(
+            scene.clone(),
+            OracleNoise::default(),
+            seed,
+        ))),
+        // `search::pointcloud::PointCloudPerception` does not exist yet; wire
+        // it here (`Box::new(PointCloudPerception::new(scene, seed))`) once it does.
+        PerceptionKind::Pointcloud => {
+            let _ = (scene, seed);
+            anyhow::bail!(
+                "pointcloud perception is not wired yet (search::pointcloud::PointCloudPerception does not exist); use --perception oracle"
+            )
+        }
+    }
+}
+
+/// One episode on the simulated robot. `Err` only when it could not start.
+pub fn simulate(
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    perception: PerceptionKind,
+    observer: &mut dyn FnMut(&StepView),
+) -> anyhow::Result<EpisodeLog> {
+    let mut perceiver = make_perceiver(perception, scene, perception_seed(cfg.seed))?;
+    let render = perception == PerceptionKind::Pointcloud;
+    let mut robot = SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        render,
+        robot_seed(cfg.seed),
+    );
+    run_episode(scene, cfg, &mut robot, perceiver.as_mut(), observer).with_context(|| {
+        format!(
+            "episode on scene {} ({}) could not start",
+            scene.name, scene.origin
+        )
+    })
+}
+
+/// Loads a scene by built-in name or path, naming it in the error.
+pub fn load_scene(name_or_path: &str) -> anyhow::Result<Scene> {
+    Scene::load(name_or_path).with_context(|| {
+        if Scene::builtin_names().contains(&name_or_path) || !name_or_path.contains(['/', '.']) {
+            format!(
+                "cannot load scenario `{name_or_path}` (built-in: {})",
+                Scene::builtin_names().join(", ")
+            )
+        } else {
+            format!("cannot load scenario file {name_or_path}")
+        }
+    })
+}
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Built-in scene name (e.g. hidden_1) or path to a scene TOML file.
+    #[arg(long, default_value = "hidden_1")]
+    pub scenario: String,
+    /// Planner: pomcp, pomcp_f, gpomcp_b or gpomcp_m.
+    #[arg(long, default_value = "gpomcp_m", value_parser = parse_planner)]
+    pub planner: PlannerKind,
+    #[command(flatten)]
+    pub solver: SolverArgs,
+    /// Seed of the planner, the robot's localisation noise and the perception noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Root-parallel search trees.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Report folder (default `reports/<scene>-<planner>-<seed>`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Skip the per-step pictures (episode.json and index.html are still written).
+    #[arg(long)]
+    pub no_pictures: bool,
+    /// Print only the final summary.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn parse_planner(s: &str) -> Result<PlannerKind, String> {
+    PlannerKind::from_name(s.trim())
+}
+
+/// A name safe for a folder: letters, digits, `-`, `_`, `.`.
+pub fn slug(s: &str) -> String {
+    let out: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if out.is_empty() { "scene".into() } else { out }
+}
+
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
+    let scene = load_scene(&args.scenario)?;
+    let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
+    let dir = args.report.clone().unwrap_or_else(|| {
+        Path::new("reports").join(format!(
+            "{}-{}-{}",
+            slug(&scene.name),
+            cfg.planner.name(),
+            cfg.seed
+        ))
+    });
+    let mut writer = ReportWriter::create(
+        &dir,
+        &scene,
+        &args.scenario,
+        &cfg,
+        args.solver.perception,
+        !args.no_pictures,
+    )?;
+    let budget = match cfg.time_ms {
+        Some(t) => format!("{t} ms per step"),
+        None => format!("{} sims per step", cfg.sims),
+    };
+    println!(
+        "scene {} | planner {} | {} | {} particles | n_odds {} | grid {:.3} m | perception {} | seed {} | report {}",
+        scene.name,
+        cfg.planner.name(),
+        budget,
+        cfg.particles,
+        cfg.params.n_odds,
+        cfg.grid_resolution,
+        args.solver.perception.name(),
+        cfg.seed,
+        dir.display()
+    );
+    let quiet = args.quiet;
+    // A panic inside the loop must not lose the steps already taken.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        simulate(
+            &scene,
+            &cfg,
+            args.solver.perception,
+            &mut |view: &StepView| {
+                if !quiet {
+                    println!("{}", step_line(view.log));
+                }
+                writer.step(view);
+            },
+        )
+    }));
+    let report: EpisodeReport = match result {
+        Ok(Ok(log)) => writer.finish(Ok(log)),
+        Ok(Err(e)) => writer.finish(Err(format!("{e:#}"))),
+        Err(panic) => writer.finish(Err(format!(
+            "the episode panicked: {}",
+            panic_message(&panic)
+        ))),
+    }
+    .with_context(|| format!("writing the report in {}", dir.display()))?;
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    match &report.log {
+        Some(log) => {
+            println!(
+                "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
+                if log.success { "SUCCESS" } else { "FAILURE" },
+                scene.name,
+                log.discounted_return,
+                log.n_steps,
+                log.declared
+                    .map_or("nothing".to_string(), |i| format!("object_{i}")),
+                log.objects_detected,
+                mean(log.steps.iter().map(|s| s.planning_ms)),
+            );
+            println!("report: {}", dir.join("index.html").display());
+            if let Some(e) = &log.error {
+                anyhow::bail!(
+                    "the episode stopped after {} steps on an error: {e} (report kept in {})",
+                    log.n_steps,
+                    dir.display()
+                );
+            }
+            Ok(())
+        }
+        None => anyhow::bail!(
+            "{} (episode.json written in {})",
+            report.error.as_deref().unwrap_or("episode failed"),
+            dir.display()
+        ),
+    }
+}
+
+pub fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { 0.0 } else { s / n as f64 }
+}
+
+/// The top `k` hypotheses of a step's belief summary, largest first.
+pub fn top_beliefs(log: &StepLog, k: usize) -> Vec<(String, f32)> {
+    let mut b = log.belief.clone();
+    b.sort_by(|a, b| b.1.total_cmp(&a.1));
+    b.truncate(k);
+    b
+}
+
+/// A step as one readable line.
+pub fn step_line(s: &StepLog) -> String {
+    use std::fmt::Write;
+    let mut out = format!(
+        "step {:>2}  {:<18} r={:<8}",
+        s.step,
+        s.action,
+        format!("{:.0}", s.reward)
+    );
+    if let Some(ok) = s.removed {
+        let _ = write!(out, " removed={ok}");
+    }
+    out.push_str(" | seen:");
+    if s.seen.is_empty() {
+        out.push_str(" nothing");
+    }
+    for o in &s.seen {
+        let _ = write!(
+            out,
+            " o{} {:.2} ({}c{})",
+            o.id,
+            o.score,
+            o.seen_cells.count_ones(),
+            if o.new { ", NEW" } else { "" }
+        );
+    }
+    out.push_str(" | belief:");
+    for (name, share) in top_beliefs(s, 3) {
+        let _ = write!(out, " {name} {share:.2}");
+    }
+    let _ = write!(
+        out,
+        " | plan {:.1} ms, {} sims ({} replayed), {} nodes, root {:.0}",
+        s.planning_ms, s.sims, s.replayed, s.tree_nodes, s.root_value
+    );
+    out.push_str(if s.reused_branch {
+        ", re-rooted"
+    } else {
+        ", fresh tree"
+    });
+    if s.reinvigorated > 0 {
+        let _ = write!(out, ", {} reinvigorated", s.reinvigorated);
+    }
+    if let (Some(ms), Some(n)) = (s.grow_ms, s.grow_replayed) {
+        let _ = write!(
+            out,
+            " | grown: {n} histories replayed in {ms:.1} ms, differs {:.2}",
+            s.grow_differs.unwrap_or(0.0)
+        );
+    }
+    out
+}
+
+/// The text of a caught panic.
+pub fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
