@@ -12,8 +12,10 @@ pub mod camera;
 pub mod furniture;
 pub mod geometry;
 pub mod grid;
+pub mod render;
 pub mod robot;
 pub mod scene;
+pub mod topdown;
 pub mod view;
 pub mod visibility;
 
@@ -24,7 +26,12 @@ pub use grid::{
     GridCell, SurfaceGrid, grid_cell_visible, grid_cell_visible_masked, static_grid_mask,
     visible_grid_cells, visible_grid_cells_masked, visible_grid_subset_masked,
 };
+pub use render::{
+    NoiseModel, Renderer, Texture, frame_to_cloud, look_at, prior_map_cloud, render,
+    render_target_reference, render_with_pose_error,
+};
 pub use robot::{ArmSpec, CameraSpec, Config, Head, PoseError, RobotModel, Waypoint};
 pub use scene::{RewardOverrides, Room, Scene, SceneError, SceneObject, SolverOverrides};
+pub use topdown::{PictureError, TopDown, class_color, save_color_png, save_depth_png};
 pub use view::View;
 pub use visibility::{ALL, Occluders, visible_cells, visible_cells_all};
