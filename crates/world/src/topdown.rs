@@ -52,6 +52,7 @@ pub struct TopDown {
     height: u32,
     px_per_m: f32,
     min: [f32; 2],
+    max: [f32; 2],
     max_y: f32,
     margin: f32,
     buf: Vec<u8>,
@@ -74,6 +75,7 @@ impl TopDown {
             height,
             px_per_m: s,
             min: [r.min.x, r.min.y],
+            max: [r.max.x, r.max.y],
             max_y: r.max.y,
             margin,
             buf: vec![255; (width * height * 3) as usize],
@@ -255,7 +257,7 @@ impl TopDown {
         })
     }
 
-    /// The view's frustum footprint: rays to the image corners, cut at the floor and at `far`.
+    /// The view's frustum footprint: rays to the image corners, cut at the floor, the walls and `far`.
     pub fn draw_frustum(&mut self, view: &View, rgb: [u8; 3]) -> Result<(), PictureError> {
         let o = view.origin;
         let corners = view.far_corners();
@@ -263,11 +265,20 @@ impl TopDown {
             .iter()
             .map(|c| {
                 let d = [c.x - o[0], c.y - o[1], c.z - o[2]];
-                let t = if d[2] < 0.0 {
+                let mut t: f32 = if d[2] < 0.0 {
                     (-o[2] / d[2]).min(1.0)
                 } else {
                     1.0
                 };
+                // Stop at the walls too.
+                for k in 0..2 {
+                    if d[k] > 1e-6 {
+                        t = t.min((self.max[k] - o[k]) / d[k]);
+                    } else if d[k] < -1e-6 {
+                        t = t.min((self.min[k] - o[k]) / d[k]);
+                    }
+                }
+                let t = t.max(0.0);
                 self.to_px(o[0] + t * d[0], o[1] + t * d[1])
             })
             .collect();
