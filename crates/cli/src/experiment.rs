@@ -483,3 +483,54 @@ fn write_and_print_tables(dir: &Path, jsonl: &Path) -> anyhow::Result<()> {
     eprintln!("wrote {} and {}", md_path.display(), csv_path.display());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shorthands_expand_in_order_without_duplicates() {
+        let v = |xs: &[&str]| expand_scenes(&xs.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        assert_eq!(
+            v(&["hidden"]),
+            ["hidden_1", "hidden_2", "hidden_3", "hidden_4"]
+        );
+        assert_eq!(
+            v(&["objects"]),
+            [
+                "objects_2",
+                "objects_4",
+                "objects_6",
+                "objects_8",
+                "objects_10"
+            ]
+        );
+        assert_eq!(
+            v(&["hidden_2", "hidden", " x.toml "]),
+            ["hidden_2", "hidden_1", "hidden_3", "hidden_4", "x.toml"]
+        );
+    }
+
+    #[test]
+    fn seeds_and_hashes() {
+        assert_eq!(trial_seed(0, "hidden_1", 3), trial_seed(0, "hidden_1", 3));
+        assert_ne!(trial_seed(0, "hidden_1", 3), trial_seed(0, "hidden_2", 3));
+        assert_ne!(trial_seed(0, "hidden_1", 3), trial_seed(1, "hidden_1", 3));
+        let a = EpisodeConfig {
+            seed: 1,
+            ..EpisodeConfig::default()
+        };
+        let b = EpisodeConfig {
+            seed: 2,
+            ..EpisodeConfig::default()
+        };
+        let c = EpisodeConfig {
+            sims: 7,
+            ..EpisodeConfig::default()
+        };
+        let h = |c: &EpisodeConfig| config_hash(c, PerceptionKind::Oracle, 0);
+        assert_eq!(h(&a), h(&b), "the seed is not part of the hash");
+        assert_ne!(h(&a), h(&c));
+        assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0));
+    }
+}
