@@ -48,13 +48,19 @@ impl KnownObject {
 
     /// Its weight as the target when particles are drawn afresh.
     pub fn target_weight(&self) -> f32 {
-        if self.obstacle { 0.0 } else { sigmoid(mean_extreme(&self.log_odds, 8, true)) }
+        if self.obstacle {
+            0.0
+        } else {
+            sigmoid(mean_extreme(&self.log_odds, 8, true))
+        }
     }
 
     pub fn as_new_object(&self) -> NewObject {
         NewObject {
             obox: self.obox,
-            r_move: self.movable.map_or(self.r_move, |m| if m { 1.0 } else { 0.0 }),
+            r_move: self
+                .movable
+                .map_or(self.r_move, |m| if m { 1.0 } else { 0.0 }),
             target_weight: self.target_weight(),
             grasp_from: self.grasp_from,
             log_odds: self.log_odds,
@@ -90,7 +96,11 @@ impl Belief {
         size: usize,
         rng: &mut R,
     ) -> Self {
-        let mut b = Belief { particles: Vec::with_capacity(size), size, reinvigorated: 0 };
+        let mut b = Belief {
+            particles: Vec::with_capacity(size),
+            size,
+            reinvigorated: 0,
+        };
         b.refill(problem, known, grid, target_size, rng);
         b
     }
@@ -115,7 +125,10 @@ impl Belief {
         rng: &mut R,
     ) {
         self.particles.clear();
-        let additions: Vec<NewObject> = known.objects[n_before..].iter().map(KnownObject::as_new_object).collect();
+        let additions: Vec<NewObject> = known.objects[n_before..]
+            .iter()
+            .map(KnownObject::as_new_object)
+            .collect();
         for s in survivors.iter().take(self.size) {
             let mut s = *s;
             if (s.n as usize) < n_before {
@@ -190,11 +203,19 @@ fn target_consistent(s: &SearchState, known: &Known) -> bool {
 
 /// Whether the real frame saw the cell the guess stands on.
 fn guess_contradicted(s: &SearchState, cells_seen: &[bool]) -> bool {
-    cells_seen.get(s.guess_cell as usize).copied().unwrap_or(true)
+    cells_seen
+        .get(s.guess_cell as usize)
+        .copied()
+        .unwrap_or(true)
 }
 
 /// Draws the guess object's position from the grid; its log-odds start at 0.
-pub fn place_guess<R: Rng + ?Sized>(s: &mut SearchState, grid: &GuessGrid, target_size: [f32; 3], rng: &mut R) {
+pub fn place_guess<R: Rng + ?Sized>(
+    s: &mut SearchState,
+    grid: &GuessGrid,
+    target_size: [f32; 3],
+    rng: &mut R,
+) {
     let c = grid.sample(rng);
     s.guess_cell = c as u32;
     s.guess_box = grid.guess_box(c, target_size);
@@ -222,9 +243,19 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     }
     overwrite_known(&mut s, known, n);
     let none_weight = grid.unseen_share().max(1e-3);
-    let total: f32 = none_weight + known.objects.iter().take(n).map(KnownObject::target_weight).sum::<f32>();
+    let total: f32 = none_weight
+        + known
+            .objects
+            .iter()
+            .take(n)
+            .map(KnownObject::target_weight)
+            .sum::<f32>();
     let mut u = rng.random::<f32>() * total;
-    s.target = if s.has_guess { Target::Guess } else { Target::Unknown };
+    s.target = if s.has_guess {
+        Target::Guess
+    } else {
+        Target::Unknown
+    };
     for (i, k) in known.objects.iter().take(n).enumerate() {
         u -= k.target_weight();
         if u < 0.0 {
@@ -248,10 +279,18 @@ mod tests {
 
     fn setup() -> (Scene, ObjectSearch, GuessGrid, [f32; 3]) {
         let scene = Scene::builtin("hidden_2").unwrap();
-        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true).unwrap();
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
+            .unwrap();
         let t = scene.target_size;
         let ts = [t.x, t.y, t.z];
-        let g = GuessGrid::new(SurfaceGrid::new(&scene, 0.02), &scene.surfaces, ts, 0.85, 10.0).unwrap();
+        let g = GuessGrid::new(
+            SurfaceGrid::new(&scene, 0.02),
+            &scene.surfaces,
+            ts,
+            0.85,
+            10.0,
+        )
+        .unwrap();
         (scene, p, g, ts)
     }
 
@@ -276,14 +315,22 @@ mod tests {
         let mut known = Known::default();
         let mut b = Belief::initial(&p, &known, &g, ts, 300, &mut rng);
         assert_eq!(b.particles.len(), 300);
-        assert!(b.particles.iter().all(|s| s.target == Target::Guess && g.usable[s.guess_cell as usize]));
+        assert!(
+            b.particles
+                .iter()
+                .all(|s| s.target == Target::Guess && g.usable[s.guess_cell as usize])
+        );
         known.objects.push(known_object(&scene, 0, 0.0));
         known.step = 3;
         let seen = vec![false; g.len()];
         b.update(&[], &p, &known, 0, &g, &seen, ts, &mut rng);
         assert_eq!(b.particles.len(), 300, "no survivor: all drawn afresh");
         assert_eq!(b.reinvigorated, 300);
-        assert!(b.particles.iter().all(|s| s.n == 1 && s.step == 3 && s.depth == 0));
+        assert!(
+            b.particles
+                .iter()
+                .all(|s| s.n == 1 && s.step == 3 && s.depth == 0)
+        );
     }
 
     #[test]
@@ -334,7 +381,13 @@ mod tests {
         let seen = vec![false; g.len()];
         b2.update(&b.particles, &p, &known, 2, &g, &seen, ts, &mut rng);
         let kept = b2.particles.len() - b2.reinvigorated;
-        assert_eq!(kept, b.particles.iter().filter(|s| s.target != Target::Object(1)).count());
+        assert_eq!(
+            kept,
+            b.particles
+                .iter()
+                .filter(|s| s.target != Target::Object(1))
+                .count()
+        );
         assert_eq!(b2.target_share(Target::Object(1)), 0.0);
     }
 
@@ -350,7 +403,15 @@ mod tests {
             seen[s.guess_cell as usize] = true;
         }
         b.update(&survivors, &p, &known, 0, &g, &seen, ts, &mut rng);
-        let moved = b.particles.iter().zip(&survivors).filter(|(a, b)| a.guess_cell != b.guess_cell).count();
-        assert!(moved >= 45, "guesses on cells seen empty are redrawn: {moved}");
+        let moved = b
+            .particles
+            .iter()
+            .zip(&survivors)
+            .filter(|(a, b)| a.guess_cell != b.guess_cell)
+            .count();
+        assert!(
+            moved >= 45,
+            "guesses on cells seen empty are redrawn: {moved}"
+        );
     }
 }

@@ -35,7 +35,12 @@ pub enum PlannerKind {
 }
 
 impl PlannerKind {
-    pub const ALL: [PlannerKind; 4] = [PlannerKind::Pomcp, PlannerKind::PomcpF, PlannerKind::GpomcpB, PlannerKind::GpomcpM];
+    pub const ALL: [PlannerKind; 4] = [
+        PlannerKind::Pomcp,
+        PlannerKind::PomcpF,
+        PlannerKind::GpomcpB,
+        PlannerKind::GpomcpM,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -51,7 +56,9 @@ impl PlannerKind {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("unknown planner '{s}': expected one of pomcp, pomcp_f, gpomcp_b, gpomcp_m"))
+            .ok_or_else(|| {
+                format!("unknown planner '{s}': expected one of pomcp, pomcp_f, gpomcp_b, gpomcp_m")
+            })
     }
 
     pub fn uses_guess(self) -> bool {
@@ -82,6 +89,8 @@ pub struct EpisodeConfig {
     /// Belief-difference weight `C_b` (used by `gpomcp_m` only).
     pub c_b: f64,
     pub rollout: RolloutPolicy,
+    /// Rollouts stop once `gamma^depth` falls below this (Algorithm 6's `C_r`).
+    pub rollout_cutoff: f64,
     /// Root-parallel trees.
     pub threads: usize,
     pub seed: u64,
@@ -100,6 +109,10 @@ impl Default for EpisodeConfig {
             exploration: 50_000.0,
             c_b: 50_000.0,
             rollout: RolloutPolicy::DeclareOrMove,
+            rollout_cutoff: std::env::var("GPOMCP_CR")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.01),
             threads: 1,
             seed: 0,
         }
@@ -162,15 +175,23 @@ impl EpisodeConfig {
     fn planner_config(&self) -> PlannerConfig {
         PlannerConfig {
             exploration: self.exploration,
-            belief_difference: if self.planner == PlannerKind::GpomcpM { self.c_b } else { 0.0 },
+            belief_difference: if self.planner == PlannerKind::GpomcpM {
+                self.c_b
+            } else {
+                0.0
+            },
             max_depth: self.params.max_steps,
-            rollout_cutoff: 0.01,
+            rollout_cutoff: self.rollout_cutoff,
             node_particles: self.particles,
             threads: self.threads.max(1),
             reuse: self.planner.reuses_tree(),
             // `Preferred` makes rollouts use the problem's rollout policy;
             // the problem names no preferred actions, so no priors are added.
-            knowledge: if self.rollout == RolloutPolicy::Random { Knowledge::Legal } else { Knowledge::Preferred },
+            knowledge: if self.rollout == RolloutPolicy::Random {
+                Knowledge::Legal
+            } else {
+                Knowledge::Preferred
+            },
             prior_count: 0,
             prior_value: 0.0,
             count_replayed: false,
@@ -304,7 +325,14 @@ pub fn run_episode(
     let frame = robot.sense()?;
     let obs = perceiver.perceive(&frame)?;
     lp.integrate(&obs, None);
-    lp.belief = Belief::initial(&lp.problem, &lp.known, &lp.grid, lp.target_size, cfg.particles, &mut lp.rng);
+    lp.belief = Belief::initial(
+        &lp.problem,
+        &lp.known,
+        &lp.grid,
+        lp.target_size,
+        cfg.particles,
+        &mut lp.rng,
+    );
     let mut discount = 1.0;
     while log.n_steps < cfg.params.max_steps {
         match lp.step(robot, perceiver, &mut log, observer) {
@@ -328,13 +356,29 @@ pub fn run_episode(
 
 impl<'s> Loop<'s> {
     fn new(scene: &'s Scene, cfg: EpisodeConfig) -> Result<Self, EpisodeError> {
-        let problem = Arc::new(ObjectSearch::new(scene, cfg.params, cfg.rollout, cfg.planner.uses_guess())?);
-        let planner = Planner::new(problem.clone(), cfg.planner_config()).map_err(|e| EpisodeError::Planner(e.to_string()))?;
+        let problem = Arc::new(ObjectSearch::new(
+            scene,
+            cfg.params,
+            cfg.rollout,
+            cfg.planner.uses_guess(),
+        )?);
+        let planner = Planner::new(problem.clone(), cfg.planner_config())
+            .map_err(|e| EpisodeError::Planner(e.to_string()))?;
         let t = scene.target_size;
         let target_size = [t.x, t.y, t.z];
-        let grid = GuessGrid::new(SurfaceGrid::new(scene, cfg.grid_resolution), &scene.surfaces, target_size, cfg.delta_g, cfg.params.l_max)?;
+        let grid = GuessGrid::new(
+            SurfaceGrid::new(scene, cfg.grid_resolution),
+            &scene.surfaces,
+            target_size,
+            cfg.delta_g,
+            cfg.params.l_max,
+        )?;
         let n = grid.len();
-        let known = Known { conf: problem.prior.conf, step: 0, objects: Vec::new() };
+        let known = Known {
+            conf: problem.prior.conf,
+            step: 0,
+            objects: Vec::new(),
+        };
         let rng = Pcg64Mcg::seed_from_u64(pomdp::util::mix_seed(cfg.seed, 0x9e37));
         Ok(Self {
             scene,
@@ -343,7 +387,11 @@ impl<'s> Loop<'s> {
             known,
             ids: Vec::new(),
             grid,
-            belief: Belief { particles: Vec::new(), size: cfg.particles, reinvigorated: 0 },
+            belief: Belief {
+                particles: Vec::new(),
+                size: cfg.particles,
+                reinvigorated: 0,
+            },
             grid_view_cells: Vec::new(),
             cells_seen: vec![false; n],
             cases: Vec::with_capacity(n),
@@ -368,7 +416,12 @@ impl<'s> Loop<'s> {
             .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)
             .map_err(|e| EpisodeError::Planner(e.to_string()))?;
         let a = plan.action;
-        let root_value = plan.root.iter().filter(|r| r.visits > 0).map(|r| r.value).fold(f64::MIN, f64::max);
+        let root_value = plan
+            .root
+            .iter()
+            .filter(|r| r.visits > 0)
+            .map(|r| r.value)
+            .fold(f64::MIN, f64::max);
         // Execute: a declare whose rule does not hold on the real log-odds is
         // a no-op that costs R_min (the robot only re-senses).
         let (frame, mut reward, mut done) = match a {
@@ -376,7 +429,11 @@ impl<'s> Loop<'s> {
                 let k = &self.known.objects[i as usize];
                 if self.problem.declarable(&ObjStateView::of(k)) {
                     let f = robot.execute(Command::Declare(k.obox))?;
-                    let hit = f.truth.as_ref().and_then(|t| t.declared_target).unwrap_or(false);
+                    let hit = f
+                        .truth
+                        .as_ref()
+                        .and_then(|t| t.declared_target)
+                        .unwrap_or(false);
                     log.success = hit;
                     log.declared = Some(i as usize);
                     (f, if hit { p.r_max } else { p.r_wrong }, true)
@@ -401,12 +458,28 @@ impl<'s> Loop<'s> {
         }
         // Filter (MODEL.md section 6): survivors of the matched node(s), known
         // parts overwritten, guesses redrawn where contradicted, reinvigorated.
-        let survivors = self.planner.advance_where(a, |o: &ObsKey| o.restricted(n_before) == real_key);
+        let survivors = self
+            .planner
+            .advance_where(a, |o: &ObsKey| o.restricted(n_before) == real_key);
         let reused_branch = survivors.is_some();
         let survivors = survivors.unwrap_or_default();
-        self.belief.update(&survivors, &self.problem, &self.known, n_before, &self.grid, &self.cells_seen, self.target_size, &mut self.rng);
+        self.belief.update(
+            &survivors,
+            &self.problem,
+            &self.known,
+            n_before,
+            &self.grid,
+            &self.cells_seen,
+            self.target_size,
+            &mut self.rng,
+        );
         let grow: Option<GrowStats> = (self.known.objects.len() > n_before && !done).then(|| {
-            let discovery = Discovery { objects: self.known.objects[n_before..].iter().map(KnownObject::as_new_object).collect() };
+            let discovery = Discovery {
+                objects: self.known.objects[n_before..]
+                    .iter()
+                    .map(KnownObject::as_new_object)
+                    .collect(),
+            };
             self.planner.grow(&discovery)
         });
         if self.known.step >= p.max_steps {
@@ -423,7 +496,12 @@ impl<'s> Loop<'s> {
             seen: obs
                 .objects
                 .iter()
-                .map(|r| SeenObject { id: r.id, score: r.score, seen_cells: r.seen_cells, new: obs.new_objects.contains(&r.id) })
+                .map(|r| SeenObject {
+                    id: r.id,
+                    score: r.score,
+                    seen_cells: r.seen_cells,
+                    new: obs.new_objects.contains(&r.id),
+                })
                 .collect(),
             removed: frame.removed,
             belief: self.belief_summary(),
@@ -492,7 +570,10 @@ impl<'s> Loop<'s> {
                 }
                 None => {
                     self.dropped_objects += 1;
-                    tracing::warn!("more than {MAX_OBJECTS} objects detected: ignoring perception id {}", r.id);
+                    tracing::warn!(
+                        "more than {MAX_OBJECTS} objects detected: ignoring perception id {}",
+                        r.id
+                    );
                     continue;
                 }
             };
@@ -503,7 +584,11 @@ impl<'s> Loop<'s> {
             k.report(r.score, r.seen_cells, &p);
             seen_boxes.push((r.obox, r.score >= 0.5));
             if n_before.is_some_and(|n| idx < n) && !was_obstacle && r.seen_cells != 0 {
-                let o = if r.score >= 0.5 { Outcome::Target } else { Outcome::NonTarget };
+                let o = if r.score >= 0.5 {
+                    Outcome::Target
+                } else {
+                    Outcome::NonTarget
+                };
                 key.set(ObsKey::object_slot(idx), o);
             }
         }
@@ -516,8 +601,21 @@ impl<'s> Loop<'s> {
     fn update_grid(&mut self, camera: &nalgebra::Isometry3<f32>, seen_boxes: &[(OBox, bool)]) {
         let view = View::new(*camera, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.known.objects.iter().map(|k| k.obox).collect();
-        let active = self.known.objects.iter().enumerate().filter(|(_, k)| !k.removed).fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
-        world::visible_grid_cells(&view, &self.grid.grid, &self.problem.sight.occluders, &boxes, active, &mut self.grid_view_cells);
+        let active = self
+            .known
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| !k.removed)
+            .fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
+        world::visible_grid_cells(
+            &view,
+            &self.grid.grid,
+            &self.problem.sight.occluders,
+            &boxes,
+            active,
+            &mut self.grid_view_cells,
+        );
         self.cells_seen.iter_mut().for_each(|c| *c = false);
         for &c in &self.grid_view_cells {
             self.cells_seen[c as usize] = true;
@@ -536,7 +634,10 @@ impl<'s> Loop<'s> {
             out.push(("unknown".into(), self.belief.target_share(Target::Unknown)));
         }
         for i in 0..self.known.objects.len() {
-            out.push((format!("object_{i}"), self.belief.target_share(Target::Object(i as u8))));
+            out.push((
+                format!("object_{i}"),
+                self.belief.target_share(Target::Object(i as u8)),
+            ));
         }
         out
     }

@@ -49,7 +49,9 @@ pub struct GuessGrid {
 pub enum GridError {
     #[error("grid resolution must be positive and at most 1 m, got {0}")]
     Resolution(f32),
-    #[error("the scene has no support surface that could hold the target (footprint {0:.3} x {1:.3} m)")]
+    #[error(
+        "the scene has no support surface that could hold the target (footprint {0:.3} x {1:.3} m)"
+    )]
     NoCells(f32, f32),
 }
 
@@ -69,13 +71,25 @@ impl GuessGrid {
         let usable: Vec<bool> = grid
             .cells
             .iter()
-            .map(|c| surfaces.get(c.surface as usize).is_some_and(|s| s.clearance >= target_size[2]))
+            .map(|c| {
+                surfaces
+                    .get(c.surface as usize)
+                    .is_some_and(|s| s.clearance >= target_size[2])
+            })
             .collect();
         if !usable.iter().any(|u| *u) {
             return Err(GridError::NoCells(target_size[0], target_size[1]));
         }
         let n = grid.cells.len();
-        let mut g = Self { grid, usable, log_odds: vec![0.0; n], ever_seen: vec![false; n], delta_g, l_max, cdf: Vec::with_capacity(n) };
+        let mut g = Self {
+            grid,
+            usable,
+            log_odds: vec![0.0; n],
+            ever_seen: vec![false; n],
+            delta_g,
+            l_max,
+            cdf: Vec::with_capacity(n),
+        };
         g.rebuild_cdf();
         Ok(g)
     }
@@ -109,7 +123,12 @@ impl GuessGrid {
     /// Applies one observation's cases (appendix A: a, b get `-Delta_g`, c
     /// gets `+Delta_g`, d is unchanged) and renormalises.
     pub fn update(&mut self, cases: &[CellCase]) {
-        for ((lo, seen), case) in self.log_odds.iter_mut().zip(self.ever_seen.iter_mut()).zip(cases) {
+        for ((lo, seen), case) in self
+            .log_odds
+            .iter_mut()
+            .zip(self.ever_seen.iter_mut())
+            .zip(cases)
+        {
             let d = match case {
                 CellCase::SeenFree | CellCase::UnderNonTarget => -self.delta_g,
                 CellCase::UnderTarget => self.delta_g,
@@ -160,7 +179,12 @@ impl GuessGrid {
     /// detected objects" when the filter reinvigorates particles.
     pub fn unseen_share(&self) -> f32 {
         let usable = self.usable.iter().filter(|u| **u).count().max(1);
-        let unseen = self.ever_seen.iter().zip(&self.usable).filter(|(s, u)| !**s && **u).count();
+        let unseen = self
+            .ever_seen
+            .iter()
+            .zip(&self.usable)
+            .filter(|(s, u)| !**s && **u)
+            .count();
         unseen as f32 / usable as f32
     }
 }
@@ -181,14 +205,24 @@ mod tests {
     fn grid(res: f32) -> GuessGrid {
         let scene = Scene::builtin("hidden_1").unwrap();
         let t = scene.target_size;
-        GuessGrid::new(SurfaceGrid::new(&scene, res), &scene.surfaces, [t.x, t.y, t.z], 0.85, 10.0).unwrap()
+        GuessGrid::new(
+            SurfaceGrid::new(&scene, res),
+            &scene.surfaces,
+            [t.x, t.y, t.z],
+            0.85,
+            10.0,
+        )
+        .unwrap()
     }
 
     #[test]
     fn probabilities_start_uniform_over_usable_cells() {
         let g = grid(0.02);
         let usable = g.usable.iter().filter(|u| **u).count();
-        assert!(usable > 1000, "a living room has thousands of 2 cm cells, got {usable}");
+        assert!(
+            usable > 1000,
+            "a living room has thousands of 2 cm cells, got {usable}"
+        );
         let c = g.usable.iter().position(|u| *u).unwrap();
         assert!((g.probability(c) - 1.0 / usable as f64).abs() < 1e-12);
         let total: f64 = (0..g.len()).map(|c| g.probability(c)).sum();
@@ -218,15 +252,31 @@ mod tests {
     fn classify_puts_cells_under_objects_in_cases_b_and_c() {
         let g = grid(0.02);
         let c0 = g.grid.cells[g.usable.iter().position(|u| *u).unwrap() + 200].center;
-        let target = OBox::new(Point3::new(c0.x, c0.y, c0.z + 0.05), 0.0, Vector3::new(0.1, 0.1, 0.1));
+        let target = OBox::new(
+            Point3::new(c0.x, c0.y, c0.z + 0.05),
+            0.0,
+            Vector3::new(0.1, 0.1, 0.1),
+        );
         let seen = vec![true; g.len()];
         let mut cases = Vec::new();
         g.classify(&seen, &[(target, true)], &mut cases);
-        let under_t = cases.iter().filter(|c| **c == CellCase::UnderTarget).count();
-        assert!((16..=36).contains(&under_t), "about 5 x 5 cells of 2 cm under a 10 cm box, got {under_t}");
+        let under_t = cases
+            .iter()
+            .filter(|c| **c == CellCase::UnderTarget)
+            .count();
+        assert!(
+            (16..=36).contains(&under_t),
+            "about 5 x 5 cells of 2 cm under a 10 cm box, got {under_t}"
+        );
         assert_eq!(cases.iter().filter(|c| **c == CellCase::Unseen).count(), 0);
         g.classify(&seen, &[(target, false)], &mut cases);
-        assert_eq!(cases.iter().filter(|c| **c == CellCase::UnderNonTarget).count(), under_t);
+        assert_eq!(
+            cases
+                .iter()
+                .filter(|c| **c == CellCase::UnderNonTarget)
+                .count(),
+            under_t
+        );
         let none = vec![false; g.len()];
         g.classify(&none, &[], &mut cases);
         assert!(cases.iter().all(|c| *c == CellCase::Unseen));
@@ -244,8 +294,14 @@ mod tests {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
         let hits = (0..4000).filter(|_| g.sample(&mut rng) == k).count();
         let p = g.probability(k);
-        assert!(p > 0.5, "one cell at +L_max outweighs thousands at -L_max: p = {p}");
-        assert!((hits as f64 / 4000.0 - p).abs() < 0.03, "hits {hits}, p {p}");
+        assert!(
+            p > 0.5,
+            "one cell at +L_max outweighs thousands at -L_max: p = {p}"
+        );
+        assert!(
+            (hits as f64 / 4000.0 - p).abs() < 0.03,
+            "hits {hits}, p {p}"
+        );
         assert!((0..200).all(|_| g.usable[g.sample(&mut rng)]));
     }
 }

@@ -55,13 +55,22 @@ impl SearchParams {
             return Err(format!("gamma must be in (0, 1], got {}", self.gamma));
         }
         if !(self.p_detect > 0.5 && self.p_detect < 1.0) {
-            return Err(format!("p_detect must be in (0.5, 1), got {}", self.p_detect));
+            return Err(format!(
+                "p_detect must be in (0.5, 1), got {}",
+                self.p_detect
+            ));
         }
         if !(self.c_d < self.c_t) {
-            return Err(format!("c_d ({}) must be below c_t ({})", self.c_d, self.c_t));
+            return Err(format!(
+                "c_d ({}) must be below c_t ({})",
+                self.c_d, self.c_t
+            ));
         }
         if !(self.l_max > self.c_t) {
-            return Err(format!("l_max ({}) must exceed c_t ({})", self.l_max, self.c_t));
+            return Err(format!(
+                "l_max ({}) must exceed c_t ({})",
+                self.l_max, self.c_t
+            ));
         }
         if self.max_steps == 0 {
             return Err("max_steps must be positive".into());
@@ -94,7 +103,11 @@ pub fn mean_extreme(log_odds: &[f32; 8], n: usize, smallest: bool) -> f32 {
     let mut v = *log_odds;
     v.sort_unstable_by(|a, b| a.total_cmp(b));
     let n = n.clamp(1, 8);
-    let sum: f32 = if smallest { v[..n].iter().sum() } else { v[8 - n..].iter().sum() };
+    let sum: f32 = if smallest {
+        v[..n].iter().sum()
+    } else {
+        v[8 - n..].iter().sum()
+    };
     sum / n as f32
 }
 
@@ -120,9 +133,15 @@ mod tests {
 
     #[test]
     fn validation_names_the_bad_value() {
-        let p = SearchParams { n_odds: 9, ..Default::default() };
+        let p = SearchParams {
+            n_odds: 9,
+            ..Default::default()
+        };
         assert!(p.validate().unwrap_err().contains("n_odds"));
-        let p = SearchParams { c_d: 3.0, ..Default::default() };
+        let p = SearchParams {
+            c_d: 3.0,
+            ..Default::default()
+        };
         assert!(p.validate().unwrap_err().contains("c_d"));
     }
 }

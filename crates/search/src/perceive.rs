@@ -14,7 +14,9 @@ use crate::sim::std_normal;
 /// Why perception could not produce an observation.
 #[derive(Debug, thiserror::Error)]
 pub enum PerceiveError {
-    #[error("oracle perception needs simulator ground truth; this robot provides none (use --perception pointcloud)")]
+    #[error(
+        "oracle perception needs simulator ground truth; this robot provides none (use --perception pointcloud)"
+    )]
     NoTruth,
     #[error("point-cloud perception needs an RGB-D frame; the robot sent none")]
     NoFrame,
@@ -44,7 +46,12 @@ pub struct OracleNoise {
 
 impl Default for OracleNoise {
     fn default() -> Self {
-        Self { score_mean: 0.8, score_sigma: 0.08, box_sigma: 0.01, r_move_sigma: 0.05 }
+        Self {
+            score_mean: 0.8,
+            score_sigma: 0.08,
+            box_sigma: 0.01,
+            r_move_sigma: 0.05,
+        }
     }
 }
 
@@ -63,7 +70,14 @@ impl OraclePerception {
     pub fn new(scene: Scene, noise: OracleNoise, seed: u64) -> Self {
         let occluders = Occluders::from_scene(&scene);
         let ids = vec![None; scene.objects.len()];
-        Self { scene, occluders, noise, ids, next_id: 0, rng: Pcg64Mcg::seed_from_u64(seed) }
+        Self {
+            scene,
+            occluders,
+            noise,
+            ids,
+            next_id: 0,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+        }
     }
 
     fn noisy_box(&mut self, b: &OBox) -> OBox {
@@ -85,8 +99,17 @@ impl Perceiver for OraclePerception {
         let truth = frame.truth.as_ref().ok_or(PerceiveError::NoTruth)?;
         let view = View::new(truth.camera_pose, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.scene.objects.iter().map(|o| o.obox).collect();
-        let active = truth.present.iter().enumerate().filter(|(_, p)| **p).fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
-        let mut obs = Observation { camera_pose: truth.camera_pose, objects: Vec::new(), new_objects: Vec::new() };
+        let active = truth
+            .present
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| **p)
+            .fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
+        let mut obs = Observation {
+            camera_pose: truth.camera_pose,
+            objects: Vec::new(),
+            new_objects: Vec::new(),
+        };
         for i in 0..boxes.len() {
             if !truth.present.get(i).copied().unwrap_or(false) {
                 continue;
@@ -107,14 +130,25 @@ impl Perceiver for OraclePerception {
                 }
             };
             let o = &self.scene.objects[i];
-            let mean = if o.is_target { self.noise.score_mean } else { 1.0 - self.noise.score_mean };
-            let score = (mean + self.noise.score_sigma * std_normal(&mut self.rng)).clamp(0.02, 0.98);
+            let mean = if o.is_target {
+                self.noise.score_mean
+            } else {
+                1.0 - self.noise.score_mean
+            };
+            let score =
+                (mean + self.noise.score_sigma * std_normal(&mut self.rng)).clamp(0.02, 0.98);
             let r_move = if self.scene.robot.fits_gripper(&o.obox) {
                 (o.movable + self.noise.r_move_sigma * std_normal(&mut self.rng)).clamp(0.0, 1.0)
             } else {
                 0.0
             };
-            obs.objects.push(ObjectReport { id, obox, score, r_move, seen_cells: seen });
+            obs.objects.push(ObjectReport {
+                id,
+                obox,
+                score,
+                r_move,
+                seen_cells: seen,
+            });
         }
         Ok(obs)
     }

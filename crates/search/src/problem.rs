@@ -5,7 +5,9 @@ use pomdp::{GrowingPomdp, Pomdp, Step};
 use rand::{Rng, RngExt};
 
 use crate::params::{SearchParams, mean_extreme};
-use crate::state::{Action, MAX_OBJECTS, ObjState, ObsKey, Outcome, RobotConf, SearchState, Target};
+use crate::state::{
+    Action, MAX_OBJECTS, ObjState, ObsKey, Outcome, RobotConf, SearchState, Target,
+};
 use world::OBox;
 
 /// The rollout policy (MODEL.md section 6, solver defaults).
@@ -51,9 +53,18 @@ impl Sight {
     /// The 8-cell seen mask of `target` from configuration `cfg`, occluded by
     /// furniture and by the boxes of `others` whose bit is set in `active`.
     #[inline]
-    pub fn cells(&self, cfg: usize, target: &OBox, others: &[OBox], active: u64, skip: usize) -> u8 {
+    pub fn cells(
+        &self,
+        cfg: usize,
+        target: &OBox,
+        others: &[OBox],
+        active: u64,
+        skip: usize,
+    ) -> u8 {
         match self.views.get(cfg) {
-            Some(v) => world::visibility::visible_cells(v, target, &self.occluders, others, active, skip),
+            Some(v) => {
+                world::visibility::visible_cells(v, target, &self.occluders, others, active, skip)
+            }
             None => 0,
         }
     }
@@ -83,7 +94,8 @@ impl ObjectSearch {
     /// Index of a full configuration in the sight's view table (world's
     /// `RobotModel::config_index` order).
     pub fn conf_index(&self, c: RobotConf) -> usize {
-        (c.waypoint as usize * self.n_lifts as usize + c.lift as usize) * self.n_heads as usize + c.head as usize
+        (c.waypoint as usize * self.n_lifts as usize + c.lift as usize) * self.n_heads as usize
+            + c.head as usize
     }
 
     /// The declaring rule: mean of the `n_odds` smallest log-odds exceeds `C_t`.
@@ -122,7 +134,14 @@ impl ObjectSearch {
             }
             Action::DeclareGuess => {
                 if s.has_guess && self.declarable(&s.guess) {
-                    return (if s.target == Target::Guess { p.r_max } else { p.r_wrong }, true);
+                    return (
+                        if s.target == Target::Guess {
+                            p.r_max
+                        } else {
+                            p.r_wrong
+                        },
+                        true,
+                    );
                 }
             }
         }
@@ -133,7 +152,13 @@ impl ObjectSearch {
     ///
     /// Exactly one uniform draw per seen, non-obstacle object: the replay
     /// contract of [`GrowingPomdp`] depends on this count and order.
-    fn detect<R: Rng + ?Sized>(&self, o: &mut ObjState, seen: u8, is_target: bool, rng: &mut R) -> Outcome {
+    fn detect<R: Rng + ?Sized>(
+        &self,
+        o: &mut ObjState,
+        seen: u8,
+        is_target: bool,
+        rng: &mut R,
+    ) -> Outcome {
         if seen == 0 || o.obstacle {
             return Outcome::Unseen;
         }
@@ -173,14 +198,27 @@ impl ObjectSearch {
         let cfg = self.conf_index(s.conf);
         let n = s.n as usize;
         let active = s.active_mask();
-        let old_mask = if boundary >= 64 { u64::MAX } else { (1u64 << boundary) - 1 };
+        let old_mask = if boundary >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << boundary) - 1
+        };
         let mut key = ObsKey::default();
         let mut differs = false;
         if s.has_guess {
             // The guess is hypothetical: occluded by objects, occluding none.
-            let seen = self.sight.cells(cfg, &s.guess_box, &s.boxes[..n], active & old_mask, usize::MAX);
+            let seen = self.sight.cells(
+                cfg,
+                &s.guess_box,
+                &s.boxes[..n],
+                active & old_mask,
+                usize::MAX,
+            );
             if check_two_way && boundary < n {
-                differs |= seen != self.sight.cells(cfg, &s.guess_box, &s.boxes[..n], active, usize::MAX);
+                differs |= seen
+                    != self
+                        .sight
+                        .cells(cfg, &s.guess_box, &s.boxes[..n], active, usize::MAX);
             }
             let is_t = s.target == Target::Guess;
             key.set(ObsKey::GUESS, self.detect(&mut s.guess, seen, is_t, rng));
@@ -189,13 +227,20 @@ impl ObjectSearch {
             if s.objects[i].removed {
                 continue;
             }
-            let occ = if i < boundary { active & old_mask } else { active };
+            let occ = if i < boundary {
+                active & old_mask
+            } else {
+                active
+            };
             let seen = self.sight.cells(cfg, &s.boxes[i], &s.boxes[..n], occ, i);
             if check_two_way && i < boundary && boundary < n {
                 differs |= seen != self.sight.cells(cfg, &s.boxes[i], &s.boxes[..n], active, i);
             }
             let is_t = s.target == Target::Object(i as u8);
-            key.set(ObsKey::object_slot(i), self.detect(&mut s.objects[i], seen, is_t, rng));
+            key.set(
+                ObsKey::object_slot(i),
+                self.detect(&mut s.objects[i], seen, is_t, rng),
+            );
         }
         (key, differs)
     }
@@ -212,11 +257,25 @@ impl ObjectSearch {
         s.depth += 1;
         let (reward, declared) = self.act(s, a);
         if declared {
-            return (Step { obs: ObsKey::default(), reward, terminal: true }, false);
+            return (
+                Step {
+                    obs: ObsKey::default(),
+                    reward,
+                    terminal: true,
+                },
+                false,
+            );
         }
         let (obs, differs) = self.observe(s, boundary, check_two_way, rng);
         let terminal = s.step >= self.params.max_steps;
-        (Step { obs, reward, terminal }, differs)
+        (
+            Step {
+                obs,
+                reward,
+                terminal,
+            },
+            differs,
+        )
     }
 
     /// Appends the legal actions of a configuration and detection state.
@@ -226,17 +285,37 @@ impl ObjectSearch {
     /// (POMCP expands a node from whichever particle arrives first).
     fn legal(&self, s: &SearchState, out: &mut Vec<Action>) {
         let c = s.conf;
-        out.extend((0..self.n_waypoints).filter(|&i| i != c.waypoint).map(Action::MoveBase));
-        out.extend((0..self.n_lifts).filter(|&k| k != c.lift).map(Action::MoveLift));
-        out.extend((0..self.n_heads).filter(|&j| j != c.head).map(Action::MoveHead));
+        out.extend(
+            (0..self.n_waypoints)
+                .filter(|&i| i != c.waypoint)
+                .map(Action::MoveBase),
+        );
+        out.extend(
+            (0..self.n_lifts)
+                .filter(|&k| k != c.lift)
+                .map(Action::MoveLift),
+        );
+        out.extend(
+            (0..self.n_heads)
+                .filter(|&j| j != c.head)
+                .map(Action::MoveHead),
+        );
         let base = 1u64 << self.base_index(c);
         for (i, o) in s.objects().iter().enumerate() {
             if o.grasp_from & base != 0 {
                 out.push(Action::RemoveObject(i as u8));
             }
         }
-        out.extend((0..s.n).map(Action::DeclareObject));
-        if s.has_guess && s.depth > 0 {
+        // A declare whose rule fails is a no-op costing R_min, the same as
+        // staying put: it is offered only when the rule holds (the log-odds
+        // are known at the root and shared by a node's particles below it),
+        // which keeps the branching factor down where nothing is declarable.
+        for (i, o) in s.objects().iter().enumerate() {
+            if self.declarable(o) {
+                out.push(Action::DeclareObject(i as u8));
+            }
+        }
+        if s.has_guess && s.depth > 0 && self.declarable(&s.guess) {
             out.push(Action::DeclareGuess);
         }
     }
@@ -246,7 +325,12 @@ impl ObjectSearch {
     /// Particles whose target is the guess and whose guess lies under the new
     /// box predicted this discovery: they switch their target to it. Others
     /// switch with probability given by the object's target weight.
-    pub fn add_object<R: Rng + ?Sized>(&self, s: &mut SearchState, o: &NewObject, rng: &mut R) -> bool {
+    pub fn add_object<R: Rng + ?Sized>(
+        &self,
+        s: &mut SearchState,
+        o: &NewObject,
+        rng: &mut R,
+    ) -> bool {
         let i = s.n as usize;
         if i >= MAX_OBJECTS {
             return false;
@@ -299,7 +383,12 @@ impl Pomdp for ObjectSearch {
         self.prior
     }
 
-    fn rollout_action<R: Rng + ?Sized>(&self, s: &SearchState, legal: &[Action], rng: &mut R) -> Action {
+    fn rollout_action<R: Rng + ?Sized>(
+        &self,
+        s: &SearchState,
+        legal: &[Action],
+        rng: &mut R,
+    ) -> Action {
         match self.rollout {
             RolloutPolicy::Random => legal[rng.random_range(0..legal.len())],
             RolloutPolicy::DeclareOrMove => {
@@ -310,7 +399,10 @@ impl Pomdp for ObjectSearch {
                     return Action::DeclareObject(i as u8);
                 }
                 // Declares that cannot succeed are skipped: they only burn R_min.
-                let moves = legal.iter().filter(|a| !matches!(a, Action::DeclareObject(_) | Action::DeclareGuess)).count();
+                let moves = legal
+                    .iter()
+                    .filter(|a| !matches!(a, Action::DeclareObject(_) | Action::DeclareGuess))
+                    .count();
                 if moves == 0 {
                     return legal[rng.random_range(0..legal.len())];
                 }
@@ -335,7 +427,12 @@ impl GrowingPomdp for ObjectSearch {
         }
     }
 
-    fn replay_step<R: Rng + ?Sized>(&self, s: &mut SearchState, a: Action, rng: &mut R) -> (Step<ObsKey>, bool) {
+    fn replay_step<R: Rng + ?Sized>(
+        &self,
+        s: &mut SearchState,
+        a: Action,
+        rng: &mut R,
+    ) -> (Step<ObsKey>, bool) {
         let boundary = s.n_old as usize;
         self.step_with(s, a, boundary, true, rng)
     }
@@ -350,14 +447,21 @@ impl GrowingPomdp for ObjectSearch {
 pub enum ProblemError {
     #[error("invalid search parameters: {0}")]
     Params(String),
-    #[error("scene '{0}' has {1} waypoints, {2} lifts and {3} heads: each must be 1..=255 (and at most 64 waypoints)")]
+    #[error(
+        "scene '{0}' has {1} waypoints, {2} lifts and {3} heads: each must be 1..=255 (and at most 64 waypoints)"
+    )]
     Robot(String, usize, usize, usize),
 }
 
 impl ObjectSearch {
     /// The problem on a scene's furniture and robot; `has_guess = false` is
     /// the `pomcp` baseline without the guessed target object.
-    pub fn new(scene: &world::Scene, params: SearchParams, rollout: RolloutPolicy, has_guess: bool) -> Result<Self, ProblemError> {
+    pub fn new(
+        scene: &world::Scene,
+        params: SearchParams,
+        rollout: RolloutPolicy,
+        has_guess: bool,
+    ) -> Result<Self, ProblemError> {
         params.validate().map_err(ProblemError::Params)?;
         let r = &scene.robot;
         let (nw, nl, nh) = (r.waypoints.len(), r.lifts.len(), r.heads.len());
@@ -365,10 +469,17 @@ impl ObjectSearch {
         if !(ok(nw) && ok(nl) && ok(nh)) || nw > 64 {
             return Err(ProblemError::Robot(scene.name.clone(), nw, nl, nh));
         }
-        let sight = Sight { views: r.all_views(), occluders: world::visibility::Occluders::from_scene(scene) };
+        let sight = Sight {
+            views: r.all_views(),
+            occluders: world::visibility::Occluders::from_scene(scene),
+        };
         let t = scene.target_size;
         let prior = SearchState {
-            conf: RobotConf { waypoint: r.start.waypoint as u8, lift: r.start.lift as u8, head: r.start.head as u8 },
+            conf: RobotConf {
+                waypoint: r.start.waypoint as u8,
+                lift: r.start.lift as u8,
+                head: r.start.head as u8,
+            },
             objects: [ObjState::fresh(0, false); MAX_OBJECTS],
             boxes: [OBox::new(nalgebra::Point3::origin(), 0.0, t); MAX_OBJECTS],
             n: 0,
@@ -377,11 +488,23 @@ impl ObjectSearch {
             guess_box: OBox::new(nalgebra::Point3::origin(), 0.0, t),
             guess_cell: 0,
             has_guess,
-            target: if has_guess { Target::Guess } else { Target::Unknown },
+            target: if has_guess {
+                Target::Guess
+            } else {
+                Target::Unknown
+            },
             step: 0,
             depth: 0,
         };
-        Ok(Self { params, sight, n_waypoints: nw as u8, n_lifts: nl as u8, n_heads: nh as u8, rollout, prior })
+        Ok(Self {
+            params,
+            sight,
+            n_waypoints: nw as u8,
+            n_lifts: nl as u8,
+            n_heads: nh as u8,
+            rollout,
+            prior,
+        })
     }
 }
 
@@ -394,14 +517,23 @@ mod tests {
 
     fn setup() -> (Scene, ObjectSearch) {
         let scene = Scene::builtin("hidden_1").unwrap();
-        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true).unwrap();
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
+            .unwrap();
         (scene, p)
     }
 
     fn new_object(scene: &Scene, name: &str) -> NewObject {
         let o = scene.objects.iter().find(|o| o.name == name).unwrap();
-        let grasp_from = (0..scene.robot.waypoints.len()).filter(|&w| scene.robot.can_grasp_from(w, &o.obox)).fold(0, |m, w| m | 1 << w);
-        NewObject { obox: o.obox, r_move: 1.0, target_weight: 0.0, grasp_from, log_odds: [0.0; 8] }
+        let grasp_from = (0..scene.robot.waypoints.len())
+            .filter(|&w| scene.robot.can_grasp_from(w, &o.obox))
+            .fold(0, |m, w| m | 1 << w);
+        NewObject {
+            obox: o.obox,
+            r_move: 1.0,
+            target_weight: 0.0,
+            grasp_from,
+            log_odds: [0.0; 8],
+        }
     }
 
     fn with_objects(p: &ObjectSearch, objs: &[NewObject]) -> SearchState {
@@ -418,7 +550,11 @@ mod tests {
     fn moves_cost_r_min_and_change_the_configuration() {
         let (_, p) = setup();
         let mut rng = Pcg64Mcg::seed_from_u64(1);
-        for a in [Action::MoveBase(2), Action::MoveLift(1), Action::MoveHead(4)] {
+        for a in [
+            Action::MoveBase(2),
+            Action::MoveLift(1),
+            Action::MoveHead(4),
+        ] {
             let mut s = p.prior;
             let st = p.step(&mut s, a, &mut rng);
             assert_eq!(st.reward, -20.0);
@@ -429,20 +565,34 @@ mod tests {
         p.step(&mut s, Action::MoveBase(3), &mut rng);
         p.step(&mut s, Action::MoveLift(2), &mut rng);
         p.step(&mut s, Action::MoveHead(5), &mut rng);
-        assert_eq!(s.conf, RobotConf { waypoint: 3, lift: 2, head: 5 });
+        assert_eq!(
+            s.conf,
+            RobotConf {
+                waypoint: 3,
+                lift: 2,
+                head: 5
+            }
+        );
     }
 
     #[test]
     fn declare_follows_the_rule_and_the_target() {
         let (scene, p) = setup();
-        let mut s = with_objects(&p, &[new_object(&scene, "big_box"), new_object(&scene, "cup_t")]);
+        let mut s = with_objects(
+            &p,
+            &[new_object(&scene, "big_box"), new_object(&scene, "cup_t")],
+        );
         s.target = Target::Object(1);
         let mut rng = Pcg64Mcg::seed_from_u64(2);
         // Below C_t: a declare is a no-op that costs R_min.
         s.objects[1].log_odds = [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 1.0, 2.5];
         let mut t = s;
         let st = p.step(&mut t, Action::DeclareObject(1), &mut rng);
-        assert_eq!((st.reward, st.terminal), (-20.0, false), "mean of the 2 smallest is 1.75 < 2");
+        assert_eq!(
+            (st.reward, st.terminal),
+            (-20.0, false),
+            "mean of the 2 smallest is 1.75 < 2"
+        );
         // Above C_t on the target: R_max, terminal.
         s.objects[1].log_odds = [2.5; 8];
         let mut t = s;
@@ -454,7 +604,13 @@ mod tests {
         let st = p.step(&mut t, Action::DeclareObject(0), &mut rng);
         assert_eq!((st.reward, st.terminal), (-100_000.0, true));
         // n_odds = 4 is stricter: two low cells now sink the mean.
-        let p4 = ObjectSearch { params: SearchParams { n_odds: 4, ..p.params }, ..ObjectSearch::new(&scene, p.params, RolloutPolicy::Random, true).unwrap() };
+        let p4 = ObjectSearch {
+            params: SearchParams {
+                n_odds: 4,
+                ..p.params
+            },
+            ..ObjectSearch::new(&scene, p.params, RolloutPolicy::Random, true).unwrap()
+        };
         // A larger n_odds averages more cells, so two unseen cells hurt less.
         let mut o = s.objects[1];
         o.log_odds = [0.5, 0.5, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0];
@@ -468,6 +624,7 @@ mod tests {
     fn guess_declare_is_legal_inside_the_tree_only() {
         let (_, p) = setup();
         let mut s = p.prior;
+        s.guess.log_odds = [3.0; 8];
         let mut out = Vec::new();
         p.actions(&s, &mut out);
         assert!(!out.contains(&Action::DeclareGuess));
@@ -475,7 +632,17 @@ mod tests {
         out.clear();
         p.actions(&s, &mut out);
         assert!(out.contains(&Action::DeclareGuess));
-        assert!(!out.contains(&Action::MoveBase(s.conf.waypoint)), "staying put is not a move");
+        s.guess.log_odds = [1.0; 8];
+        out.clear();
+        p.actions(&s, &mut out);
+        assert!(
+            !out.contains(&Action::DeclareGuess),
+            "offered only when the rule holds"
+        );
+        assert!(
+            !out.contains(&Action::MoveBase(s.conf.waypoint)),
+            "staying put is not a move"
+        );
         let mut rng = Pcg64Mcg::seed_from_u64(3);
         s.target = Target::Guess;
         s.guess.log_odds = [3.0; 8];
@@ -493,20 +660,31 @@ mod tests {
             .into_iter()
             .map(|n| Scene::builtin(n).unwrap())
             .find_map(|sc| {
-                let name = sc.objects.iter().find(|o| new_object(&sc, &o.name).grasp_from != 0)?.name.clone();
+                let name = sc
+                    .objects
+                    .iter()
+                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?
+                    .name
+                    .clone();
                 Some((sc, name))
             })
             .expect("some built-in scene has a graspable object");
-        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true).unwrap();
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
+            .unwrap();
         let cup = new_object(&scene, &name);
-        let w = (0..64).find(|w| cup.grasp_from & (1 << w) != 0).expect("the cup is reachable from some waypoint") as u8;
+        let w = (0..64)
+            .find(|w| cup.grasp_from & (1 << w) != 0)
+            .expect("the cup is reachable from some waypoint") as u8;
         let far = (0..p.n_waypoints).find(|w| cup.grasp_from & (1 << w) == 0);
         let mut rng = Pcg64Mcg::seed_from_u64(4);
         let mut s = with_objects(&p, &[big, cup]);
         s.conf.waypoint = w;
         s.objects[1].movable = false;
         let mut t = s;
-        assert_eq!(p.step(&mut t, Action::RemoveObject(1), &mut rng).reward, -20.0);
+        assert_eq!(
+            p.step(&mut t, Action::RemoveObject(1), &mut rng).reward,
+            -20.0
+        );
         assert!(!t.objects[1].removed, "immovable in this particle");
         s.objects[1].movable = true;
         let mut t = s;
@@ -542,7 +720,10 @@ mod tests {
             n += 1;
         }
         let rate = targets as f64 / n as f64;
-        assert!((rate - 0.2).abs() < 0.06, "a non-target reads as target with 1 - p_d: {rate}");
+        assert!(
+            (rate - 0.2).abs() < 0.06,
+            "a non-target reads as target with 1 - p_d: {rate}"
+        );
         assert_eq!(p.detect(&mut o, 0, true, &mut rng), Outcome::Unseen);
         for _ in 0..40 {
             o.obstacle = false;
@@ -558,7 +739,11 @@ mod tests {
         for w in 0..p.n_waypoints {
             for l in 0..p.n_lifts {
                 for h in 0..p.n_heads {
-                    let c = RobotConf { waypoint: w, lift: l, head: h };
+                    let c = RobotConf {
+                        waypoint: w,
+                        lift: l,
+                        head: h,
+                    };
                     let cfg = p.conf_index(c);
                     let alone = p.sight.cells(cfg, &s.boxes[1], &s.boxes[..n], 0, 1);
                     let behind = p.sight.cells(cfg, &s.boxes[1], &s.boxes[..n], 0b01, 1);
@@ -577,12 +762,17 @@ mod tests {
         let big = new_object(&scene, "big_box");
         let cup = new_object(&scene, "cup_t");
         let full = with_objects(&p, &[big, cup]);
-        let conf = occluding_conf(&p, &full).expect("hidden_1 has a view where the box hides the cup");
+        let conf =
+            occluding_conf(&p, &full).expect("hidden_1 has a view where the box hides the cup");
         // The old state knows the cup only (index 0 there); the box is discovered later.
         let mut old = with_objects(&p, &[cup]);
         old.target = Target::Object(0);
-        old.conf = RobotConf { waypoint: (conf.waypoint + 1) % p.n_waypoints, ..conf };
-        old.guess_box = world::OBox::new(nalgebra::Point3::new(4.0, 0.9, 0.5), 0.0, scene.target_size);
+        old.conf = RobotConf {
+            waypoint: (conf.waypoint + 1) % p.n_waypoints,
+            ..conf
+        };
+        old.guess_box =
+            world::OBox::new(nalgebra::Point3::new(4.0, 0.9, 0.5), 0.0, scene.target_size);
         let a = Action::MoveBase(conf.waypoint);
         let seed = 99;
         let mut s1 = old;
@@ -595,15 +785,30 @@ mod tests {
         assert!(!differs2);
         // One-way replay with the box added: the cup's slot and the reward stand.
         let mut s3 = old;
-        p.add_substates(&mut s3, &Discovery { objects: vec![big] }, &mut Pcg64Mcg::seed_from_u64(7));
+        p.add_substates(
+            &mut s3,
+            &Discovery { objects: vec![big] },
+            &mut Pcg64Mcg::seed_from_u64(7),
+        );
         assert_eq!((s3.n, s3.n_old), (2, 1));
         let (st3, differs3) = p.replay_step(&mut s3, a, &mut Pcg64Mcg::seed_from_u64(seed));
         assert_eq!(st3.reward, st.reward);
-        assert_eq!(st3.obs.restricted(1), st.obs.restricted(1), "old objects observe as before");
+        assert_eq!(
+            st3.obs.restricted(1),
+            st.obs.restricted(1),
+            "old objects observe as before"
+        );
         assert_eq!(st3.obs.get(ObsKey::GUESS), st.obs.get(ObsKey::GUESS));
         assert_eq!(s3.objects[0].log_odds, s1.objects[0].log_odds);
-        assert!(differs3, "two-way, the new box would have hidden part of the cup");
-        assert_ne!(st3.obs.get(ObsKey::object_slot(1)), Outcome::Unseen, "the new box itself is observed");
+        assert!(
+            differs3,
+            "two-way, the new box would have hidden part of the cup"
+        );
+        assert_ne!(
+            st3.obs.get(ObsKey::object_slot(1)),
+            Outcome::Unseen,
+            "the new box itself is observed"
+        );
         // After settling, an ordinary step lets the box occlude the cup.
         p.settle(&mut s3);
         assert_eq!(s3.n_old, 2);
@@ -619,11 +824,19 @@ mod tests {
         let mut rng = Pcg64Mcg::seed_from_u64(8);
         let mut t = s;
         p.add_object(&mut t, &cup, &mut rng);
-        assert_eq!(t.target, Target::Object(0), "the guess predicted this discovery");
+        assert_eq!(
+            t.target,
+            Target::Object(0),
+            "the guess predicted this discovery"
+        );
         cup.target_weight = 0.0;
         let mut far = s;
         far.guess_box.center.x += 1.0;
         p.add_object(&mut far, &cup, &mut rng);
-        assert_eq!(far.target, Target::Guess, "elsewhere, weight 0: keep the guess");
+        assert_eq!(
+            far.target,
+            Target::Guess,
+            "elsewhere, weight 0: keep the guess"
+        );
     }
 }

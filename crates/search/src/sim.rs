@@ -23,7 +23,10 @@ pub struct LocalizationNoise {
 
 impl Default for LocalizationNoise {
     fn default() -> Self {
-        Self { sigma_xy: 0.03, sigma_yaw: 1.5f32.to_radians() }
+        Self {
+            sigma_xy: 0.03,
+            sigma_yaw: 1.5f32.to_radians(),
+        }
     }
 }
 
@@ -34,8 +37,10 @@ pub struct SimRobot {
     pub error: PoseError,
     pub present: Vec<bool>,
     pub noise: LocalizationNoise,
-    /// Render RGB-D frames (needed by point-cloud perception, not by the oracle).
-    pub render: bool,
+    /// Renders RGB-D frames when set (point-cloud perception needs them, the oracle not).
+    renderer: Option<world::render::Renderer>,
+    /// Sensor noise of rendered frames.
+    pub sensor_noise: world::render::NoiseModel,
     rng: Pcg64Mcg,
 }
 
@@ -44,7 +49,18 @@ impl SimRobot {
     pub fn new(scene: Scene, noise: LocalizationNoise, render: bool, seed: u64) -> Self {
         let conf = scene.robot.start;
         let present = vec![true; scene.objects.len()];
-        Self { scene, conf, error: PoseError::ZERO, present, noise, render, rng: Pcg64Mcg::seed_from_u64(seed) }
+        let renderer = render.then(|| world::render::Renderer::new(&scene));
+        let sensor_noise = world::render::NoiseModel::realistic();
+        Self {
+            scene,
+            conf,
+            error: PoseError::ZERO,
+            present,
+            noise,
+            renderer,
+            sensor_noise,
+            rng: Pcg64Mcg::seed_from_u64(seed),
+        }
     }
 
     /// The scene object an estimated box refers to: the present one whose
@@ -66,19 +82,33 @@ impl SimRobot {
     }
 
     fn true_camera(&self) -> Isometry3<f32> {
-        self.scene.robot.camera_pose(&self.conf, &self.error).unwrap_or_else(Isometry3::identity)
+        self.scene
+            .robot
+            .camera_pose(&self.conf, &self.error)
+            .unwrap_or_else(Isometry3::identity)
     }
 
     fn believed_camera(&self) -> Isometry3<f32> {
-        self.scene.robot.camera_pose(&self.conf, &PoseError::ZERO).unwrap_or_else(Isometry3::identity)
+        self.scene
+            .robot
+            .camera_pose(&self.conf, &PoseError::ZERO)
+            .unwrap_or_else(Isometry3::identity)
     }
 
     fn frame(&mut self, removed: Option<bool>, declared_target: Option<bool>) -> SensorFrame {
         let w = self.scene.robot.waypoints[self.conf.waypoint];
-        let truth = SimTruth { camera_pose: self.true_camera(), present: self.present.clone(), declared_target };
-        let rgbd = self.render.then(|| self.render_frame(&truth.camera_pose));
+        let truth = SimTruth {
+            camera_pose: self.true_camera(),
+            present: self.present.clone(),
+            declared_target,
+        };
+        let rgbd = self.render_frame(&truth.camera_pose);
         SensorFrame {
-            conf: RobotConf { waypoint: self.conf.waypoint as u8, lift: self.conf.lift as u8, head: self.conf.head as u8 },
+            conf: RobotConf {
+                waypoint: self.conf.waypoint as u8,
+                lift: self.conf.lift as u8,
+                head: self.conf.head as u8,
+            },
             believed_base: [w.x, w.y, w.yaw],
             believed_camera: self.believed_camera(),
             rgbd,
@@ -87,20 +117,38 @@ impl SimRobot {
         }
     }
 
-    fn render_frame(&mut self, true_pose: &Isometry3<f32>) -> world::RgbdFrame {
+    /// Renders from the true pose; the frame reports the believed pose, as a
+    /// real robot's AMCL estimate would (ICP corrects it).
+    fn render_frame(&mut self, true_pose: &Isometry3<f32>) -> Option<world::RgbdFrame> {
+        let r = self.renderer.as_ref()?;
         let intr = self.scene.robot.intrinsics();
-        let _ = true_pose;
-        let mut f = world::RgbdFrame { intrinsics: intr, color: vec![], depth: vec![], camera_pose: *true_pose }; // RENDER-PENDING
-        // The robot reports where it believes the camera is; ICP corrects it.
-        f.camera_pose = self.believed_camera();
-        f
+        let believed = self.believed_camera();
+        let mut f = world::RgbdFrame {
+            intrinsics: intr,
+            color: Vec::new(),
+            depth: Vec::new(),
+            camera_pose: believed,
+        };
+        r.render_into(
+            &self.present,
+            true_pose,
+            &believed,
+            &intr,
+            &self.sensor_noise,
+            &mut self.rng,
+            &mut f,
+        );
+        Some(f)
     }
 
     fn check(&self, what: &str, i: usize, n: usize, command: Command) -> Result<(), RobotError> {
         if i < n {
             Ok(())
         } else {
-            Err(RobotError::Refused { command, reason: format!("{what} index {i} out of range (have {n})") })
+            Err(RobotError::Refused {
+                command,
+                reason: format!("{what} index {i} out of range (have {n})"),
+            })
         }
     }
 }
@@ -114,7 +162,11 @@ impl Robot for SimRobot {
                 self.check("waypoint", i, nw, command)?;
                 self.conf.waypoint = i;
                 let (sx, sy) = (self.noise.sigma_xy, self.noise.sigma_yaw);
-                self.error = PoseError { dx: sx * self.gaussian(), dy: sx * self.gaussian(), dyaw: sy * self.gaussian() };
+                self.error = PoseError {
+                    dx: sx * self.gaussian(),
+                    dy: sx * self.gaussian(),
+                    dyaw: sy * self.gaussian(),
+                };
             }
             Command::MoveLift(k) => {
                 self.check("lift", k, nl, command)?;
@@ -141,7 +193,9 @@ impl Robot for SimRobot {
                 return Ok(self.frame(Some(ok), None));
             }
             Command::Declare(b) => {
-                let hit = self.match_object(&b).is_some_and(|i| i == self.scene.target);
+                let hit = self
+                    .match_object(&b)
+                    .is_some_and(|i| i == self.scene.target);
                 return Ok(self.frame(None, Some(hit)));
             }
         }

@@ -11,7 +11,9 @@ use world::OBox;
 pub const MAX_OBJECTS: usize = 24;
 
 /// Index of a robot configuration: waypoint, lift and head preset.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
 pub struct RobotConf {
     pub waypoint: u8,
     pub lift: u8,
@@ -76,7 +78,13 @@ pub struct ObjState {
 impl ObjState {
     /// A freshly detected object with all cells at log-odds 0.
     pub fn fresh(grasp_from: u64, movable: bool) -> Self {
-        Self { log_odds: [0.0; 8], grasp_from, movable, removed: false, obstacle: false }
+        Self {
+            log_odds: [0.0; 8],
+            grasp_from,
+            movable,
+            removed: false,
+            obstacle: false,
+        }
     }
 }
 
@@ -167,7 +175,11 @@ impl ObsKey {
     /// what the tree built before objects `n..` appeared could have observed.
     pub fn restricted(self, n: usize) -> Self {
         let bits = 2 * (n + 1);
-        let mask = if bits >= 64 { u64::MAX } else { (1u64 << bits) - 1 };
+        let mask = if bits >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << bits) - 1
+        };
         Self(self.0 & mask).without_guess()
     }
 }
