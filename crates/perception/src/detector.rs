@@ -91,7 +91,7 @@ impl Default for DetectorConfig {
         Self {
             sift: SiftConfig::default(),
             ratio: 0.8,
-            double_below: 200,
+            double_below: 64,
             pad_px: 4,
             min_visible_points: 15,
             visibility_tolerance: 0.03,

@@ -72,7 +72,7 @@ impl Default for IcpConfig {
             max_dist_end: 0.03,
             shrink_iterations: 10,
             scan_voxel: 0.04,
-            max_scan_points: 3000,
+            max_scan_points: 1500,
             min_correspondences: 30,
             eps_translation: 2e-4,
             eps_rotation: 2e-4,
@@ -232,9 +232,10 @@ fn evaluate(map: &PriorMap, scan: &[Point3<f32>], t: &Isometry3<f32>, tau: f32) 
     let tau2 = tau * tau;
     let (mut cost, mut sq, mut n) = (0.0f64, 0.0f64, 0usize);
     for p in scan {
-        let Some((_, d2)) = map.index.nearest(&(t * p)) else {
-            continue;
-        };
+        let d2 = map
+            .index
+            .nearest_within(&(t * p), tau)
+            .map_or(tau2, |r| r.1);
         cost += d2.min(tau2) as f64;
         if d2 < tau2 {
             sq += d2 as f64;
@@ -271,7 +272,7 @@ fn collect_pairs(
     let thr2 = thr * thr;
     for p in scan {
         let s = t * p;
-        let Some((j, d2)) = map.index.nearest(&s) else {
+        let Some((j, d2)) = map.index.nearest_within(&s, thr) else {
             continue;
         };
         if d2 > thr2 {

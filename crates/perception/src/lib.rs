@@ -34,6 +34,7 @@ pub mod pipeline;
 pub mod ply;
 pub mod segment;
 pub mod synthetic;
+pub mod timing;
 
 pub use association::{KnownObject, ObjectTracker};
 pub use detector::{SemanticScorer, SizeColorScorer, TargetClass};
