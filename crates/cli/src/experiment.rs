@@ -379,6 +379,19 @@ fn run_jobs(
             let done = s.1;
             drop(s);
             pb.inc(1);
+            pb.set_message(format!(
+                "last: {} {} #{} {}",
+                row.scene,
+                row.planner,
+                row.trial,
+                if row.error.is_some() {
+                    "error"
+                } else if row.success {
+                    "success"
+                } else {
+                    "failure"
+                }
+            ));
             let msg = format!("[{done}/{total}] {}", trial_line(&row));
             if !tty {
                 eprintln!("{msg}");

@@ -234,6 +234,33 @@ impl ReportWriter {
         );
         h.push_str("<p>Pictures: top-down room; detected objects coloured by their share of the belief of being the target (blue 0 to red 1); guess-grid probability as a heat map (normalised to its maximum); the true target ringed in red; the robot at its waypoint with the camera frustum in orange. Raw data: <a href=\"episode.json\">episode.json</a>.</p>\n");
         let steps = r.log.as_ref().map(|l| l.steps.as_slice()).unwrap_or(&[]);
+        if !steps.is_empty() {
+            h.push_str("<h2>Steps</h2>\n<table><tr><th>step</th><th>action</th><th>reward</th><th>seen</th><th>top hypothesis</th><th>planning ms</th><th>sims</th><th>nodes</th></tr>\n");
+            for s in steps {
+                let top = top_beliefs(s, 1)
+                    .first()
+                    .map(|(n, p)| format!("{n} {p:.2}"))
+                    .unwrap_or_default();
+                let seen: Vec<String> = s
+                    .seen
+                    .iter()
+                    .map(|o| format!("o{}{}", o.id, if o.new { "*" } else { "" }))
+                    .collect();
+                let _ = writeln!(
+                    h,
+                    "<tr><td><a href=\"#step{n}\">{n}</a></td><td>{}</td><td>{:.0}</td><td>{}</td><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
+                    esc(&s.action),
+                    s.reward,
+                    esc(&seen.join(" ")),
+                    esc(&top),
+                    s.planning_ms,
+                    s.sims,
+                    s.tree_nodes,
+                    n = s.step
+                );
+            }
+            h.push_str("</table>\n<p>(* = newly detected)</p>\n");
+        }
         for (i, s) in steps.iter().enumerate() {
             let _ = writeln!(
                 h,

@@ -165,14 +165,12 @@ pub fn simulate(
 
 /// Loads a scene by built-in name or path, naming it in the error.
 pub fn load_scene(name_or_path: &str) -> anyhow::Result<Scene> {
-    Scene::load(name_or_path).with_context(|| {
+    // The scene error's text already holds its cause: print it once.
+    Scene::load(name_or_path).map_err(|e| {
         if Scene::builtin_names().contains(&name_or_path) || !name_or_path.contains(['/', '.']) {
-            format!(
-                "cannot load scenario `{name_or_path}` (built-in: {})",
-                Scene::builtin_names().join(", ")
-            )
+            anyhow::anyhow!("cannot load scenario `{name_or_path}`: {e}")
         } else {
-            format!("cannot load scenario file {name_or_path}")
+            anyhow::anyhow!("cannot load scenario file {name_or_path}: {e}")
         }
     })
 }
