@@ -110,23 +110,29 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         bail!("--episodes must be at least 1");
     }
     match args.problem.as_str() {
-        "tiger" => bench(Arc::new(Tiger), &args, knowledge, 110.0, 20),
-        "rocksample-7-8" => bench(Arc::new(RockSample::new_7_8()), &args, knowledge, 20.0, 90),
+        "tiger" => bench(Arc::new(Tiger), &args, knowledge, (110.0, 0.0), 20),
+        "rocksample-7-8" => bench(
+            Arc::new(RockSample::new_7_8()),
+            &args,
+            knowledge,
+            (20.0, 20.0),
+            90,
+        ),
         "rocksample-11-11" => bench(
             Arc::new(RockSample::new_11_11()),
             &args,
             knowledge,
-            20.0,
+            (20.0, 20.0),
             90,
         ),
         "rocksample-15-15" => bench(
             Arc::new(RockSample::new_15_15()),
             &args,
             knowledge,
-            20.0,
+            (20.0, 20.0),
             90,
         ),
-        "tag" => bench(Arc::new(Tag::new()), &args, knowledge, 20.0, 90),
+        "tag" => bench(Arc::new(Tag::new()), &args, knowledge, (20.0, 0.0), 90),
         p => bail!(
             "unknown problem {p:?} (tiger | rocksample-7-8 | rocksample-11-11 | rocksample-15-15 | tag)"
         ),
@@ -156,7 +162,7 @@ fn bench<P: Pomdp + Send + 'static>(
     problem: Arc<P>,
     args: &BenchArgs,
     knowledge: Knowledge,
-    default_c: f64,
+    (default_c, default_prior): (f64, f64),
     default_steps: usize,
 ) -> anyhow::Result<()> {
     let cfg = PlannerConfig {
@@ -165,7 +171,7 @@ fn bench<P: Pomdp + Send + 'static>(
         threads: args.threads,
         knowledge,
         prior_count: args.prior_count,
-        prior_value: args.prior_value.unwrap_or(default_c),
+        prior_value: args.prior_value.unwrap_or(default_prior),
         seed: args.seed,
         ..Default::default()
     };

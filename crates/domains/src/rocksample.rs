@@ -262,11 +262,12 @@ impl RockSample {
     /// where such a rock lies that way) and check uncollected rocks checked
     /// fewer than 5 times whose net evidence is within (-2, 2).
     fn for_each_preferred(&self, s: &RockState, mut f: impl FnMut(RockAction)) {
-        if let Some(r) = self.rock_at(s.x, s.y) {
-            if s.collected & (1 << r) == 0 && s.evidence[r] > 0 {
-                f(RockAction::Sample);
-                return;
-            }
+        if let Some(r) = self.rock_at(s.x, s.y)
+            && s.collected & (1 << r) == 0
+            && s.evidence[r] > 0
+        {
+            f(RockAction::Sample);
+            return;
         }
         let (mut all_bad, mut north, mut south, mut east, mut west) =
             (true, false, false, false, false);
@@ -336,10 +337,10 @@ impl Pomdp for RockSample {
         if s.x > 0 {
             out.push(RockAction::West);
         }
-        if let Some(r) = self.rock_at(s.x, s.y) {
-            if s.collected & (1 << r) == 0 {
-                out.push(RockAction::Sample);
-            }
+        if let Some(r) = self.rock_at(s.x, s.y)
+            && s.collected & (1 << r) == 0
+        {
+            out.push(RockAction::Sample);
         }
         for i in 0..self.rocks.len() {
             if s.collected & (1 << i) == 0 {

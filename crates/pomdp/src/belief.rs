@@ -24,6 +24,15 @@ pub struct Belief<S> {
     pub particles: Vec<S>,
 }
 
+/// How many particles an update aims for, and how hard it tries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BeliefTarget {
+    /// Particles of the updated belief.
+    pub particles: usize,
+    /// Bound on rejection-sampling tries (0 skips rejection).
+    pub rejection_tries: usize,
+}
+
 /// Where the particles of an updated belief came from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BeliefUpdate {
@@ -72,37 +81,29 @@ impl<S: Clone> Belief<S> {
     }
 
     /// The belief after the real step `(a, o)`: the node's particles
-    /// `survivors`, filled up to `n` as the module documentation says.
-    /// `rejection_tries` bounds stage 1 (0 skips it).
+    /// `survivors`, filled up to `target.particles` as the module
+    /// documentation says.
     pub fn updated<P, R>(
         &self,
         problem: &P,
         survivors: &[S],
         a: P::Action,
         o: &P::Obs,
-        n: usize,
-        rejection_tries: usize,
+        target: BeliefTarget,
         rng: &mut R,
     ) -> (Self, BeliefUpdate)
     where
         P: Pomdp<State = S>,
         R: Rng + ?Sized,
     {
-        let n = n.max(1);
+        let n = target.particles.max(1);
         let mut stats = BeliefUpdate::default();
         let mut next: Vec<S> = take_spread(survivors, n);
         stats.kept = next.len();
         if next.len() < n && !self.particles.is_empty() {
-            stats.rejection = fill_by_rejection(
-                problem,
-                &self.particles,
-                a,
-                o,
-                n,
-                rejection_tries,
-                &mut next,
-                rng,
-            );
+            let tries = (n, target.rejection_tries);
+            stats.rejection =
+                fill_by_rejection(problem, &self.particles, (a, o), tries, &mut next, rng);
         }
         while next.len() < n {
             match problem.reinvigorate(&next, a, o, rng) {
@@ -139,10 +140,8 @@ fn take_spread<S: Clone>(xs: &[S], n: usize) -> Vec<S> {
 fn fill_by_rejection<P, R>(
     problem: &P,
     prev: &[P::State],
-    a: P::Action,
-    o: &P::Obs,
-    n: usize,
-    tries: usize,
+    (a, o): (P::Action, &P::Obs),
+    (n, tries): (usize, usize),
     next: &mut Vec<P::State>,
     rng: &mut R,
 ) -> usize

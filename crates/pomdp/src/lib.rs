@@ -28,7 +28,7 @@ pub mod util;
 #[cfg(test)]
 mod toy;
 
-pub use belief::{Belief, BeliefUpdate};
+pub use belief::{Belief, BeliefTarget, BeliefUpdate};
 pub use config::{Budget, ConfigError, Knowledge, PlannerConfig};
 pub use model::{GrowingPomdp, Pomdp, Step};
 pub use planner::{ActionValue, GrowStats, PlanError, PlanOutcome, Planner, TreeSnapshot};

@@ -96,8 +96,12 @@ impl std::error::Error for PlanError {}
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct TreeSnapshot {
     /// Sorted by path.
-    pub nodes: Vec<(Vec<(u32, u32)>, u32, Vec<(u32, u64, u32)>)>,
+    pub nodes: Vec<SnapshotNode>,
 }
+
+/// One observation node of a [`TreeSnapshot`]: `(path, N(h), [(N(h,a),
+/// Q(h,a) bits, n_replay_differs)])`.
+pub type SnapshotNode = (Vec<(u32, u32)>, u32, Vec<(u32, u64, u32)>);
 
 /// POMCP with GPOMCP tree reuse, over `P`.
 pub struct Planner<P: Pomdp> {

@@ -5,7 +5,7 @@
 //! One `seed` fixes an episode: the true state and its transitions use one
 //! generator, the planner another, both derived from the seed.
 
-use crate::belief::{Belief, BeliefUpdate};
+use crate::belief::{Belief, BeliefTarget, BeliefUpdate};
 use crate::config::{Budget, ConfigError, PlannerConfig};
 use crate::model::Pomdp;
 use crate::planner::{PlanError, Planner};
@@ -127,8 +127,10 @@ pub fn run_episode<P: Pomdp>(
             survivors,
             plan.action,
             &step.obs,
-            ep.belief_particles,
-            ep.rejection_tries,
+            BeliefTarget {
+                particles: ep.belief_particles,
+                rejection_tries: ep.rejection_tries,
+            },
             &mut belief_rng,
         );
         out.belief.accumulate(&stats);

@@ -170,7 +170,7 @@ impl GrowingPomdp for LampsProblem {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::belief::Belief;
+    use crate::belief::{Belief, BeliefTarget};
     use crate::config::{Budget, PlannerConfig};
     use crate::planner::{Planner, snapshot_from};
     use crate::search::ucb_score;
@@ -523,16 +523,46 @@ mod tests {
         let empty = Belief {
             particles: Vec::new(),
         };
-        let (b, st) = empty.updated(&p, &[], LampAction::Look(0), &0, 10, 100, &mut rng);
+        let (b, st) = empty.updated(
+            &p,
+            &[],
+            LampAction::Look(0),
+            &0,
+            BeliefTarget {
+                particles: 10,
+                rejection_tries: 100,
+            },
+            &mut rng,
+        );
         assert_eq!((b.len(), st.prior, st.kept), (10, 10, 0));
         let few = belief(3, 4);
-        let (b, st) = empty.updated(&p, &few, LampAction::Look(0), &0, 10, 0, &mut rng);
+        let (b, st) = empty.updated(
+            &p,
+            &few,
+            LampAction::Look(0),
+            &0,
+            BeliefTarget {
+                particles: 10,
+                rejection_tries: 0,
+            },
+            &mut rng,
+        );
         assert_eq!((b.len(), st.kept, st.duplicated, st.prior), (10, 3, 7, 0));
         // Rejection from a previous belief fills with consistent particles.
         let prev = Belief {
             particles: belief(200, 5),
         };
-        let (b, st) = prev.updated(&p, &[], LampAction::Look(0), &0b01, 20, 5000, &mut rng);
+        let (b, st) = prev.updated(
+            &p,
+            &[],
+            LampAction::Look(0),
+            &0b01,
+            BeliefTarget {
+                particles: 20,
+                rejection_tries: 5000,
+            },
+            &mut rng,
+        );
         assert_eq!((b.len(), st.rejection), (20, 20));
     }
 }
