@@ -131,7 +131,7 @@ impl TopDown {
         for f in &scene.furniture {
             let hull = f.hull();
             let c = self.to_px(hull.center.x, hull.center.y);
-            furn.push((self.poly(&hull), format!("{}", f.name), c));
+            furn.push((self.poly(&hull), f.name.clone(), c));
         }
         let boards: Vec<Vec<(i32, i32)>> = scene
             .surfaces
