@@ -153,3 +153,43 @@ fn two_frames_of_the_demo_scene() {
         assert_eq!(o.id, id0);
     }
 }
+
+#[test]
+fn bad_frames_are_errors_or_empty_never_panics() {
+    let scene = SynthScene::demo();
+    let mut p = pipeline(&scene);
+    let truth = camera(2.0, 1.0);
+    let mut frame = scene.render(intrinsics(), &truth, truth);
+    // NaN and negative depths are no returns
+    for (i, d) in frame.depth.iter_mut().enumerate() {
+        if i % 3 == 0 {
+            *d = f32::NAN;
+        } else if i % 3 == 1 {
+            *d = -1.0;
+        }
+    }
+    let obs = p.process(&frame, (2.0, 1.0, 1.57), 0.19).unwrap();
+    assert!(obs.objects.len() <= scene.objects.len());
+    // no returns at all: an empty observation at the believed pose
+    frame.depth.iter_mut().for_each(|d| *d = 0.0);
+    let obs = p.process(&frame, (2.0, 1.0, 1.57), 0.19).unwrap();
+    assert_eq!(obs.camera_pose, frame.camera_pose);
+    // buffers that do not match the intrinsics
+    frame.depth.truncate(10);
+    assert!(p.process(&frame, (2.0, 1.0, 1.57), 0.19).is_err());
+}
+
+#[test]
+fn same_seed_same_observation() {
+    let scene = SynthScene::demo();
+    let truth = camera(2.0, 1.0);
+    let frame = scene.render(intrinsics(), &truth, truth);
+    let a = pipeline(&scene)
+        .process(&frame, (2.0, 1.0, 1.57), 0.19)
+        .unwrap();
+    let b = pipeline(&scene)
+        .process(&frame, (2.0, 1.0, 1.57), 0.19)
+        .unwrap();
+    assert_eq!(a, b);
+    assert!(!a.objects.is_empty());
+}
