@@ -1,0 +1,141 @@
+//! Measurements behind `gpomcp bench --problem search-*`: planner throughput on
+//! the object-search scenes and the cost of GPOMCP tree reuse.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use pomdp::{Budget, Knowledge, Planner, PlannerConfig};
+use rand::SeedableRng;
+use rand_pcg::Pcg64Mcg;
+use serde::Serialize;
+use world::{Scene, SurfaceGrid};
+
+use crate::belief::{Belief, Known};
+use crate::grid::GuessGrid;
+use crate::params::SearchParams;
+use crate::problem::{Discovery, NewObject, ObjectSearch, RolloutPolicy};
+
+/// One reuse-cost measurement.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReuseCost {
+    pub scene: String,
+    /// Simulations in the tree before growth (and replayed by it).
+    pub sims: u64,
+    /// Objects added by the growth.
+    pub added: usize,
+    /// Time of the fresh simulations that built the tree (ms).
+    pub fresh_ms: f64,
+    /// Time of the rebuild by replay (ms).
+    pub rebuild_ms: f64,
+    /// `rebuild_ms / fresh_ms`.
+    pub ratio: f64,
+    pub nodes_before: usize,
+    pub nodes_after: usize,
+    /// Share of replayed steps whose two-way replay observed differently.
+    pub differs_share: f64,
+}
+
+fn planner_on(
+    scene: &Scene,
+    reuse: bool,
+) -> (
+    Arc<ObjectSearch>,
+    Planner<ObjectSearch>,
+    Vec<crate::SearchState>,
+) {
+    let p = Arc::new(
+        ObjectSearch::new(
+            scene,
+            SearchParams::default(),
+            RolloutPolicy::DeclareOrMove,
+            true,
+        )
+        .expect("built-in scenes are valid"),
+    );
+    let cfg = PlannerConfig {
+        exploration: 50_000.0,
+        reuse,
+        knowledge: Knowledge::Preferred,
+        prior_count: 0,
+        prior_value: 0.0,
+        max_depth: 50,
+        ..Default::default()
+    };
+    let planner = Planner::new(p.clone(), cfg).expect("valid planner config");
+    let t = scene.target_size;
+    let ts = [t.x, t.y, t.z];
+    let grid = GuessGrid::new(
+        SurfaceGrid::new(scene, 0.02),
+        &scene.surfaces,
+        ts,
+        0.85,
+        10.0,
+    )
+    .expect("scene has surfaces");
+    let b = Belief::initial(
+        &p,
+        &Known::default(),
+        &grid,
+        ts,
+        1000,
+        &mut Pcg64Mcg::seed_from_u64(1),
+    );
+    (p, planner, b.particles)
+}
+
+/// Builds a tree of `sims` fresh simulations with nothing detected, then
+/// grows it with the scene's first `added` objects, timing both.
+pub fn reuse_cost(scene: &Scene, sims: u64, added: usize, seed: u64) -> ReuseCost {
+    let (_, mut planner, belief) = planner_on(scene, true);
+    let t0 = Instant::now();
+    let _ = planner.plan(
+        &belief,
+        Budget::Sims(sims),
+        &mut Pcg64Mcg::seed_from_u64(seed),
+    );
+    let fresh_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let nodes_before = planner.tree_nodes();
+    let objects = scene
+        .objects
+        .iter()
+        .take(added)
+        .map(|o| {
+            let grasp_from = (0..scene.robot.waypoints.len())
+                .filter(|&w| scene.robot.can_grasp_from(w, &o.obox))
+                .fold(0u64, |m, w| m | (1 << w));
+            NewObject {
+                obox: o.obox,
+                r_move: o.movable,
+                target_weight: 0.5,
+                grasp_from,
+                log_odds: [0.0; 8],
+            }
+        })
+        .collect();
+    let g = planner.grow(&Discovery { objects });
+    let rebuild_ms = g.elapsed.as_secs_f64() * 1e3;
+    ReuseCost {
+        scene: scene.name.clone(),
+        sims,
+        added,
+        fresh_ms,
+        rebuild_ms,
+        ratio: rebuild_ms / fresh_ms.max(1e-9),
+        nodes_before,
+        nodes_after: planner.tree_nodes(),
+        differs_share: g.differs_share,
+    }
+}
+
+/// Simulations per second of one planning call of `sims` from the start belief.
+pub fn sims_per_second(scene: &Scene, sims: u64, seed: u64) -> f64 {
+    let (_, mut planner, belief) = planner_on(scene, false);
+    let t0 = Instant::now();
+    let out = planner.plan(
+        &belief,
+        Budget::Sims(sims),
+        &mut Pcg64Mcg::seed_from_u64(seed),
+    );
+    let dt = t0.elapsed().as_secs_f64();
+    out.map_or(0.0, |o| o.sims as f64 / dt.max(1e-9))
+}
