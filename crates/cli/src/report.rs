@@ -84,15 +84,28 @@ impl ReportWriter {
 
     /// Writes `episode.json` through a temporary file, so a reader never sees half of it.
     fn write_json(&self) -> anyhow::Result<()> {
-        let mut r = self.report.clone();
-        if r.log.is_none() && !self.steps.is_empty() {
-            r.log = Some(self.partial_log());
-        }
+        let r = self.snapshot();
         let path = self.json_path();
         let tmp = self.dir.join("episode.json.tmp");
         let text = serde_json::to_string_pretty(&r).context("serialising the episode")?;
         std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
         std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// The report as it stands, with the steps so far as its log while none came back.
+    fn snapshot(&self) -> EpisodeReport {
+        let mut r = self.report.clone();
+        if r.log.is_none() && !self.steps.is_empty() {
+            r.log = Some(self.partial_log());
+        }
+        r
+    }
+
+    /// Writes `index.html` (also while the episode runs, so an interrupted run can be looked at).
+    fn write_index(&self) -> anyhow::Result<()> {
+        let path = self.dir.join("index.html");
+        std::fs::write(&path, self.index_html())
+            .with_context(|| format!("cannot write {}", path.display()))
     }
 
     /// The log of the steps seen so far, for an episode that never returned one.
@@ -143,7 +156,7 @@ impl ReportWriter {
         }
         self.report.pictures.push(pic);
         self.target_known.push(target_known_index(view));
-        if let Err(e) = self.write_json() {
+        if let Err(e) = self.write_json().and_then(|_| self.write_index()) {
             self.report
                 .warnings
                 .push(format!("step {}: {e:#}", view.log.step));
@@ -172,14 +185,13 @@ impl ReportWriter {
         }
         // The episode is the valuable part: write it before anything else.
         self.write_json()?;
-        let html = self.index_html();
-        let path = self.dir.join("index.html");
-        std::fs::write(&path, html).with_context(|| format!("cannot write {}", path.display()))?;
+        self.write_index()?;
         Ok(self.report)
     }
 
     fn index_html(&self) -> String {
-        let r = &self.report;
+        let snap = self.snapshot();
+        let r = &snap;
         let mut h = String::new();
         let title = format!(
             "{} / {} / seed {}",
