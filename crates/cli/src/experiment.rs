@@ -224,14 +224,18 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     let mut planners = args.planners.clone();
     planners.dedup();
 
+    // A perception that cannot be built fails here, not once per trial.
+    crate::run::make_perceiver(args.solver.perception, &scenes[0].1, 0)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let (existing, warnings) = read_rows(&jsonl)?;
     for w in &warnings {
         eprintln!("warning: {w}");
     }
+    // Trials that ended on an error are run again (the newer line wins in the tables).
     let done: HashMap<(String, String, usize), String> = existing
         .iter()
+        .filter(|r| r.error.is_none())
         .map(|r| {
             (
                 (r.scene.clone(), r.planner.clone(), r.trial),
@@ -294,6 +298,14 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
                 .unwrap_or(1)
         })
         .max(1);
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    if n_jobs > cores && jobs.iter().any(|j| j.cfg.time_ms.is_some()) {
+        eprintln!(
+            "warning: --jobs {n_jobs} > {cores} cores with a planning-time budget: trials share cores and plan fewer simulations"
+        );
+    }
     eprintln!(
         "experiment: {} scenes x {} planners x {} trials = {} trials; {} already in {}, {} to run on {} jobs",
         scenes.len(),
@@ -479,12 +491,29 @@ fn run_trial(arg: &str, scene: &Scene, job: &Job, perception: PerceptionKind) ->
     row
 }
 
+/// One row per (scene, planner, trial): the last one in the file (a retried trial supersedes its error).
+pub fn latest_rows(rows: Vec<TrialRow>) -> Vec<TrialRow> {
+    let mut index: HashMap<(String, String, usize), usize> = HashMap::new();
+    let mut out: Vec<TrialRow> = Vec::new();
+    for r in rows {
+        match index.get(&(r.scene.clone(), r.planner.clone(), r.trial)) {
+            Some(&i) => out[i] = r,
+            None => {
+                index.insert((r.scene.clone(), r.planner.clone(), r.trial), out.len());
+                out.push(r);
+            }
+        }
+    }
+    out
+}
+
 fn write_and_print_tables(dir: &Path, jsonl: &Path) -> anyhow::Result<()> {
     let (rows, warnings) = read_rows(jsonl)?;
     for w in &warnings {
         eprintln!("warning: {w}");
     }
     anyhow::ensure!(!rows.is_empty(), "{} holds no trials", jsonl.display());
+    let rows = latest_rows(rows);
     let t = table::Tables::from_rows(&rows);
     let md = t.markdown(&dir.display().to_string());
     let md_path = dir.join("table.md");

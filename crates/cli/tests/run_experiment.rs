@@ -401,6 +401,32 @@ fn experiment_writes_resumes_and_tabulates() {
     assert!(md2.contains("| scene | gpomcp_m | pomcp |"));
     assert!(md2.contains("| hidden_1 | 2 / 0 | 2 / 0 |"), "{md2}");
 
+    // A trial that ended on an error is retried; the new line supersedes it.
+    let lines: Vec<String> = std::fs::read_to_string(&jsonl)
+        .unwrap()
+        .lines()
+        .filter(|l| serde_json::from_str::<serde_json::Value>(l).is_ok())
+        .map(String::from)
+        .collect();
+    let mut failed: serde_json::Value = serde_json::from_str(&lines[0]).unwrap();
+    let original = failed.clone();
+    failed["error"] = "robot: robot connection lost: test".into();
+    failed["discounted_return"] = 0.0.into();
+    std::fs::write(&jsonl, format!("{}\n{}\n", lines[1..].join("\n"), failed)).unwrap();
+    let out = run(&args);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("3 already in"),
+        "{}",
+        text(&out.stderr)
+    );
+    let rows = json_lines(&jsonl);
+    assert_eq!(rows.len(), 5, "the error line stays, the retry is appended");
+    assert_eq!(rows[4]["discounted_return"], original["discounted_return"]);
+    assert!(rows[4]["error"].is_null());
+    let md3 = std::fs::read_to_string(out_dir.join("table.md")).unwrap();
+    assert!(md3.contains("| hidden_1 | 2 / 0 | 2 / 0 |"), "{md3}");
+
     // A different configuration in the same folder is refused, not mixed in.
     let mut other = args.to_vec();
     other[8] = "120";
@@ -411,7 +437,7 @@ fn experiment_writes_resumes_and_tabulates() {
         "{}",
         text(&out.stderr)
     );
-    assert_eq!(json_lines_lenient(&jsonl).len(), 4);
+    assert_eq!(json_lines_lenient(&jsonl).len(), 5);
 }
 
 /// Lines that parse (a cut line left by an interruption is skipped, as the binary does).
