@@ -129,14 +129,10 @@ pub fn make_perceiver(
             OracleNoise::default(),
             seed,
         ))),
-        // `search::pointcloud::PointCloudPerception` does not exist yet; wire
-        // it here (`Box::new(PointCloudPerception::new(scene, seed))`) once it does.
-        PerceptionKind::Pointcloud => {
-            let _ = (scene, seed);
-            anyhow::bail!(
-                "pointcloud perception is not wired yet (search::pointcloud::PointCloudPerception does not exist); use --perception oracle"
-            )
-        }
+        PerceptionKind::Pointcloud => Ok(Box::new(
+            search::pointcloud::PointCloudPerception::new(scene, seed)
+                .map_err(|e| anyhow::anyhow!("pointcloud perception for scene '{}': {e}", scene.name))?,
+        )),
     }
 }
 

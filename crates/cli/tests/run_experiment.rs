@@ -208,7 +208,7 @@ fn sims_and_time_ms_are_exclusive() {
 }
 
 #[test]
-fn pointcloud_is_refused_clearly_until_wired() {
+fn pointcloud_perception_runs_an_episode_from_rendered_frames() {
     let dir = tmp("pointcloud");
     let out = run(&[
         "run",
@@ -222,19 +222,12 @@ fn pointcloud_is_refused_clearly_until_wired() {
         "--report",
         dir.to_str().unwrap(),
     ]);
-    if !out.status.success() {
-        let se = text(&out.stderr);
-        assert!(
-            se.contains("pointcloud perception is not wired yet"),
-            "{se}"
-        );
-        // The failure is recorded, not lost.
-        let ep: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("episode.json")).unwrap())
-                .unwrap();
-        assert_eq!(ep["status"], "error");
-        assert!(ep["error"].as_str().unwrap().contains("not wired yet"));
-    }
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let ep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("episode.json")).unwrap()).unwrap();
+    assert_eq!(ep["log"]["perception"], "pointcloud", "{ep}");
+    assert!(ep["log"]["steps"].as_array().is_some_and(|s| !s.is_empty()));
+    assert!(ep["log"]["objects_detected"].as_u64().unwrap() >= 1, "the pipeline finds objects in rendered frames");
 }
 
 #[test]

@@ -12,6 +12,7 @@ pub mod episode;
 pub mod grid;
 pub mod params;
 pub mod perceive;
+pub mod pointcloud;
 pub mod problem;
 pub mod robot;
 pub mod sim;

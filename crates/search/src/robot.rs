@@ -46,6 +46,8 @@ pub struct SensorFrame {
     pub rgbd: Option<RgbdFrame>,
     /// For a `Remove`: whether the object was grasped and put away.
     pub removed: Option<bool>,
+    /// For a successful `Remove`: the box that was taken away.
+    pub removed_box: Option<OBox>,
     /// Simulator ground truth; `None` on a real robot.
     pub truth: Option<SimTruth>,
 }

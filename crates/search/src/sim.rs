@@ -96,6 +96,10 @@ impl SimRobot {
     }
 
     fn frame(&mut self, removed: Option<bool>, declared_target: Option<bool>) -> SensorFrame {
+        self.frame_with(removed, None, declared_target)
+    }
+
+    fn frame_with(&mut self, removed: Option<bool>, removed_box: Option<OBox>, declared_target: Option<bool>) -> SensorFrame {
         let w = self.scene.robot.waypoints[self.conf.waypoint];
         let truth = SimTruth {
             camera_pose: self.true_camera(),
@@ -113,6 +117,7 @@ impl SimRobot {
             believed_camera: self.believed_camera(),
             rgbd,
             removed,
+            removed_box,
             truth: Some(truth),
         }
     }
@@ -190,7 +195,7 @@ impl Robot for SimRobot {
                     }
                     _ => false,
                 };
-                return Ok(self.frame(Some(ok), None));
+                return Ok(self.frame_with(Some(ok), ok.then_some(b), None));
             }
             Command::Declare(b) => {
                 let hit = self
