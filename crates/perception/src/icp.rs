@@ -227,22 +227,53 @@ fn threshold(cfg: &IcpConfig, it: usize) -> f32 {
     cfg.max_dist_start * (cfg.max_dist_end / cfg.max_dist_start).powf(f)
 }
 
-/// Truncated cost, inlier RMS and inlier share of `scan` under `t`.
+/// Truncated cost, inlier RMS and inlier share of `scan` under `t`. The
+/// residual is the point-to-plane distance to the nearest map point (its
+/// point distance where the normal is unknown): with a map sampled every
+/// 2 cm the point distance of a perfectly aligned point is up to 1.4 cm,
+/// which drowns a centimetre of misalignment. In planar mode, points whose
+/// nearest map point lies on a horizontal surface are left out (they cannot
+/// tell planar poses apart), unless nothing else is left.
 fn evaluate(map: &PriorMap, scan: &[Point3<f32>], t: &Isometry3<f32>, tau: f32) -> (f32, f32, f32) {
+    evaluate_dof(map, scan, t, tau, true)
+}
+
+fn evaluate_dof(
+    map: &PriorMap,
+    scan: &[Point3<f32>],
+    t: &Isometry3<f32>,
+    tau: f32,
+    skip_horizontal: bool,
+) -> (f32, f32, f32) {
     let tau2 = tau * tau;
-    let (mut cost, mut sq, mut n) = (0.0f64, 0.0f64, 0usize);
+    let (mut cost, mut sq, mut n, mut m) = (0.0f64, 0.0f64, 0usize, 0usize);
     for p in scan {
-        let d2 = map
-            .index
-            .nearest_within(&(t * p), tau)
-            .map_or(tau2, |r| r.1);
+        let q = t * p;
+        let d2 = match map.index.nearest_within(&q, tau) {
+            Some((j, d2)) => {
+                let nrm = map.normals[j];
+                if skip_horizontal && nrm.z.abs() > 0.9 {
+                    continue;
+                }
+                if nrm == Vector3::zeros() {
+                    d2
+                } else {
+                    (q - map.points[j]).dot(&nrm).powi(2)
+                }
+            }
+            None => tau2,
+        };
+        m += 1;
         cost += d2.min(tau2) as f64;
         if d2 < tau2 {
             sq += d2 as f64;
             n += 1;
         }
     }
-    let m = scan.len().max(1) as f64;
+    if m == 0 && skip_horizontal {
+        return evaluate_dof(map, scan, t, tau, false);
+    }
+    let m = m.max(1) as f64;
     let rms = if n > 0 {
         (sq / n as f64).sqrt() as f32
     } else {
@@ -379,6 +410,9 @@ fn p2l_full(p: &Pairs) -> Option<Isometry3<f32>> {
     ))
 }
 
+/// Eigenvalue share below which a planar direction counts as unconstrained.
+pub const DEGENERATE_RATIO: f64 = 0.02;
+
 /// Linearised point-to-plane restricted to yaw, x, y.
 fn p2l_planar(p: &Pairs) -> Option<Isometry3<f32>> {
     let c = centroid(&p.src);
@@ -391,9 +425,24 @@ fn p2l_planar(p: &Pairs) -> Option<Isometry3<f32>> {
         a += row * row.transpose();
         b += row * r;
     }
-    let scale = a.trace().max(1e-12) * 1e-9;
-    a += Matrix3::identity() * scale;
-    let x = a.cholesky()?.solve(&b);
+    // Degeneracy-aware solve (Zhang et al. 2016, "solution remapping"): a view
+    // of one wall or of table tops and floor only constrains some directions;
+    // the least-squares step along the others is noise (measured on rendered
+    // frames: 2.8 cm -> 4.9 cm). Directions whose eigenvalue is below
+    // `DEGENERATE_RATIO` of the largest are left unchanged.
+    if !(a.trace() > 0.0) {
+        return None;
+    }
+    let eig = nalgebra::SymmetricEigen::new(a);
+    let lmax = eig.eigenvalues.max();
+    let mut x = Vector3::<f64>::zeros();
+    for k in 0..3 {
+        let l = eig.eigenvalues[k];
+        if l > DEGENERATE_RATIO * lmax {
+            let v = eig.eigenvectors.column(k);
+            x += v * (v.dot(&b) / l);
+        }
+    }
     let yaw = x[0] as f32;
     Some(planar_iso(yaw, &c, c.x + x[1] as f32, c.y + x[2] as f32))
 }

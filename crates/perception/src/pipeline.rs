@@ -55,6 +55,10 @@ pub struct PipelineConfig {
     pub visited_merge_distance: f32,
     /// Seed of the pipeline's own rng (`process`); `process_with_rng` takes one instead.
     pub seed: u64,
+    /// While the believed base pose is unchanged (head or lift moves, manipulation),
+    /// the base's localization error is the same: ICP starts from the last
+    /// correction at that base, with this first correspondence threshold (m).
+    pub icp_warm_dist_start: f32,
 }
 
 impl Default for PipelineConfig {
@@ -75,6 +79,7 @@ impl Default for PipelineConfig {
             min_frame_points: 20,
             visited_merge_distance: 0.05,
             seed: 0x5EED,
+            icp_warm_dist_start: 0.08,
         }
     }
 }
@@ -125,6 +130,8 @@ pub struct Pipeline {
     debug: FrameDebug,
     gray: GrayImage,
     idx: Vec<usize>,
+    /// The believed base pose of the last frame and ICP's correction there.
+    base_correction: Option<((f32, f32, f32), Isometry3<f32>)>,
 }
 
 /// One cluster of the fused cloud in this frame.
@@ -183,6 +190,7 @@ impl Pipeline {
             debug: FrameDebug::default(),
             gray: GrayImage::default(),
             idx: Vec::new(),
+            base_correction: None,
         })
     }
 
@@ -247,7 +255,7 @@ impl Pipeline {
 
         // line 1: localization correction
         let t = Instant::now();
-        let icp = self.localize(&cloud.points)?;
+        let icp = self.localize(&cloud.points, base_pose_believed)?;
         let corr = icp.as_ref().map_or(Isometry3::identity(), |r| r.correction);
         if corr != Isometry3::identity() {
             cloud.points.iter_mut().for_each(|p| *p = corr * *p);
@@ -398,15 +406,57 @@ impl Pipeline {
         })
     }
 
-    /// Line 1, tolerant of frames ICP cannot use (too few points: keep the believed pose).
-    fn localize(&self, points: &[Point3<f32>]) -> Result<Option<IcpResult>, PerceptionError> {
+    /// Line 1, tolerant of frames ICP cannot use (too few points: keep the
+    /// believed pose, or the last correction at the same believed base).
+    fn localize(
+        &mut self,
+        points: &[Point3<f32>],
+        base: (f32, f32, f32),
+    ) -> Result<Option<IcpResult>, PerceptionError> {
         if !self.cfg.icp_enabled || self.map.index.is_empty() {
             return Ok(None);
         }
-        match icp_align(&self.map, points, &self.cfg.icp) {
-            Ok(r) => Ok(Some(r)),
+        let same = |b: &(f32, f32, f32)| {
+            (b.0 - base.0).abs() < 1e-3
+                && (b.1 - base.1).abs() < 1e-3
+                && (b.2 - base.2).abs() < 1e-3
+        };
+        let prior = self
+            .base_correction
+            .filter(|(b, _)| same(b))
+            .map(|(_, c)| c);
+        let r = match prior {
+            Some(c) => {
+                let moved: Vec<Point3<f32>> = points.iter().map(|p| c * p).collect();
+                let cfg = IcpConfig {
+                    max_dist_start: self.cfg.icp_warm_dist_start.max(self.cfg.icp.max_dist_end),
+                    ..self.cfg.icp.clone()
+                };
+                icp_align(&self.map, &moved, &cfg).map(|mut r| {
+                    r.correction = r.correction * c;
+                    r
+                })
+            }
+            None => icp_align(&self.map, points, &self.cfg.icp),
+        };
+        match r {
+            Ok(r) => {
+                self.base_correction = Some((base, r.correction));
+                Ok(Some(r))
+            }
             Err(PerceptionError::TooFewPoints { .. }) | Err(PerceptionError::EmptyCloud(_)) => {
-                Ok(None)
+                let c = prior.unwrap_or_else(Isometry3::identity);
+                self.base_correction = Some((base, c));
+                Ok(prior.map(|c| IcpResult {
+                    correction: c,
+                    rms: f32::NAN,
+                    inlier_fraction: f32::NAN,
+                    initial_rms: f32::NAN,
+                    initial_inlier_fraction: f32::NAN,
+                    iterations: 0,
+                    converged: false,
+                    accepted: false,
+                }))
             }
             Err(e) => Err(e),
         }
