@@ -73,6 +73,10 @@ pub struct BenchArgs {
     /// playing episodes (`--episodes` plans of `--sims` each, fresh trees).
     #[arg(long)]
     throughput: bool,
+    /// With `--problem lamps`: time `grow` (replaying every stored history
+    /// with one added lamp) against the fresh simulations that stored them.
+    #[arg(long)]
+    reuse_cost: bool,
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
@@ -108,6 +112,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
+    }
+    if args.reuse_cost || args.problem == "lamps" {
+        if !(args.reuse_cost && args.problem == "lamps") {
+            bail!("--reuse-cost goes with --problem lamps (the growing toy problem)");
+        }
+        return reuse_cost(&args);
     }
     match args.problem.as_str() {
         "tiger" => bench(Arc::new(Tiger), &args, knowledge, (110.0, 0.0), 20),
@@ -370,6 +380,66 @@ fn report(p: &Point, args: &BenchArgs) {
             p.wall_s
         );
     }
+}
+
+/// Reuse cost on the growing toy problem: `--episodes` rounds of `--sims`
+/// fresh simulations (reuse on), then a `grow` that replays them all.
+fn reuse_cost(args: &BenchArgs) -> anyhow::Result<()> {
+    use pomdp::toy::{AddLamps, LampsProblem};
+    let sims = args.sims.unwrap_or(16384);
+    let cfg = PlannerConfig {
+        exploration: args.c.unwrap_or(20.0),
+        max_depth: args.max_depth,
+        threads: args.threads,
+        reuse: true,
+        ..Default::default()
+    };
+    let problem = Arc::new(LampsProblem);
+    let mut rng = pomdp::util::rng_from_seed(args.seed);
+    let belief = Belief::from_prior(&*problem, args.particles, &mut rng);
+    let mut planner = Planner::new(problem, cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (mut fresh, mut grow, mut replayed, mut share) =
+        (Duration::ZERO, Duration::ZERO, 0u64, 0.0);
+    for _ in 0..args.episodes {
+        planner.reset();
+        let out = planner
+            .plan(&belief.particles, Budget::Sims(sims), &mut rng)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        fresh += out.elapsed;
+        let g = planner.grow(&AddLamps {
+            count: 1,
+            blockers: None,
+        });
+        grow += g.elapsed;
+        replayed += g.histories_replayed;
+        share += g.differs_share;
+    }
+    let n = args.episodes as f64;
+    let line = serde_json::json!({
+        "problem": "lamps",
+        "sims_per_round": sims,
+        "rounds": args.episodes,
+        "threads": args.threads,
+        "fresh_ms_per_round": fresh.as_secs_f64() * 1e3 / n,
+        "grow_ms_per_round": grow.as_secs_f64() * 1e3 / n,
+        "grow_over_fresh": grow.as_secs_f64() / fresh.as_secs_f64().max(1e-12),
+        "histories_replayed_per_round": replayed as f64 / n,
+        "differs_share": share / n,
+        "peak_mib": peak_mib(),
+    });
+    if args.json {
+        println!("{line}");
+    } else {
+        println!(
+            "lamps: {sims} fresh simulations {:.2} ms, grow (replaying {:.0} histories) {:.2} ms: {:.2}x; differs share {:.3}",
+            fresh.as_secs_f64() * 1e3 / n,
+            replayed as f64 / n,
+            grow.as_secs_f64() * 1e3 / n,
+            grow.as_secs_f64() / fresh.as_secs_f64().max(1e-12),
+            share / n
+        );
+    }
+    Ok(())
 }
 
 /// Peak resident memory (VmHWM of /proc/self/status), MiB; NaN elsewhere.

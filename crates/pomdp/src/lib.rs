@@ -8,6 +8,8 @@
 //!   reuse (Chen & Kurniawati 2023, appendix Algorithms 2-5) and the
 //!   belief-difference UCB term.
 //! - [`belief`]: the unweighted particle belief and its reinvigoration.
+//! - [`toy`]: "lamps", a tiny [`GrowingPomdp`] that exercises the reuse
+//!   machinery in tests and in `gpomcp bench --problem lamps --reuse-cost`.
 //! - [`runner`]: an episode loop for classic problems; [`stats`]: Welford
 //!   statistics and confidence intervals.
 //!
@@ -25,8 +27,7 @@ pub mod stats;
 pub mod tree;
 pub mod util;
 
-#[cfg(test)]
-mod toy;
+pub mod toy;
 
 pub use belief::{Belief, BeliefTarget, BeliefUpdate};
 pub use config::{Budget, ConfigError, Knowledge, PlannerConfig};

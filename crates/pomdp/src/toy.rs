@@ -1,4 +1,4 @@
-//! A small growing POMDP used only to test the reuse machinery ("lamps").
+//! A small growing POMDP to test and measure the reuse machinery ("lamps").
 //!
 //! Up to 8 lamps, each on or off (flipping with probability 0.1 per step) and
 //! maybe a *blocker*: a blocker hides the reading of every lamp with a lower
@@ -11,27 +11,41 @@
 use crate::model::{GrowingPomdp, Pomdp, Step};
 use rand::{Rng, RngExt};
 
+/// A lamps state: `n` lamps, bit masks of which are on, which are blockers,
+/// which were just added (until `settle`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Lamps {
+    /// Number of lamps (at most 8).
     pub n: u8,
+    /// Bit `k`: lamp `k` is on.
     pub on: u8,
+    /// Bit `k`: lamp `k` blocks the readings of lower-index lamps.
     pub blocker: u8,
+    /// Bit `k`: lamp `k` was just added (one-way in `replay_step`).
     pub added: u8,
 }
 
+/// Read all lamps (paying 1, half back if lamp `i` reads on), or end the
+/// episode betting on lamp `i`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum LampAction {
+    /// Read all lamps.
     Look(u8),
+    /// End the episode betting that lamp `i` is on.
     Declare(u8),
 }
 
 /// Lamps to add; `blockers = Some(b)` forces their blocker flag.
 #[derive(Debug)]
 pub struct AddLamps {
+    /// Lamps to add.
     pub count: u8,
+    /// Forced blocker flag of the added lamps (`None`: a fair coin each).
     pub blockers: Option<bool>,
 }
 
+/// The problem (stateless).
+#[derive(Clone, Copy, Debug, Default)]
 pub struct LampsProblem;
 
 impl LampsProblem {
