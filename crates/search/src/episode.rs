@@ -90,6 +90,9 @@ pub struct EpisodeConfig {
     pub c_b: f64,
     pub rollout: RolloutPolicy,
     /// Rollouts stop once `gamma^depth` falls below this (Algorithm 6's `C_r`).
+    /// 0.3 (depth 23 at gamma 0.95) rather than 0.01 (depth 90): equal success
+    /// per simulation on hidden_2/3 at 1.75x the simulations per second
+    /// (docs/results.md), which is what a time budget buys.
     pub rollout_cutoff: f64,
     /// Root-parallel trees.
     pub threads: usize,
@@ -109,10 +112,7 @@ impl Default for EpisodeConfig {
             exploration: 50_000.0,
             c_b: 50_000.0,
             rollout: RolloutPolicy::DeclareOrMove,
-            rollout_cutoff: std::env::var("GPOMCP_CR")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.01),
+            rollout_cutoff: 0.3,
             threads: 1,
             seed: 0,
         }

@@ -4,7 +4,9 @@
 //! scene's furniture), the support surfaces, the room, the target's
 //! reference images and class, and the arm's reach.
 
-use perception::{Observation, Pipeline, PipelineConfig, ReachModel, RgbImage, StageTimings, Surface, TargetClass};
+use perception::{
+    Observation, Pipeline, PipelineConfig, ReachModel, RgbImage, StageTimings, Surface, TargetClass,
+};
 use world::Scene;
 
 use crate::perceive::{PerceiveError, Perceiver};
@@ -26,7 +28,13 @@ pub struct PointCloudPerception {
 impl PointCloudPerception {
     /// A pipeline for `scene` with the default configuration.
     pub fn new(scene: &Scene, seed: u64) -> Result<Self, PerceiveError> {
-        Self::with_config(scene, PipelineConfig { seed, ..PipelineConfig::default() })
+        Self::with_config(
+            scene,
+            PipelineConfig {
+                seed,
+                ..PipelineConfig::default()
+            },
+        )
     }
 
     pub fn with_config(scene: &Scene, cfg: PipelineConfig) -> Result<Self, PerceiveError> {
@@ -34,20 +42,40 @@ impl PointCloudPerception {
         let surfaces = scene
             .surfaces
             .iter()
-            .map(|s| Surface { center_xy: s.center_xy, yaw: s.yaw, half_xy: s.half_xy, z: s.z, clearance: s.clearance })
+            .map(|s| Surface {
+                center_xy: s.center_xy,
+                yaw: s.yaw,
+                half_xy: s.half_xy,
+                z: s.z,
+                clearance: s.clearance,
+            })
             .collect();
-        let room = ((scene.room.min.x, scene.room.min.y), (scene.room.max.x, scene.room.max.y));
+        let room = (
+            (scene.room.min.x, scene.room.min.y),
+            (scene.room.max.x, scene.room.max.y),
+        );
         let refs = world::render::render_target_reference(scene, REFERENCE_VIEWS, 160, 120)
             .into_iter()
             .map(|f| RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
-        let class = TargetClass { name: scene.target_class.clone(), nominal_size: scene.target_size };
+        let class = TargetClass {
+            name: scene.target_class.clone(),
+            nominal_size: scene.target_size,
+        };
         let arm = &scene.robot.arm;
-        let reach = ReachModel { shoulder_height: arm.shoulder_height, reach: arm.reach, gripper_opening: arm.gripper_opening };
+        let reach = ReachModel {
+            shoulder_height: arm.shoulder_height,
+            reach: arm.reach,
+            gripper_opening: arm.gripper_opening,
+        };
         let pipeline = Pipeline::new(cfg, prior, surfaces, room, refs, Some(class), reach)
             .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
-        Ok(Self { pipeline, lifts: scene.robot.lifts.clone(), timings: Vec::new() })
+        Ok(Self {
+            pipeline,
+            lifts: scene.robot.lifts.clone(),
+            timings: Vec::new(),
+        })
     }
 
     /// The underlying pipeline (its tracker, debug clouds, visited poses).
@@ -63,9 +91,16 @@ impl Perceiver for PointCloudPerception {
             // The object was put away: its fused points are stale.
             self.pipeline.forget_region(b);
         }
-        let lift = self.lifts.get(frame.conf.lift as usize).copied().unwrap_or(0.0);
+        let lift = self
+            .lifts
+            .get(frame.conf.lift as usize)
+            .copied()
+            .unwrap_or(0.0);
         let [x, y, yaw] = frame.believed_base;
-        let obs = self.pipeline.process(rgbd, (x, y, yaw), lift).map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
+        let obs = self
+            .pipeline
+            .process(rgbd, (x, y, yaw), lift)
+            .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
         self.timings.push(self.pipeline.timings());
         Ok(obs)
     }

@@ -20,6 +20,13 @@ pub enum RolloutPolicy {
     /// else a random move; never a declare that is bound to fail.
     #[default]
     DeclareOrMove,
+    /// As `DeclareOrMove`, but a move is chosen, with probability 0.7, as
+    /// the one whose resulting view sees the most of the particle's target
+    /// cells still below `C_t` (an informed rollout that uses the particle's
+    /// hidden target, as QMDP-style rollouts do); otherwise at random.
+    /// Measured: no better than `DeclareOrMove` per simulation on hidden_2/3
+    /// and 3x slower (docs/results.md), so not the default.
+    TargetSeeking,
 }
 
 /// A newly detected object, as the filter hands it to every particle.
@@ -362,6 +369,76 @@ fn footprint_contains(obox: &OBox, guess: &OBox) -> bool {
     l.x.abs() <= obox.half.x + guess.half.x && l.y.abs() <= obox.half.y + guess.half.y
 }
 
+impl ObjectSearch {
+    /// The rollout's declare: the guess or the first object whose rule holds.
+    fn declare_if_possible(&self, s: &SearchState) -> Option<Action> {
+        if s.has_guess && s.depth > 0 && self.declarable(&s.guess) {
+            return Some(Action::DeclareGuess);
+        }
+        s.objects()
+            .iter()
+            .position(|o| self.declarable(o))
+            .map(|i| Action::DeclareObject(i as u8))
+    }
+
+    /// A uniformly random legal action that is not a declare.
+    fn random_move<R: Rng + ?Sized>(&self, legal: &[Action], rng: &mut R) -> Action {
+        let is_move = |a: &&Action| !matches!(a, Action::DeclareObject(_) | Action::DeclareGuess);
+        let n = legal.iter().filter(is_move).count();
+        if n == 0 {
+            return legal[rng.random_range(0..legal.len())];
+        }
+        *legal
+            .iter()
+            .filter(is_move)
+            .nth(rng.random_range(0..n))
+            .unwrap_or(&legal[0])
+    }
+
+    /// The move whose resulting view sees the most cells of the particle's
+    /// target that still need evidence (log-odds below `C_t`); `None` when
+    /// no move sees any.
+    fn best_view_move(&self, s: &SearchState, legal: &[Action]) -> Option<Action> {
+        let n = s.n as usize;
+        let (tbox, lo, skip) = match s.target {
+            Target::Guess if s.has_guess => (&s.guess_box, &s.guess.log_odds, usize::MAX),
+            Target::Object(i) if (i as usize) < n => (
+                &s.boxes[i as usize],
+                &s.objects[i as usize].log_odds,
+                i as usize,
+            ),
+            _ => return None,
+        };
+        let needed = lo
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| **l < self.params.c_t)
+            .fold(0u8, |m, (c, _)| m | (1 << c));
+        if needed == 0 {
+            return None;
+        }
+        let active = s.active_mask();
+        let mut best = (0u32, None);
+        for &a in legal {
+            let mut c = s.conf;
+            match a {
+                Action::MoveBase(i) => c.waypoint = i,
+                Action::MoveLift(k) => c.lift = k,
+                Action::MoveHead(j) => c.head = j,
+                _ => continue,
+            }
+            let seen = self
+                .sight
+                .cells(self.conf_index(c), tbox, &s.boxes[..n], active, skip);
+            let gain = (seen & needed).count_ones();
+            if gain > best.0 {
+                best = (gain, Some(a));
+            }
+        }
+        best.1
+    }
+}
+
 impl Pomdp for ObjectSearch {
     type State = SearchState;
     type Action = Action;
@@ -391,6 +468,17 @@ impl Pomdp for ObjectSearch {
     ) -> Action {
         match self.rollout {
             RolloutPolicy::Random => legal[rng.random_range(0..legal.len())],
+            RolloutPolicy::TargetSeeking => {
+                if let Some(a) = self.declare_if_possible(s) {
+                    return a;
+                }
+                if rng.random::<f32>() < 0.7 {
+                    if let Some(a) = self.best_view_move(s, legal) {
+                        return a;
+                    }
+                }
+                self.random_move(legal, rng)
+            }
             RolloutPolicy::DeclareOrMove => {
                 if s.has_guess && s.depth > 0 && self.declarable(&s.guess) {
                     return Action::DeclareGuess;
@@ -652,7 +740,7 @@ mod tests {
 
     #[test]
     fn remove_needs_reach_size_and_movability() {
-        let (scene, p) = setup();
+        let (scene, _) = setup();
         let big = new_object(&scene, "big_box");
         assert_eq!(big.grasp_from, 0, "the big box is wider than the gripper");
         // Some built-in scene has an obstacle the arm can reach.

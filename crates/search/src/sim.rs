@@ -99,7 +99,12 @@ impl SimRobot {
         self.frame_with(removed, None, declared_target)
     }
 
-    fn frame_with(&mut self, removed: Option<bool>, removed_box: Option<OBox>, declared_target: Option<bool>) -> SensorFrame {
+    fn frame_with(
+        &mut self,
+        removed: Option<bool>,
+        removed_box: Option<OBox>,
+        declared_target: Option<bool>,
+    ) -> SensorFrame {
         let w = self.scene.robot.waypoints[self.conf.waypoint];
         let truth = SimTruth {
             camera_pose: self.true_camera(),

@@ -7,14 +7,33 @@ use world::Scene;
 
 fn episode(scene: &str, planner: PlannerKind, sims: u64, seed: u64) -> search::episode::EpisodeLog {
     let scene = Scene::builtin(scene).unwrap();
-    let time_ms = std::env::var("SWEEP_TIME_MS").ok().and_then(|v| v.parse().ok());
-    let cfg = EpisodeConfig { planner, sims, time_ms, particles: 500, seed, ..Default::default() }.with_scene_overrides(&scene);
+    let time_ms = std::env::var("SWEEP_TIME_MS")
+        .ok()
+        .and_then(|v| v.parse().ok());
+    let cfg = EpisodeConfig {
+        planner,
+        sims,
+        time_ms,
+        particles: 500,
+        seed,
+        ..Default::default()
+    }
+    .with_scene_overrides(&scene);
     let pointcloud = std::env::var("EP_PERC").is_ok_and(|v| v == "pointcloud");
-    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), pointcloud, seed ^ 1);
+    let mut robot = SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        pointcloud,
+        seed ^ 1,
+    );
     let mut perc: Box<dyn search::perceive::Perceiver> = if pointcloud {
         Box::new(search::pointcloud::PointCloudPerception::new(&scene, seed ^ 2).unwrap())
     } else {
-        Box::new(OraclePerception::new(scene.clone(), OracleNoise::default(), seed ^ 2))
+        Box::new(OraclePerception::new(
+            scene.clone(),
+            OracleNoise::default(),
+            seed ^ 2,
+        ))
     };
     run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |v| {
         if std::env::var("EPISODE_VERBOSE").is_ok() {

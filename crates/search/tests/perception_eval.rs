@@ -15,8 +15,8 @@ use search::perceive::Perceiver;
 use search::pointcloud::PointCloudPerception;
 use search::robot::{Command, Robot, SensorFrame};
 use search::sim::{LocalizationNoise, SimRobot};
-use world::visibility::{Occluders, visible_cells};
 use world::view::View;
+use world::visibility::{Occluders, visible_cells};
 use world::{OBox, Scene};
 
 /// Pose error (cm, deg) of `est` against `truth`, at the base (planar).
@@ -43,6 +43,7 @@ pub struct FrameEval {
     /// Per report: (id, best true object, IoU, score, r_move).
     pub reports: Vec<(usize, Option<usize>, f32, f32, f32)>,
     pub boxes: Vec<OBox>,
+    pub det: Vec<perception::pipeline::DetectionDebug>,
     pub ms: f64,
 }
 
@@ -61,7 +62,13 @@ impl Harness {
         let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
         let perc = PointCloudPerception::new(&scene, seed).unwrap();
         let occ = Occluders::from_scene(&scene);
-        Self { scene, robot, perc, occ, frames: Vec::new() }
+        Self {
+            scene,
+            robot,
+            perc,
+            occ,
+            frames: Vec::new(),
+        }
     }
 
     pub fn step(&mut self, cmd: Option<Command>) -> (SensorFrame, Observation) {
@@ -82,9 +89,17 @@ impl Harness {
         let truth = f.truth.as_ref().unwrap();
         let view = View::new(truth.camera_pose, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.scene.objects.iter().map(|o| o.obox).collect();
-        let active = truth.present.iter().enumerate().filter(|(_, p)| **p).fold(0u64, |m, (i, _)| m | (1 << i));
+        let active = truth
+            .present
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| **p)
+            .fold(0u64, |m, (i, _)| m | (1 << i));
         let visible = (0..boxes.len())
-            .filter(|&i| truth.present[i] && visible_cells(&view, &boxes[i], &self.occ, &boxes, active, i) != 0)
+            .filter(|&i| {
+                truth.present[i]
+                    && visible_cells(&view, &boxes[i], &self.occ, &boxes, active, i) != 0
+            })
             .collect();
         let reports = obs
             .objects
@@ -106,6 +121,7 @@ impl Harness {
             visible,
             reports,
             boxes: obs.objects.iter().map(|r| r.obox).collect(),
+            det: self.perc.pipeline().debug().detections.clone(),
             ms: self.perc.timings.last().map_or(0.0, |t| t.total_ms),
         }
     }
@@ -134,14 +150,30 @@ fn print_frame(k: usize, e: &FrameEval, scene: &Scene) {
         e.icp_before.1,
         e.icp_after.0,
         e.icp_after.1,
-        e.visible.iter().map(|&i| scene.objects[i].name.as_str()).collect::<Vec<_>>(),
+        e.visible
+            .iter()
+            .map(|&i| scene.objects[i].name.as_str())
+            .collect::<Vec<_>>(),
         e.ms
     );
     for ((id, t, v, s, r), b) in e.reports.iter().zip(&e.boxes) {
         eprintln!(
             "      id {id:>2} -> {:<8} iou {v:.2} score {s:.2} r_move {r:.2}  c ({:.2},{:.2},{:.2}) size ({:.2},{:.2},{:.2}) yaw {:.2}",
-            name(*t), b.center.x, b.center.y, b.center.z, 2.0 * b.half.x, 2.0 * b.half.y, 2.0 * b.half.z, b.yaw
+            name(*t),
+            b.center.x,
+            b.center.y,
+            b.center.z,
+            2.0 * b.half.x,
+            2.0 * b.half.y,
+            2.0 * b.half.z,
+            b.yaw
         );
+        if let Some(d) = e.det.get(e.boxes.iter().position(|x| x == b).unwrap()) {
+            eprintln!(
+                "          sift {:?} sem {:?} rect {:?}",
+                d.sift, d.semantic, d.rect
+            );
+        }
     }
 }
 
@@ -157,5 +189,88 @@ fn diag_verbose() {
     }
     for (k, e) in h.frames.iter().enumerate() {
         print_frame(k, e, &h.scene);
+    }
+}
+
+fn env_usize(k: &str, d: usize) -> usize {
+    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+}
+
+/// Area under the ROC curve of `pos` over `neg` (ties count half).
+pub fn auc(pos: &[f32], neg: &[f32]) -> f32 {
+    if pos.is_empty() || neg.is_empty() {
+        return f32::NAN;
+    }
+    let mut s = 0.0f64;
+    for p in pos {
+        for n in neg {
+            s += if p > n { 1.0 } else if p == n { 0.5 } else { 0.0 };
+        }
+    }
+    (s / (pos.len() * neg.len()) as f64) as f32
+}
+
+/// Raw SIFT ratio of the reported sub-images under several Lowe ratios (diagnosis of the score scale).
+#[test]
+#[ignore]
+fn diag_sift_ratio() {
+    use perception::detector::{DetectorConfig, RgbView, SiftMatcher, crop_gray};
+    let ratios = [0.6f32, 0.7, 0.75, 0.8];
+    let mut pos: Vec<Vec<f32>> = vec![Vec::new(); ratios.len() + 1];
+    let mut neg: Vec<Vec<f32>> = vec![Vec::new(); ratios.len() + 1];
+    for sc in ["hidden_1", "hidden_2", "hidden_3", "hidden_4"] {
+        let mut h = Harness::new(sc, 3);
+        let refs: Vec<perception::RgbImage> = world::render::render_target_reference(&h.scene, env_usize("REF_N", 6), env_usize("REF_W", 160) as u32, env_usize("REF_W", 160) as u32 * 3 / 4)
+            .into_iter()
+            .map(|f| perception::RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).unwrap())
+            .collect();
+        let mut ms: Vec<SiftMatcher> = ratios
+            .iter()
+            .map(|&r| SiftMatcher::new(DetectorConfig { ratio: r, ..Default::default() }, &refs).unwrap())
+            .collect();
+        let n = h.scene.robot.waypoints.len();
+        let cmds = tour(&h.scene, &(0..n).collect::<Vec<_>>(), &[4, 1, 7, 5, 2, 8]);
+        for c in std::iter::once(None).chain(cmds.into_iter().map(Some)) {
+            let (f, _) = h.step(c);
+            let e = h.frames.last().unwrap().clone();
+            let rgbd = f.rgbd.as_ref().unwrap();
+            let img = RgbView { width: rgbd.intrinsics.width, height: rgbd.intrinsics.height, pixels: &rgbd.color };
+            for ((_, t, v, _, _), d) in e.reports.iter().zip(&e.det) {
+                let (Some(t), Some(rect)) = (t, d.rect) else { continue };
+                if *v < 0.2 {
+                    continue;
+                }
+                let tgt = *t == h.scene.target;
+                let mut g = perception::GrayImage::default();
+                crop_gray(img, &rect, &mut g);
+                for (k, m) in ms.iter_mut().enumerate() {
+                    let s = m.score(&g).unwrap();
+                    let x = if s.features >= 5 { s.score } else { f32::NAN };
+                    if x.is_nan() {
+                        continue;
+                    }
+                    if tgt { pos[k].push(x) } else { neg[k].push(x) }
+                }
+                if let Some(s) = d.semantic {
+                    if tgt { pos[ratios.len()].push(s) } else { neg[ratios.len()].push(s) }
+                }
+            }
+        }
+    }
+    let med = |v: &[f32]| {
+        let mut v = v.to_vec();
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f32::NAN)
+    };
+    for k in 0..=ratios.len() {
+        let name = if k < ratios.len() { format!("sift ratio {}", ratios[k]) } else { "semantic".into() };
+        eprintln!(
+            "{name:<16} target n={} median {:.2} | others n={} median {:.2} | AUC {:.3}",
+            pos[k].len(),
+            med(&pos[k]),
+            neg[k].len(),
+            med(&neg[k]),
+            auc(&pos[k], &neg[k])
+        );
     }
 }
