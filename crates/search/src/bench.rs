@@ -100,9 +100,7 @@ pub fn reuse_cost(scene: &Scene, sims: u64, added: usize, seed: u64) -> ReuseCos
         .iter()
         .take(added)
         .map(|o| {
-            let grasp_from = (0..scene.robot.waypoints.len())
-                .filter(|&w| scene.robot.can_grasp_from(w, &o.obox))
-                .fold(0u64, |m, w| m | (1 << w));
+            let grasp_from = crate::problem::grasp_mask(&scene.robot, &o.obox);
             NewObject {
                 obox: o.obox,
                 r_move: o.movable,

@@ -551,9 +551,7 @@ impl<'s> Loop<'s> {
             let idx = match self.ids[r.id] {
                 Some(i) => i,
                 None if self.known.objects.len() < MAX_OBJECTS => {
-                    let grasp_from = (0..self.scene.robot.waypoints.len())
-                        .filter(|&w| self.scene.robot.can_grasp_from(w, &r.obox))
-                        .fold(0u64, |m, w| m | (1u64 << w));
+                    let grasp_from = crate::problem::grasp_mask(&self.scene.robot, &r.obox);
                     self.known.objects.push(KnownObject {
                         obox: r.obox,
                         r_move: r.r_move,

@@ -362,6 +362,14 @@ impl ObjectSearch {
     }
 }
 
+/// The graspable-from mask of an object box: bit `w` set when the arm can
+/// grasp it from waypoint `w` (reach and gripper opening, MODEL.md section 3).
+pub fn grasp_mask(robot: &world::RobotModel, obox: &OBox) -> u64 {
+    (0..robot.waypoints.len().min(64))
+        .filter(|&w| robot.can_grasp_from(w, obox))
+        .fold(0u64, |m, w| m | (1u64 << w))
+}
+
 /// Whether the guess's centre lies within the new box's footprint (grown by
 /// the guess's half size): the new object stands where the guess was.
 fn footprint_contains(obox: &OBox, guess: &OBox) -> bool {
@@ -612,9 +620,7 @@ mod tests {
 
     fn new_object(scene: &Scene, name: &str) -> NewObject {
         let o = scene.objects.iter().find(|o| o.name == name).unwrap();
-        let grasp_from = (0..scene.robot.waypoints.len())
-            .filter(|&w| scene.robot.can_grasp_from(w, &o.obox))
-            .fold(0, |m, w| m | 1 << w);
+        let grasp_from = crate::problem::grasp_mask(&scene.robot, &o.obox);
         NewObject {
             obox: o.obox,
             r_move: 1.0,
