@@ -135,3 +135,40 @@ fn preferred_knowledge_runs_and_uses_priors() {
         random.mean()
     );
 }
+
+#[test]
+fn smart_initialisation_puts_priors_on_preferred_actions_only() {
+    use pomdp::{Belief, Planner, Pomdp};
+    let tag = Arc::new(Tag::new());
+    let cfg = PlannerConfig {
+        knowledge: Knowledge::Preferred,
+        prior_count: 10,
+        prior_value: 3.5,
+        ..Default::default()
+    };
+    let mut planner = Planner::new(tag.clone(), cfg).unwrap();
+    let mut rng = pomdp::util::rng_from_seed(4);
+    let belief = Belief::from_prior(&*tag, 50, &mut rng);
+    // One simulation expands the root from some particle and rolls out.
+    planner
+        .plan(&belief.particles[..1], Budget::Sims(1), &mut rng)
+        .unwrap();
+    let mut legal = Vec::new();
+    tag.actions(&belief.particles[0], &mut legal);
+    let mut preferred = Vec::new();
+    tag.preferred_actions(&belief.particles[0], &mut preferred);
+    assert!(!preferred.is_empty() && preferred.len() < legal.len());
+    let snap = planner.snapshot(0);
+    let (path, root_visits, actions) = &snap.nodes[0];
+    assert!(path.is_empty());
+    assert_eq!(*root_visits, 1);
+    assert_eq!(actions.len(), legal.len());
+    for (a, &(n, q_bits, differs)) in legal.iter().zip(actions) {
+        assert_eq!(differs, 0);
+        if preferred.contains(a) {
+            assert_eq!((n, f64::from_bits(q_bits)), (10, 3.5), "{a:?}");
+        } else {
+            assert_eq!((n, f64::from_bits(q_bits)), (0, 0.0), "{a:?}");
+        }
+    }
+}

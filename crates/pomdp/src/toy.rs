@@ -531,6 +531,40 @@ mod tests {
     }
 
     #[test]
+    fn grow_is_deterministic_on_two_threads() {
+        let cfg = PlannerConfig {
+            threads: 2,
+            ..reuse_cfg()
+        };
+        let run = || {
+            let mut p = Planner::new(Arc::new(LampsProblem), cfg.clone()).unwrap();
+            p.plan(&belief(100, 5), Budget::Sims(400), &mut rng_from_seed(3))
+                .unwrap();
+            let g = p.grow(&AddLamps {
+                count: 1,
+                blockers: None,
+            });
+            let out = p
+                .plan(
+                    &p.root_particles(),
+                    Budget::Sims(200),
+                    &mut rng_from_seed(4),
+                )
+                .unwrap();
+            (
+                g.histories_replayed,
+                g.differs_share.to_bits(),
+                p.snapshot(0),
+                p.snapshot(1),
+                out.root,
+            )
+        };
+        let a = run();
+        assert_eq!(a.0, 400);
+        assert_eq!(a, run());
+    }
+
+    #[test]
     fn belief_falls_back_to_duplicates_then_prior() {
         let p = LampsProblem;
         let mut rng = rng_from_seed(3);
