@@ -21,6 +21,8 @@ use crate::obb::{box_iou, wrap_pi};
 pub struct AssociationConfig {
     /// Least IoU for a match.
     pub min_iou: f32,
+    /// Or: least share of the smaller box inside the larger one.
+    pub min_containment: f32,
     /// Boxes smaller than this volume (m^3) are matched by centre distance.
     pub tiny_volume: f32,
     /// Largest centre distance of a tiny-box match (m).
@@ -37,6 +39,7 @@ impl Default for AssociationConfig {
     fn default() -> Self {
         Self {
             min_iou: 0.2,
+            min_containment: 0.6,
             tiny_volume: 0.06 * 0.06 * 0.06,
             max_center_distance: 0.05,
             face_tolerance: 0.02,
@@ -102,7 +105,16 @@ impl ObjectTracker {
                 .then(|| 1.0 - d / self.cfg.max_center_distance);
         }
         let iou = box_iou(a, b);
-        (iou >= self.cfg.min_iou).then_some(iou)
+        if iou >= self.cfg.min_iou {
+            return Some(iou);
+        }
+        // One box mostly inside the other: the same object seen from one side
+        // first (a thin front slab) and from around it later (the whole box).
+        // IoU is small there (0.1 for a 2 cm slab of a 20 cm deep box).
+        let (va, vb) = (vol(a), vol(b));
+        let inter = iou * (va + vb) / (1.0 + iou);
+        let contained = inter / va.min(vb).max(1e-12);
+        (contained >= self.cfg.min_containment).then_some(self.cfg.min_iou * contained)
     }
 
     /// Algorithm 7, line 8: ids for this frame's boxes (new objects appended),

@@ -84,13 +84,31 @@ pub struct DetectorConfig {
     pub min_iou: f32,
     /// Semantic score of a cluster no proposal associates with.
     pub unmatched_semantic: f32,
+    /// Calibration of the combined score `c = (s^d + s^y) / 2` into the
+    /// reported probability `sigmoid(calib_slope (c - calib_center))`, clamped
+    /// to `[score_min, 1 - score_min]`: measured on rendered frames of the
+    /// built-in scenes, the raw combination of the target lies at 0.25-0.33
+    /// (10-90 %) and that of other objects at 0.01-0.25 (median 0.07), so the
+    /// raw value is never above 0.5 and the belief's logit would count every
+    /// sighting of the target as evidence against it. See docs/results-perception.md.
+    pub calib_center: f32,
+    pub calib_slope: f32,
+    pub score_min: f32,
+}
+
+impl DetectorConfig {
+    /// The calibrated probability of a combined score.
+    pub fn calibrate(&self, c: f32) -> f32 {
+        let p = 1.0 / (1.0 + (-self.calib_slope * (c - self.calib_center)).exp());
+        p.clamp(self.score_min, 1.0 - self.score_min)
+    }
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
             sift: SiftConfig::default(),
-            ratio: 0.8,
+            ratio: 0.6,
             double_below: 64,
             pad_px: 4,
             min_visible_points: 15,
@@ -99,6 +117,9 @@ impl Default for DetectorConfig {
             no_feature_score: 0.1,
             min_iou: 0.3,
             unmatched_semantic: 0.0,
+            calib_center: 0.22,
+            calib_slope: 23.0,
+            score_min: 0.05,
         }
     }
 }

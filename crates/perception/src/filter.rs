@@ -100,6 +100,39 @@ pub fn remove_map_explained(
     idx.retain(|&i| !map.any_within(&points[i], d));
 }
 
+/// Map removal against surfaces: keeps the indices in `idx` whose point is
+/// farther than `radius` from every map point, or whose distance to the
+/// tangent plane of its nearest map point (`normals`, zero = unknown, then
+/// the point distance counts) is more than `d`. With a map sampled every
+/// 2 cm a point on a mapped surface is up to 1.4 cm from the nearest sample,
+/// so a point-distance rule with `d` = 2 cm leaves furniture and wall points
+/// whenever localization is off by more than about 6 mm.
+pub fn remove_map_explained_planes(
+    points: &[Point3<f32>],
+    idx: &mut Vec<usize>,
+    map: &PointIndex,
+    map_points: &[Point3<f32>],
+    normals: &[nalgebra::Vector3<f32>],
+    d: f32,
+    radius: f32,
+) {
+    idx.retain(|&i| {
+        let p = &points[i];
+        match map.nearest_within(p, radius) {
+            None => true,
+            Some((j, d2)) => {
+                let n = normals[j];
+                let dist = if n == nalgebra::Vector3::zeros() {
+                    d2.sqrt()
+                } else {
+                    (p - map_points[j]).dot(&n).abs()
+                };
+                dist > d
+            }
+        }
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,7 +18,7 @@ use crate::detector::{
     Candidate, DetectorConfig, PixelRect, RgbView, SemanticScorer, SiftMatcher, SizeColorScorer,
     TargetClass, associate_proposals, crop_gray, project_cluster,
 };
-use crate::filter::{crop_to_workspace, remove_map_explained};
+use crate::filter::{crop_to_workspace, remove_map_explained_planes};
 use crate::fusion::VoxelCloud;
 use crate::grasp::{BasePose, GraspConfig, Obstacles, ReachModel, estimate_move_ability};
 use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
@@ -40,8 +40,18 @@ pub struct PipelineConfig {
     pub pixel_stride: usize,
     /// Fusion voxel (m), 1 cm for objects.
     pub fusion_voxel: f32,
-    /// Points within this of a map point are explained by the map (m).
+    /// Points within this of the tangent plane of a map point no farther than
+    /// `map_radius` are explained by the map (m).
     pub map_distance: f32,
+    pub map_radius: f32,
+    /// A cluster with more than this share of its points within
+    /// `fragment_distance` of a mapped surface (plane distance, nearest map point
+    /// within `map_radius`) is furniture or wall left over by map removal and dropped.
+    pub fragment_share: f32,
+    pub fragment_distance: f32,
+    /// Clusters whose two smaller horizontal/vertical extents are both below this
+    /// are lines (grazing-angle stripes, edges) and dropped (m).
+    pub min_thickness: f32,
     /// Points this close above a support surface are the surface (m).
     pub min_height: f32,
     pub cluster: ClusterConfig,
@@ -70,6 +80,10 @@ impl Default for PipelineConfig {
             pixel_stride: 1,
             fusion_voxel: 0.01,
             map_distance: 0.02,
+            map_radius: 0.04,
+            fragment_share: 0.75,
+            fragment_distance: 0.04,
+            min_thickness: 0.025,
             min_height: 0.01,
             cluster: ClusterConfig::default(),
             obb: ObbConfig::default(),
@@ -110,6 +124,17 @@ pub struct FrameDebug {
     pub fused: FrameCloud,
     pub labels: Vec<usize>,
     pub icp: Option<IcpResult>,
+    /// Per reported object (the observation's order): the raw SIFT result and
+    /// the semantic score, where the object had a sub-image.
+    pub detections: Vec<DetectionDebug>,
+}
+
+/// The detector's parts for one reported object.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DetectionDebug {
+    pub sift: Option<crate::detector::DetectionScore>,
+    pub semantic: Option<f32>,
+    pub rect: Option<PixelRect>,
 }
 
 /// Algorithm 7 with its cross-frame state.
@@ -130,6 +155,7 @@ pub struct Pipeline {
     debug: FrameDebug,
     gray: GrayImage,
     idx: Vec<usize>,
+    detections: Vec<DetectionDebug>,
     /// The believed base pose of the last frame and ICP's correction there.
     base_correction: Option<((f32, f32, f32), Isometry3<f32>)>,
 }
@@ -190,6 +216,7 @@ impl Pipeline {
             debug: FrameDebug::default(),
             gray: GrayImage::default(),
             idx: Vec::new(),
+            detections: Vec::new(),
             base_correction: None,
         })
     }
@@ -267,11 +294,14 @@ impl Pipeline {
         // line 3 (per frame, see fusion's module doc): crop, then map removal
         let t = Instant::now();
         crop_to_workspace(&cloud.points, &self.ws, &mut self.idx);
-        remove_map_explained(
+        remove_map_explained_planes(
             &cloud.points,
             &mut self.idx,
             &self.map.index,
+            &self.map.points,
+            &self.map.normals,
             self.cfg.map_distance,
+            self.cfg.map_radius,
         );
         let filtered = FrameCloud {
             points: self.idx.iter().map(|&i| cloud.points[i]).collect(),
@@ -289,7 +319,8 @@ impl Pipeline {
         // line 4: segmentation of the fused cloud
         let t = Instant::now();
         let fused_index = PointIndex::new(&fused.points)?;
-        let clusters = euclidean_clusters(&fused.points, &fused_index, &self.cfg.cluster)?;
+        let mut clusters = euclidean_clusters(&fused.points, &fused_index, &self.cfg.cluster)?;
+        clusters.retain(|m| !self.is_map_fragment(&fused.points, m));
         let mut labels = vec![usize::MAX; fused.points.len()];
         for (c, members) in clusters.iter().enumerate() {
             members.iter().for_each(|&i| labels[i] = c);
@@ -299,8 +330,17 @@ impl Pipeline {
         // line 5: boxes; a cluster is seen in this frame when enough filtered frame points fall in its box
         let t = Instant::now();
         let mut views = Vec::with_capacity(clusters.len());
-        for members in &clusters {
+        let mut kept = Vec::with_capacity(clusters.len());
+        for (ci, members) in clusters.iter().enumerate() {
             let obox = fit_obox(&fused.points, members, Some(&self.ws), &self.cfg.obb)?;
+            let mut ext = [obox.half.x, obox.half.y, obox.half.z].map(|h| 2.0 * h);
+            ext.sort_by(f32::total_cmp);
+            if ext[1] < self.cfg.min_thickness {
+                // a line: grazing-angle stripe or an edge
+                members.iter().for_each(|&i| labels[i] = usize::MAX);
+                continue;
+            }
+            kept.push(ci);
             let margin = self.cfg.association.box_margin;
             let g = obox.half + Vector3::repeat(margin);
             let fp: Vec<Point3<f32>> = filtered
@@ -351,7 +391,7 @@ impl Pipeline {
             let r = estimate_move_ability(
                 &views[c].points,
                 &views[c].obox,
-                c,
+                kept[c],
                 &obstacles,
                 &self.visited,
                 &self.reach,
@@ -398,6 +438,7 @@ impl Pipeline {
             fused,
             labels,
             icp,
+            detections: std::mem::take(&mut self.detections),
         };
         Ok(Observation {
             camera_pose,
@@ -462,6 +503,30 @@ impl Pipeline {
         }
     }
 
+    /// Whether most of a cluster's points lie on a mapped surface (plane
+    /// distance, see [`PipelineConfig::fragment_share`]).
+    fn is_map_fragment(&self, pts: &[Point3<f32>], members: &[usize]) -> bool {
+        let d = self.cfg.fragment_distance;
+        let near = members
+            .iter()
+            .filter(|&&i| {
+                let p = &pts[i];
+                self.map
+                    .index
+                    .nearest_within(p, self.cfg.map_radius.max(d))
+                    .is_some_and(|(j, d2)| {
+                        let n = self.map.normals[j];
+                        if n == Vector3::zeros() {
+                            d2.sqrt() <= d
+                        } else {
+                            (p - self.map.points[j]).dot(&n).abs() <= d
+                        }
+                    })
+            })
+            .count();
+        near as f32 > self.cfg.fragment_share * members.len() as f32
+    }
+
     /// The corrected base pose joins the visited set (appendix D uses only those).
     fn record_visit(&mut self, corr: &Isometry3<f32>, (x, y, yaw): (f32, f32, f32), lift: f32) {
         let p = corr * Point3::new(x, y, 0.0);
@@ -497,6 +562,7 @@ impl Pipeline {
             height: k.height,
             pixels: &frame.color,
         };
+        self.detections.clear();
         let mut rects: Vec<Option<PixelRect>> = Vec::with_capacity(reported.len());
         let mut sd: Vec<Option<f32>> = Vec::with_capacity(reported.len());
         for &c in reported {
@@ -511,9 +577,18 @@ impl Pipeline {
             let s = match r {
                 Some(rect) => {
                     crop_gray(img, &rect, &mut self.gray);
-                    Some(self.matcher.score(&self.gray)?.score)
+                    let d = self.matcher.score(&self.gray)?;
+                    self.detections.push(DetectionDebug {
+                        sift: Some(d),
+                        semantic: None,
+                        rect: r,
+                    });
+                    Some(d.score)
                 }
-                None => None,
+                None => {
+                    self.detections.push(DetectionDebug::default());
+                    None
+                }
             };
             rects.push(r);
             sd.push(s);
@@ -538,7 +613,9 @@ impl Pipeline {
         let assoc = associate_proposals(&cand_rects, &props, self.cfg.detector.min_iou);
         for (ci, &i) in cand_idx.iter().enumerate() {
             let sy = assoc[ci].map_or(self.cfg.detector.unmatched_semantic, |j| props[j].score);
-            sd[i] = sd[i].map(|d| 0.5 * (d + sy));
+            self.detections[i].semantic = Some(sy);
+            let cfg = &self.cfg.detector;
+            sd[i] = sd[i].map(|d| cfg.calibrate(0.5 * (d + sy)));
         }
         Ok(sd)
     }

@@ -16,6 +16,10 @@ use crate::robot::SensorFrame;
 pub const MAP_SPACING: f32 = 0.02;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
+/// Their size: at 160x120 (40 deg hfov, 0.6 m) the target covers about 30 px
+/// and SIFT on rendered frames is at chance (ROC area 0.53-0.62); at 480x360 it
+/// covers about 90 px (see docs/results-perception.md).
+pub const REFERENCE_SIZE: (u32, u32) = (480, 360);
 
 /// The point-cloud pipeline behind the [`Perceiver`] interface.
 pub struct PointCloudPerception {
@@ -54,7 +58,7 @@ impl PointCloudPerception {
             (scene.room.min.x, scene.room.min.y),
             (scene.room.max.x, scene.room.max.y),
         );
-        let refs = world::render::render_target_reference(scene, REFERENCE_VIEWS, 160, 120)
+        let refs = world::render::render_target_reference(scene, REFERENCE_VIEWS, REFERENCE_SIZE.0, REFERENCE_SIZE.1)
             .into_iter()
             .map(|f| RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color))
             .collect::<Result<Vec<_>, _>>()

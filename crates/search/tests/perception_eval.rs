@@ -193,7 +193,10 @@ fn diag_verbose() {
 }
 
 fn env_usize(k: &str, d: usize) -> usize {
-    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
 }
 
 /// Area under the ROC curve of `pos` over `neg` (ties count half).
@@ -204,7 +207,13 @@ pub fn auc(pos: &[f32], neg: &[f32]) -> f32 {
     let mut s = 0.0f64;
     for p in pos {
         for n in neg {
-            s += if p > n { 1.0 } else if p == n { 0.5 } else { 0.0 };
+            s += if p > n {
+                1.0
+            } else if p == n {
+                0.5
+            } else {
+                0.0
+            };
         }
     }
     (s / (pos.len() * neg.len()) as f64) as f32
@@ -218,15 +227,34 @@ fn diag_sift_ratio() {
     let ratios = [0.6f32, 0.7, 0.75, 0.8];
     let mut pos: Vec<Vec<f32>> = vec![Vec::new(); ratios.len() + 1];
     let mut neg: Vec<Vec<f32>> = vec![Vec::new(); ratios.len() + 1];
-    for sc in ["hidden_1", "hidden_2", "hidden_3", "hidden_4"] {
+    let scenes =
+        std::env::var("EVAL_SCENES").unwrap_or("hidden_1,hidden_2,hidden_3,hidden_4".into());
+    let mut comb: (Vec<f32>, Vec<f32>) = (Vec::new(), Vec::new());
+    for sc in scenes.split(',') {
         let mut h = Harness::new(sc, 3);
-        let refs: Vec<perception::RgbImage> = world::render::render_target_reference(&h.scene, env_usize("REF_N", 6), env_usize("REF_W", 160) as u32, env_usize("REF_W", 160) as u32 * 3 / 4)
-            .into_iter()
-            .map(|f| perception::RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).unwrap())
-            .collect();
+        let refs: Vec<perception::RgbImage> = world::render::render_target_reference(
+            &h.scene,
+            env_usize("REF_N", 6),
+            env_usize("REF_W", 160) as u32,
+            env_usize("REF_W", 160) as u32 * 3 / 4,
+        )
+        .into_iter()
+        .map(|f| {
+            perception::RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).unwrap()
+        })
+        .collect();
         let mut ms: Vec<SiftMatcher> = ratios
             .iter()
-            .map(|&r| SiftMatcher::new(DetectorConfig { ratio: r, ..Default::default() }, &refs).unwrap())
+            .map(|&r| {
+                SiftMatcher::new(
+                    DetectorConfig {
+                        ratio: r,
+                        ..Default::default()
+                    },
+                    &refs,
+                )
+                .unwrap()
+            })
             .collect();
         let n = h.scene.robot.waypoints.len();
         let cmds = tour(&h.scene, &(0..n).collect::<Vec<_>>(), &[4, 1, 7, 5, 2, 8]);
@@ -234,9 +262,15 @@ fn diag_sift_ratio() {
             let (f, _) = h.step(c);
             let e = h.frames.last().unwrap().clone();
             let rgbd = f.rgbd.as_ref().unwrap();
-            let img = RgbView { width: rgbd.intrinsics.width, height: rgbd.intrinsics.height, pixels: &rgbd.color };
+            let img = RgbView {
+                width: rgbd.intrinsics.width,
+                height: rgbd.intrinsics.height,
+                pixels: &rgbd.color,
+            };
             for ((_, t, v, _, _), d) in e.reports.iter().zip(&e.det) {
-                let (Some(t), Some(rect)) = (t, d.rect) else { continue };
+                let (Some(t), Some(rect)) = (t, d.rect) else {
+                    continue;
+                };
                 if *v < 0.2 {
                     continue;
                 }
@@ -252,7 +286,15 @@ fn diag_sift_ratio() {
                     if tgt { pos[k].push(x) } else { neg[k].push(x) }
                 }
                 if let Some(s) = d.semantic {
-                    if tgt { pos[ratios.len()].push(s) } else { neg[ratios.len()].push(s) }
+                    if tgt {
+                        pos[ratios.len()].push(s)
+                    } else {
+                        neg[ratios.len()].push(s)
+                    }
+                    let r = ms[0].score(&g).unwrap();
+                    let sd = if r.features >= 5 { r.score } else { 0.1 };
+                    let c = 0.5 * (sd + s);
+                    if tgt { comb.0.push(c) } else { comb.1.push(c) }
                 }
             }
         }
@@ -262,8 +304,34 @@ fn diag_sift_ratio() {
         v.sort_by(f32::total_cmp);
         v.get(v.len() / 2).copied().unwrap_or(f32::NAN)
     };
+    comb.0.sort_by(f32::total_cmp);
+    comb.1.sort_by(f32::total_cmp);
+    let q = |v: &[f32]| {
+        [0.1, 0.25, 0.5, 0.75, 0.9].map(|f| {
+            v.get((f * v.len() as f32) as usize)
+                .copied()
+                .unwrap_or(f32::NAN)
+        })
+    };
+    eprintln!(
+        "combined (ratio {}) target n={} q {:?}",
+        ratios[0],
+        comb.0.len(),
+        q(&comb.0)
+    );
+    eprintln!(
+        "combined (ratio {}) others n={} q {:?} AUC {:.3}",
+        ratios[0],
+        comb.1.len(),
+        q(&comb.1),
+        auc(&comb.0, &comb.1)
+    );
     for k in 0..=ratios.len() {
-        let name = if k < ratios.len() { format!("sift ratio {}", ratios[k]) } else { "semantic".into() };
+        let name = if k < ratios.len() {
+            format!("sift ratio {}", ratios[k])
+        } else {
+            "semantic".into()
+        };
         eprintln!(
             "{name:<16} target n={} median {:.2} | others n={} median {:.2} | AUC {:.3}",
             pos[k].len(),
