@@ -408,6 +408,37 @@ mod tests {
     }
 
     #[test]
+    fn empty_node_after_same_cell_keeps_the_robot_cell() {
+        use pomdp::{Belief, BeliefTarget};
+        let t = Tag::new();
+        let mut rng = Pcg64Mcg::new(5);
+        let robot = t.cell(2, 4).unwrap();
+        let far = t.cell(9, 3).unwrap();
+        let prev = Belief {
+            particles: vec![
+                TagState {
+                    robot,
+                    opponent: far
+                };
+                20
+            ],
+        };
+        // Rejection cannot explain SAME_CELL (the opponent is 7 cells away).
+        let target = BeliefTarget {
+            particles: 50,
+            rejection_tries: 100,
+        };
+        let (b, st) = prev.updated(&t, &[], TagAction::East, &SAME_CELL, target, &mut rng);
+        assert_eq!((st.prior, st.rejection, st.reinvigorated), (0, 0, 50));
+        let moved = t.moved(robot, TagAction::East);
+        assert!(
+            b.particles
+                .iter()
+                .all(|s| s.robot == moved && s.opponent == moved)
+        );
+    }
+
+    #[test]
     fn reinvigoration_is_consistent_with_the_observation() {
         let t = Tag::new();
         let mut rng = Pcg64Mcg::new(2);

@@ -9,7 +9,11 @@
 //!    (a bounded number of tries, the exact particle filter);
 //! 2. the problem's `reinvigorate` hook (POMCP's local transformations);
 //! 3. resampling (duplicating) the particles gathered so far;
-//! 4. the prior `sample_initial`, when nothing at all is left.
+//! 4. when nothing was gathered: the previous particles propagated through
+//!    `step` ignoring the observation (the prediction), each replaced by a
+//!    `reinvigorate` proposal made from that prediction where the problem
+//!    offers one (so the known parts, e.g. the robot's cell, stay right);
+//! 5. the prior `sample_initial`, only when there was no previous belief.
 //!
 //! [`BeliefUpdate`] reports how many particles each stage supplied.
 
@@ -44,6 +48,8 @@ pub struct BeliefUpdate {
     pub reinvigorated: usize,
     /// Copies of particles already gathered.
     pub duplicated: usize,
+    /// Predicted (propagated ignoring the observation), not reinvigorated.
+    pub predicted: usize,
     /// Drawn from the prior because nothing else was left.
     pub prior: usize,
 }
@@ -55,6 +61,7 @@ impl BeliefUpdate {
         self.rejection += other.rejection;
         self.reinvigorated += other.reinvigorated;
         self.duplicated += other.duplicated;
+        self.predicted += other.predicted;
         self.prior += other.prior;
     }
 }
@@ -114,6 +121,9 @@ impl<S: Clone> Belief<S> {
                 None => break,
             }
         }
+        if next.is_empty() && !self.particles.is_empty() {
+            self.fill_from_prediction(problem, a, o, n, &mut next, &mut stats, rng);
+        }
         if next.is_empty() {
             next.extend((0..n).map(|_| problem.sample_initial(rng)));
             stats.prior = n;
@@ -124,6 +134,45 @@ impl<S: Clone> Belief<S> {
             stats.duplicated += 1;
         }
         (Self { particles: next }, stats)
+    }
+}
+
+impl<S: Clone> Belief<S> {
+    /// Stage 4: the prediction of the previous belief, reinvigorated
+    /// towards the observation where the problem can.
+    #[allow(clippy::too_many_arguments)]
+    fn fill_from_prediction<P, R>(
+        &self,
+        problem: &P,
+        a: P::Action,
+        o: &P::Obs,
+        n: usize,
+        next: &mut Vec<S>,
+        stats: &mut BeliefUpdate,
+        rng: &mut R,
+    ) where
+        P: Pomdp<State = S>,
+        R: Rng + ?Sized,
+    {
+        let predicted: Vec<S> = (0..n)
+            .map(|_| {
+                let mut s = self.particles[uniform_index(rng, self.particles.len())].clone();
+                let _ = problem.step(&mut s, a, rng);
+                s
+            })
+            .collect();
+        for p in &predicted {
+            match problem.reinvigorate(&predicted, a, o, rng) {
+                Some(s) => {
+                    next.push(s);
+                    stats.reinvigorated += 1;
+                }
+                None => {
+                    next.push(p.clone());
+                    stats.predicted += 1;
+                }
+            }
+        }
     }
 }
 

@@ -596,6 +596,23 @@ mod tests {
             &mut rng,
         );
         assert_eq!((b.len(), st.kept, st.duplicated, st.prior), (10, 3, 7, 0));
+        // Rejection impossible (0 tries) and no hook: the prediction.
+        let prev = Belief {
+            particles: belief(50, 6),
+        };
+        let (b, st) = prev.updated(
+            &p,
+            &[],
+            LampAction::Look(0),
+            &0,
+            BeliefTarget {
+                particles: 10,
+                rejection_tries: 0,
+            },
+            &mut rng,
+        );
+        assert_eq!((b.len(), st.predicted, st.prior), (10, 10, 0));
+        assert!(b.particles.iter().all(|s| s.n == 2));
         // Rejection from a previous belief fills with consistent particles.
         let prev = Belief {
             particles: belief(200, 5),
