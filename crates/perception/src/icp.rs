@@ -411,7 +411,7 @@ fn p2l_full(p: &Pairs) -> Option<Isometry3<f32>> {
 }
 
 /// Eigenvalue share below which a planar direction counts as unconstrained.
-pub const DEGENERATE_RATIO: f64 = 0.02;
+pub const DEGENERATE_RATIO: f64 = 0.003;
 
 /// Linearised point-to-plane restricted to yaw, x, y.
 fn p2l_planar(p: &Pairs) -> Option<Isometry3<f32>> {

@@ -170,9 +170,18 @@ fn bad_frames_are_errors_or_empty_never_panics() {
     }
     let obs = p.process(&frame, (2.0, 1.0, 1.57), 0.19).unwrap();
     assert!(obs.objects.len() <= scene.objects.len());
-    // no returns at all: an empty observation at the believed pose
+    // no returns at all: an empty observation at the believed pose, corrected
+    // by the last correction at the same believed base (here about none)
     frame.depth.iter_mut().for_each(|d| *d = 0.0);
     let obs = p.process(&frame, (2.0, 1.0, 1.57), 0.19).unwrap();
+    assert!(obs.objects.is_empty());
+    let d = obs.camera_pose.inverse() * frame.camera_pose;
+    assert!(
+        d.translation.vector.norm() < 0.01 && d.rotation.angle() < 0.01,
+        "{d:?}"
+    );
+    // at another believed base there is no correction to reuse: the believed pose
+    let obs = p.process(&frame, (2.5, 1.0, 1.57), 0.19).unwrap();
     assert_eq!(obs.camera_pose, frame.camera_pose);
     // buffers that do not match the intrinsics
     frame.depth.truncate(10);
