@@ -65,7 +65,10 @@ pub struct Harness {
 
 impl Harness {
     pub fn new(scene_name: &str, seed: u64) -> Self {
-        let scene = Scene::builtin(scene_name).unwrap();
+        Self::with_scene(Scene::builtin(scene_name).unwrap(), seed)
+    }
+
+    pub fn with_scene(scene: Scene, seed: u64) -> Self {
         let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
         let perc = PointCloudPerception::new(&scene, seed).unwrap();
         let occ = Occluders::from_scene(&scene);
@@ -426,4 +429,206 @@ fn hidden_1_target_outscores_distractors() {
         }
     }
     assert!(seen_target);
+}
+
+// ------------------------------------------------------------ tables
+
+fn quantile(v: &[f32], q: f32) -> f32 {
+    let mut v: Vec<f32> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f32::NAN;
+    }
+    v.sort_by(f32::total_cmp);
+    v[((v.len() - 1) as f32 * q).round() as usize]
+}
+
+fn median_f64(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The standard look-around: every waypoint, heads 4, 1, 7, 5 at lift 0, then lift 2 with head 4.
+fn full_tour(scene: &Scene) -> Vec<Command> {
+    let mut c = Vec::new();
+    for w in 0..scene.robot.waypoints.len() {
+        c.push(Command::MoveBase(w));
+        for h in [4, 1, 7, 5] {
+            c.push(Command::MoveHead(h));
+        }
+        if scene.robot.lifts.len() > 2 {
+            c.push(Command::MoveLift(2));
+            c.push(Command::MoveHead(4));
+            c.push(Command::MoveLift(0));
+        }
+    }
+    c
+}
+
+#[derive(Default)]
+struct Acc {
+    frames: usize,
+    icp_b: (Vec<f32>, Vec<f32>),
+    icp_a: (Vec<f32>, Vec<f32>),
+    visible: usize,
+    reported: usize,
+    spurious: usize,
+    missed: usize,
+    iou: Vec<f32>,
+    centre_cm: Vec<f32>,
+    size_cm: Vec<f32>,
+    s_target: Vec<f32>,
+    s_other: Vec<f32>,
+    rmove_err: Vec<f32>,
+    rmove_pairs: Vec<(f32, f32)>,
+    ids: usize,
+    truth_seen: usize,
+    duplicates: usize,
+    swaps: usize,
+    stage: Vec<[f64; 10]>,
+}
+
+fn run_tour(h: &mut Harness, acc: &mut Acc) {
+    let cmds = full_tour(&h.scene);
+    h.step(None);
+    for c in cmds {
+        h.step(Some(c));
+    }
+    let sc = &h.scene;
+    let mut id_truth: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>> = Default::default();
+    let mut truth_ids: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>> = Default::default();
+    for e in &h.frames {
+        acc.frames += 1;
+        acc.icp_b.0.push(e.icp_before.0);
+        acc.icp_b.1.push(e.icp_before.1);
+        acc.icp_a.0.push(e.icp_after.0);
+        acc.icp_a.1.push(e.icp_after.1);
+        acc.visible += e.visible.len();
+        acc.reported += e.reports.len();
+        for &i in &e.visible {
+            let t = &sc.objects[i].obox;
+            if !e.boxes.iter().any(|b| iou(b, t) > 0.1 || (containment(b, t) > 0.6 && iou(b, t) > 0.0)) {
+                acc.missed += 1;
+            }
+        }
+        for ((id, t, v, s, r), b) in e.reports.iter().zip(&e.boxes) {
+            let Some(t) = t.filter(|_| *v >= 0.1) else {
+                acc.spurious += 1;
+                continue;
+            };
+            id_truth.entry(*id).or_default().insert(t);
+            truth_ids.entry(t).or_default().insert(*id);
+            let o = &sc.objects[t];
+            acc.iou.push(*v);
+            acc.centre_cm.push((b.center - o.obox.center).norm() * 100.0);
+            let mut a = [b.half.x, b.half.y, b.half.z].map(|x| 2.0 * x);
+            let mut q = [o.obox.half.x, o.obox.half.y, o.obox.half.z].map(|x| 2.0 * x);
+            a.sort_by(f32::total_cmp);
+            q.sort_by(f32::total_cmp);
+            acc.size_cm.extend(a.iter().zip(&q).map(|(x, y)| (x - y).abs() * 100.0));
+            if o.is_target { acc.s_target.push(*s) } else { acc.s_other.push(*s) }
+            let truth_r = if sc.robot.fits_gripper(&o.obox) { o.movable } else { 0.0 };
+            acc.rmove_err.push((r - truth_r).abs());
+            acc.rmove_pairs.push((*r, truth_r));
+        }
+    }
+    acc.ids += h.perc.pipeline().tracker().objects.len();
+    acc.truth_seen += truth_ids.len();
+    acc.duplicates += truth_ids.values().map(|s| s.len() - 1).sum::<usize>();
+    acc.swaps += id_truth.values().filter(|s| s.len() > 1).count();
+    for t in &h.perc.timings {
+        acc.stage.push([
+            t.backproject_ms, t.icp_ms, t.filter_ms, t.fusion_ms, t.segmentation_ms, t.obb_ms,
+            t.detector_ms, t.grasp_ms, t.association_ms, t.total_ms,
+        ]);
+    }
+}
+
+fn print_acc(name: &str, a: &Acc) {
+    let right = a.s_target.iter().filter(|s| **s > 0.5).count() + a.s_other.iter().filter(|s| **s < 0.5).count();
+    eprintln!(
+        "| {name} | {} | {:.1} / {:.2} ({:.1} / {:.2}) | {:.2} / {:.2} ({:.2} / {:.2}) | {:.1} | {:.1} | {} | {} | {:.2} | {:.1} | {:.1} | {}/{}/{}/{} | {:.2} ({}) | {:.2} ({}) | {:.3} | {:.0}% | {:.2} |",
+        a.frames,
+        quantile(&a.icp_b.0, 0.5), quantile(&a.icp_b.1, 0.5), quantile(&a.icp_b.0, 0.9), quantile(&a.icp_b.1, 0.9),
+        quantile(&a.icp_a.0, 0.5), quantile(&a.icp_a.1, 0.5), quantile(&a.icp_a.0, 0.9), quantile(&a.icp_a.1, 0.9),
+        a.visible as f32 / a.frames as f32,
+        a.reported as f32 / a.frames as f32,
+        a.spurious,
+        a.missed,
+        quantile(&a.iou, 0.5),
+        quantile(&a.centre_cm, 0.5),
+        quantile(&a.size_cm, 0.5),
+        a.ids, a.truth_seen, a.duplicates, a.swaps,
+        quantile(&a.s_target, 0.5), a.s_target.len(),
+        quantile(&a.s_other, 0.5), a.s_other.len(),
+        auc(&a.s_target, &a.s_other),
+        100.0 * right as f32 / (a.s_target.len() + a.s_other.len()).max(1) as f32,
+        a.rmove_err.iter().sum::<f32>() / a.rmove_err.len().max(1) as f32,
+    );
+}
+
+const TABLE_HEAD: &str = "| scene | frames | pose err before, median (p90) cm / deg | after ICP | visible/frame | reports/frame | spurious | missed | IoU med | centre err cm | size err cm | ids/true seen/dup/swaps | target score med (n) | others med (n) | ROC area | right side of 0.5 | r_move MAE |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|";
+
+/// `cargo test --release -p search --test perception_eval eval_tables -- --ignored --nocapture`
+/// (EVAL_SCENES=a,b to choose; EVAL_SEEDS=n tours per scene).
+#[test]
+#[ignore]
+fn eval_tables() {
+    let scenes = std::env::var("EVAL_SCENES").unwrap_or_else(|_| Scene::builtin_names().join(","));
+    let seeds = env_usize("EVAL_SEEDS", 1) as u64;
+    eprintln!("{TABLE_HEAD}");
+    let mut all = Acc::default();
+    for sc in scenes.split(',') {
+        let mut acc = Acc::default();
+        for seed in 0..seeds {
+            let mut h = Harness::new(sc, 11 + seed);
+            run_tour(&mut h, &mut acc);
+        }
+        print_acc(sc, &acc);
+        let a = &mut all;
+        a.frames += acc.frames;
+        a.icp_b.0.extend(acc.icp_b.0); a.icp_b.1.extend(acc.icp_b.1);
+        a.icp_a.0.extend(acc.icp_a.0); a.icp_a.1.extend(acc.icp_a.1);
+        a.visible += acc.visible; a.reported += acc.reported; a.spurious += acc.spurious; a.missed += acc.missed;
+        a.iou.extend(acc.iou); a.centre_cm.extend(acc.centre_cm); a.size_cm.extend(acc.size_cm);
+        a.s_target.extend(acc.s_target); a.s_other.extend(acc.s_other);
+        a.rmove_err.extend(acc.rmove_err); a.rmove_pairs.extend(acc.rmove_pairs);
+        a.ids += acc.ids; a.truth_seen += acc.truth_seen; a.duplicates += acc.duplicates; a.swaps += acc.swaps;
+        a.stage.extend(acc.stage);
+    }
+    print_acc("**all**", &all);
+    // move-ability: estimate vs truth by true class
+    let bins = [(0.0f32, 0.0f32), (0.2, 0.2), (0.9, 0.9)];
+    for (lo, _) in bins {
+        let v: Vec<f32> = all.rmove_pairs.iter().filter(|(_, t)| (t - lo).abs() < 0.05).map(|(r, _)| *r).collect();
+        eprintln!("r_move for true {lo:.1}: n={} median {:.2} p10 {:.2} p90 {:.2}", v.len(), quantile(&v, 0.5), quantile(&v, 0.1), quantile(&v, 0.9));
+    }
+    print_stages("320x240 (tour frames, all scenes)", &mut all.stage);
+}
+
+fn print_stages(label: &str, st: &mut [[f64; 10]]) {
+    let names = ["back-projection", "ICP", "filter", "fusion", "segmentation", "OBB", "detector", "move-ability", "association", "total"];
+    eprintln!("stage medians, {label}, {} frames:", st.len());
+    for (k, n) in names.iter().enumerate() {
+        let mut v: Vec<f64> = st.iter().map(|s| s[k]).collect();
+        eprintln!("| {n} | {:.1} |", median_f64(&mut v));
+    }
+}
+
+/// Per-stage timings at 320x240 and 640x480 on hidden_1's tour (release; set
+/// RAYON_NUM_THREADS=1 and taskset -c 0 for one core).
+#[test]
+#[ignore]
+fn eval_timing() {
+    for (w, hgt) in [(320u32, 240u32), (640, 480)] {
+        let mut scene = Scene::builtin(&std::env::var("EVAL_SCENE").unwrap_or("hidden_1".into())).unwrap();
+        scene.robot.camera.width = w;
+        scene.robot.camera.height = hgt;
+        let mut h = Harness::with_scene(scene, 11);
+        let mut acc = Acc::default();
+        run_tour(&mut h, &mut acc);
+        print_stages(&format!("{w}x{hgt}"), &mut acc.stage);
+    }
 }
