@@ -54,7 +54,8 @@ impl Default for AssociationConfig {
 pub struct KnownObject {
     pub id: usize,
     pub obox: OBox,
-    /// Sum and count of the per-frame detection scores.
+    /// Sum and count of the per-frame raw detection scores (the pipeline reports
+    /// the calibrated mean, `DetectorConfig::calibrate`).
     pub score_sum: f32,
     pub score_count: u32,
     /// Latest move-ability estimate.

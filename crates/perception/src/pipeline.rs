@@ -69,6 +69,9 @@ pub struct PipelineConfig {
     /// the base's localization error is the same: ICP starts from the last
     /// correction at that base, with this first correspondence threshold (m).
     pub icp_warm_dist_start: f32,
+    /// Objects scored in this many frames keep their mean score and are not
+    /// scored again (0: always score).
+    pub settle_frames: u32,
 }
 
 impl Default for PipelineConfig {
@@ -94,6 +97,7 @@ impl Default for PipelineConfig {
             visited_merge_distance: 0.05,
             seed: 0x5EED,
             icp_warm_dist_start: 0.08,
+            settle_frames: 6,
         }
     }
 }
@@ -156,6 +160,8 @@ pub struct Pipeline {
     gray: GrayImage,
     idx: Vec<usize>,
     detections: Vec<DetectionDebug>,
+    /// Base configurations move-ability is judged from besides the visited ones.
+    grasp_poses: Vec<BasePose>,
     /// The believed base pose of the last frame and ICP's correction there.
     base_correction: Option<((f32, f32, f32), Isometry3<f32>)>,
 }
@@ -217,8 +223,20 @@ impl Pipeline {
             gray: GrayImage::default(),
             idx: Vec::new(),
             detections: Vec::new(),
+            grasp_poses: Vec::new(),
             base_correction: None,
         })
+    }
+
+    /// Base configurations the robot can stand at (its waypoints x lifts):
+    /// move-ability is judged from these and the visited ones. Appendix D
+    /// judges from the visited poses only; but the planner's
+    /// `remove_object_i` checks reach separately (MODEL.md section 2) and
+    /// reads `r_move` as "graspable once within reach", so an object seen
+    /// from afar only would otherwise be reported immovable (measured: median
+    /// r_move 0.00 for objects of true move-ability 0.9 on the built-in tours).
+    pub fn set_grasp_poses(&mut self, poses: Vec<BasePose>) {
+        self.grasp_poses = poses;
     }
 
     /// Replaces the semantic scorer (e.g. a learned detector).
@@ -376,7 +394,14 @@ impl Pipeline {
 
         // line 6: detection scores of the reported clusters
         let t = Instant::now();
-        let scores = self.detect(frame, &camera_pose, &views, &reported)?;
+        let settled: Vec<bool> = assoc
+            .iter()
+            .map(|a| {
+                let n = self.cfg.settle_frames;
+                n > 0 && self.tracker.objects[a.id].score_count >= n
+            })
+            .collect();
+        let scores = self.detect(frame, &camera_pose, &views, &reported, &settled)?;
         tm.detector_ms = ms(t);
 
         // line 7: move-ability
@@ -387,13 +412,19 @@ impl Pipeline {
             labels: &labels,
         };
         let mut r_moves = Vec::with_capacity(reported.len());
+        let poses: Vec<BasePose> = self
+            .visited
+            .iter()
+            .chain(&self.grasp_poses)
+            .copied()
+            .collect();
         for &c in &reported {
             let r = estimate_move_ability(
                 &views[c].points,
                 &views[c].obox,
                 kept[c],
                 &obstacles,
-                &self.visited,
+                &poses,
                 &self.reach,
                 &self.cfg.grasp,
                 rng,
@@ -417,10 +448,18 @@ impl Pipeline {
             }
             o.r_move = r_moves[k];
             let mask = seen_cells(&o.obox, &views[c].frame_points, &self.cfg.association);
+            // the reported score is the calibrated mean of the object's raw
+            // scores so far (single sub-images are noisy: the running mean
+            // puts more reports on the right side of 0.5)
+            let score = match (o.score_count, self.semantic.is_some()) {
+                (0, _) => 0.5,
+                (_, true) => self.cfg.detector.calibrate(o.mean_score()),
+                (_, false) => o.mean_score(),
+            };
             objects.push(ObjectReport {
                 id: a.id,
                 obox: o.obox,
-                score: scores[k].unwrap_or_else(|| o.mean_score()),
+                score,
                 r_move: r_moves[k],
                 seen_cells: mask,
             });
@@ -555,6 +594,7 @@ impl Pipeline {
         camera_pose: &Isometry3<f32>,
         views: &[ClusterView],
         reported: &[usize],
+        settled: &[bool],
     ) -> Result<Vec<Option<f32>>, PerceptionError> {
         let k = &frame.intrinsics;
         let img = RgbView {
@@ -566,6 +606,12 @@ impl Pipeline {
         let mut rects: Vec<Option<PixelRect>> = Vec::with_capacity(reported.len());
         let mut sd: Vec<Option<f32>> = Vec::with_capacity(reported.len());
         for &c in reported {
+            if settled[c] {
+                rects.push(None);
+                sd.push(None);
+                self.detections.push(DetectionDebug::default());
+                continue;
+            }
             let r = project_cluster(
                 &views[c].points,
                 camera_pose,
@@ -614,8 +660,7 @@ impl Pipeline {
         for (ci, &i) in cand_idx.iter().enumerate() {
             let sy = assoc[ci].map_or(self.cfg.detector.unmatched_semantic, |j| props[j].score);
             self.detections[i].semantic = Some(sy);
-            let cfg = &self.cfg.detector;
-            sd[i] = sd[i].map(|d| cfg.calibrate(0.5 * (d + sy)));
+            sd[i] = sd[i].map(|d| 0.5 * (d + sy));
         }
         Ok(sd)
     }

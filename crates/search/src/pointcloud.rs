@@ -73,8 +73,15 @@ impl PointCloudPerception {
             reach: arm.reach,
             gripper_opening: arm.gripper_opening,
         };
-        let pipeline = Pipeline::new(cfg, prior, surfaces, room, refs, Some(class), reach)
+        let mut pipeline = Pipeline::new(cfg, prior, surfaces, room, refs, Some(class), reach)
             .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
+        let r = &scene.robot;
+        pipeline.set_grasp_poses(
+            r.waypoints
+                .iter()
+                .flat_map(|w| r.lifts.iter().map(move |&lift| perception::BasePose { x: w.x, y: w.y, yaw: w.yaw, lift }))
+                .collect(),
+        );
         Ok(Self {
             pipeline,
             lifts: scene.robot.lifts.clone(),

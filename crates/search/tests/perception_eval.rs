@@ -529,7 +529,9 @@ fn run_tour(h: &mut Harness, acc: &mut Acc) {
             q.sort_by(f32::total_cmp);
             acc.size_cm.extend(a.iter().zip(&q).map(|(x, y)| (x - y).abs() * 100.0));
             if o.is_target { acc.s_target.push(*s) } else { acc.s_other.push(*s) }
-            let truth_r = if sc.robot.fits_gripper(&o.obox) { o.movable } else { 0.0 };
+            // graspable from some waypoint (reach and gripper): then its movable, else 0
+            let reachable = (0..sc.robot.waypoints.len()).any(|w| sc.robot.can_grasp_from(w, &o.obox));
+            let truth_r = if reachable { o.movable } else { 0.0 };
             acc.rmove_err.push((r - truth_r).abs());
             acc.rmove_pairs.push((*r, truth_r));
         }
@@ -600,8 +602,7 @@ fn eval_tables() {
     }
     print_acc("**all**", &all);
     // move-ability: estimate vs truth by true class
-    let bins = [(0.0f32, 0.0f32), (0.2, 0.2), (0.9, 0.9)];
-    for (lo, _) in bins {
+    for lo in [0.0f32, 0.2, 0.5, 0.9] {
         let v: Vec<f32> = all.rmove_pairs.iter().filter(|(_, t)| (t - lo).abs() < 0.05).map(|(r, _)| *r).collect();
         eprintln!("r_move for true {lo:.1}: n={} median {:.2} p10 {:.2} p90 {:.2}", v.len(), quantile(&v, 0.5), quantile(&v, 0.1), quantile(&v, 0.9));
     }
