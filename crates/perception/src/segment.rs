@@ -8,7 +8,8 @@ use crate::{PerceptionError, PointIndex};
 /// Clustering parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ClusterConfig {
-    /// Neighbour radius (m); about 2-3 voxel sizes.
+    /// Neighbour radius (m); about 2 voxel sizes. 1.8 cm on rendered frames:
+    /// 2.5 cm merged a cup standing 2 cm behind two bottles into them (hidden_4).
     pub radius: f32,
     /// Clusters with fewer points are noise and dropped.
     pub min_size: usize,
@@ -19,7 +20,7 @@ pub struct ClusterConfig {
 impl Default for ClusterConfig {
     fn default() -> Self {
         Self {
-            radius: 0.025,
+            radius: 0.018,
             min_size: 30,
             max_size: 60_000,
         }

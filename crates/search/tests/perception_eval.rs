@@ -70,7 +70,11 @@ impl Harness {
 
     pub fn with_scene(scene: Scene, seed: u64) -> Self {
         let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
-        let perc = PointCloudPerception::new(&scene, seed).unwrap();
+        let mut cfg = perception::PipelineConfig { seed, ..Default::default() };
+        if let Ok(r) = std::env::var("CLUSTER_R") {
+            cfg.cluster.radius = r.parse().unwrap();
+        }
+        let perc = PointCloudPerception::with_config(&scene, cfg).unwrap();
         let occ = Occluders::from_scene(&scene);
         Self {
             scene,
@@ -191,8 +195,8 @@ fn print_frame(k: usize, e: &FrameEval, scene: &Scene) {
 #[ignore]
 fn diag_verbose() {
     let scene = std::env::var("EP_SCENE").unwrap_or("hidden_1".into());
-    let mut h = Harness::new(&scene, 1);
-    let cmds = tour(&h.scene, &[1, 2, 5, 0], &[4, 1, 7, 5]);
+    let mut h = Harness::new(&scene, env_usize("EVAL_SEED", 11) as u64);
+    let cmds = full_tour(&h.scene);
     h.step(None);
     for c in cmds {
         h.step(Some(c));
