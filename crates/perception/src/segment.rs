@@ -15,6 +15,11 @@ pub struct ClusterConfig {
     pub min_size: usize,
     /// Clusters with more points are not objects (unmapped structure) and dropped.
     pub max_size: usize,
+    /// A cluster below `min_size` with a point within this of a cluster of at
+    /// least `min_size` joins it (0: off). Lets `radius` be tight enough to
+    /// keep objects 2 cm apart separate while the small pieces a tight radius
+    /// cuts off an object (a face seen at a grazing angle) stay with it.
+    pub attach_radius: f32,
 }
 
 impl Default for ClusterConfig {
@@ -23,6 +28,7 @@ impl Default for ClusterConfig {
             radius: 0.018,
             min_size: 30,
             max_size: 60_000,
+            attach_radius: 0.022,
         }
     }
 }
@@ -44,14 +50,15 @@ pub fn euclidean_clusters(
             "clustering: {cfg:?}"
         )));
     }
-    let mut visited = vec![false; points.len()];
-    let mut clusters = Vec::new();
+    let mut label = vec![usize::MAX; points.len()];
+    let mut comps: Vec<Vec<usize>> = Vec::new();
     let mut queue: Vec<usize> = Vec::with_capacity(1024);
     for seed in 0..points.len() {
-        if visited[seed] {
+        if label[seed] != usize::MAX {
             continue;
         }
-        visited[seed] = true;
+        let id = comps.len();
+        label[seed] = id;
         queue.clear();
         queue.push(seed);
         let mut head = 0;
@@ -59,18 +66,49 @@ pub fn euclidean_clusters(
             let p = points[queue[head]];
             head += 1;
             index.for_each_within(&p, cfg.radius, |j, _| {
-                if !visited[j] {
-                    visited[j] = true;
+                if label[j] == usize::MAX {
+                    label[j] = id;
                     queue.push(j);
                 }
             });
         }
-        if (cfg.min_size..=cfg.max_size).contains(&queue.len()) {
-            let mut c = queue.clone();
-            c.sort_unstable();
-            clusters.push(c);
+        comps.push(queue.clone());
+    }
+    if cfg.attach_radius > 0.0 {
+        // small components join the big one nearest to any of their points
+        let big: Vec<bool> = comps.iter().map(|c| c.len() >= cfg.min_size).collect();
+        let mut target: Vec<Option<usize>> = vec![None; comps.len()];
+        for (ci, c) in comps.iter().enumerate() {
+            if big[ci] {
+                continue;
+            }
+            let mut best: Option<(f32, usize)> = None;
+            for &i in c {
+                index.for_each_within(&points[i], cfg.attach_radius, |j, d2| {
+                    let l = label[j];
+                    if big[l] && best.is_none_or(|(b, _)| d2 < b) {
+                        best = Some((d2, l));
+                    }
+                });
+            }
+            target[ci] = best.map(|(_, l)| l);
+        }
+        for ci in 0..comps.len() {
+            if let Some(t) = target[ci] {
+                let moved = std::mem::take(&mut comps[ci]);
+                comps[t].extend(moved);
+            }
         }
     }
+    let mut clusters: Vec<Vec<usize>> = comps
+        .into_iter()
+        .filter(|c| (cfg.min_size..=cfg.max_size).contains(&c.len()))
+        .map(|mut c| {
+            c.sort_unstable();
+            c
+        })
+        .collect();
+    clusters.sort_by_key(|c| c[0]);
     Ok(clusters)
 }
 
@@ -112,6 +150,7 @@ mod tests {
                 radius: 0.02,
                 min_size: 10,
                 max_size: 100_000,
+                attach_radius: 0.0,
             },
         )
         .unwrap();
@@ -132,6 +171,7 @@ mod tests {
                 radius: 0.02,
                 min_size: 10,
                 max_size: 1000,
+                attach_radius: 0.0,
             },
         )
         .unwrap();

@@ -74,6 +74,9 @@ impl Harness {
         if let Ok(r) = std::env::var("CLUSTER_R") {
             cfg.cluster.radius = r.parse().unwrap();
         }
+        if let Ok(r) = std::env::var("ATTACH_R") {
+            cfg.cluster.attach_radius = r.parse().unwrap();
+        }
         let perc = PointCloudPerception::with_config(&scene, cfg).unwrap();
         let occ = Occluders::from_scene(&scene);
         Self {
@@ -635,5 +638,65 @@ fn eval_timing() {
         let mut acc = Acc::default();
         run_tour(&mut h, &mut acc);
         print_stages(&format!("{w}x{hgt}"), &mut acc.stage);
+    }
+}
+
+// ------------------------------------------------------------ episodes
+
+fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episode::EpisodeLog {
+    use search::episode::{EpisodeConfig, PlannerKind, run_episode};
+    use search::perceive::{OracleNoise, OraclePerception};
+    let scene = Scene::builtin(scene).unwrap();
+    let cfg = EpisodeConfig { planner: PlannerKind::GpomcpM, sims, particles: 500, seed, ..Default::default() }
+        .with_scene_overrides(&scene);
+    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), pointcloud, seed ^ 1);
+    let mut perc: Box<dyn Perceiver> = if pointcloud {
+        Box::new(PointCloudPerception::new(&scene, seed ^ 2).unwrap())
+    } else {
+        Box::new(OraclePerception::new(scene.clone(), OracleNoise::default(), seed ^ 2))
+    };
+    run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |_| {}).unwrap()
+}
+
+/// gpomcp_m with the point-cloud perception next to the oracle:
+/// `EVAL_SEEDS=3 EVAL_SIMS=1000 cargo test --release -p search --test perception_eval eval_episodes -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn eval_episodes() {
+    use rayon::prelude::*;
+    let scenes = std::env::var("EVAL_SCENES").unwrap_or("hidden_1,hidden_2,hidden_3,hidden_4".into());
+    let seeds = env_usize("EVAL_SEEDS", 3) as u64;
+    let sims = env_usize("EVAL_SIMS", 1000) as u64;
+    let jobs: Vec<(String, bool, u64)> = scenes
+        .split(',')
+        .flat_map(|s| [false, true].into_iter().flat_map(move |pc| (0..seeds).map(move |k| (s.to_string(), pc, 1 + k))))
+        .collect();
+    let logs: Vec<_> = jobs
+        .par_iter()
+        .map(|(s, pc, seed)| {
+            let l = run_one(s, *pc, sims, *seed);
+            eprintln!(
+                "{s} {} seed {seed}: success {} steps {} return {:.0} objects {} err {:?}",
+                if *pc { "pointcloud" } else { "oracle" },
+                l.success, l.n_steps, l.discounted_return, l.objects_detected, l.error
+            );
+            (s.clone(), *pc, l)
+        })
+        .collect();
+    eprintln!("| scene | perception | success | mean steps | mean return | objects detected (mean) |\n|---|---|---|---|---|---|");
+    for s in scenes.split(',') {
+        for pc in [false, true] {
+            let v: Vec<_> = logs.iter().filter(|(x, p, _)| x == s && *p == pc).map(|(_, _, l)| l).collect();
+            let n = v.len().max(1) as f64;
+            eprintln!(
+                "| {s} | {} | {}/{} | {:.1} | {:.0} | {:.1} |",
+                if pc { "pointcloud" } else { "oracle" },
+                v.iter().filter(|l| l.success).count(),
+                v.len(),
+                v.iter().map(|l| l.n_steps as f64).sum::<f64>() / n,
+                v.iter().map(|l| l.discounted_return).sum::<f64>() / n,
+                v.iter().map(|l| l.objects_detected as f64).sum::<f64>() / n,
+            );
+        }
     }
 }
