@@ -125,9 +125,10 @@ pub fn reuse_cost(scene: &Scene, sims: u64, added: usize, seed: u64) -> ReuseCos
     }
 }
 
-/// Simulations per second of one planning call of `sims` from the start belief.
-pub fn sims_per_second(scene: &Scene, sims: u64, seed: u64) -> f64 {
-    let (_, mut planner, belief) = planner_on(scene, false);
+/// Simulations per second of one planning call of `sims` from the start
+/// belief, with or without the history storage that tree reuse needs.
+pub fn sims_per_second(scene: &Scene, sims: u64, reuse: bool, seed: u64) -> f64 {
+    let (_, mut planner, belief) = planner_on(scene, reuse);
     let t0 = Instant::now();
     let out = planner.plan(
         &belief,

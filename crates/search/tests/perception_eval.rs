@@ -74,6 +74,12 @@ impl Harness {
         if let Ok(r) = std::env::var("CLUSTER_R") {
             cfg.cluster.radius = r.parse().unwrap();
         }
+        if let Ok(v) = std::env::var("SETTLE_FRAMES") {
+            cfg.settle_frames = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("ICP_WARM_START") {
+            cfg.icp_warm_dist_start = v.parse().unwrap();
+        }
         if let Ok(r) = std::env::var("ATTACH_R") {
             cfg.cluster.attach_radius = r.parse().unwrap();
         }

@@ -152,16 +152,18 @@ fn reuse_cost_table() {
                 .collect();
             rows.sort_by(|a, b| a.ratio.total_cmp(&b.ratio));
             let r = &rows[2];
-            let sps = search::bench::sims_per_second(&scene, 2000, 9);
+            let sps = search::bench::sims_per_second(&scene, 2000, false, 9);
+            let sps_reuse = search::bench::sims_per_second(&scene, 2000, true, 9);
             eprintln!(
-                "| {name} | {sims} | {added} | {:.1} | {:.1} | {:.2} | {} -> {} | {:.3} | {:.0} |",
+                "| {name} | {sims} | {added} | {:.1} | {:.1} | {:.2} | {} -> {} | {:.3} | {:.0} | {:.0} |",
                 r.fresh_ms,
                 r.rebuild_ms,
                 r.ratio,
                 r.nodes_before,
                 r.nodes_after,
                 r.differs_share,
-                sps
+                sps,
+                sps_reuse
             );
         }
     }
