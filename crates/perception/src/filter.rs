@@ -106,7 +106,9 @@ pub fn remove_map_explained(
 /// the point distance counts) is more than `d`. With a map sampled every
 /// 2 cm a point on a mapped surface is up to 1.4 cm from the nearest sample,
 /// so a point-distance rule with `d` = 2 cm leaves furniture and wall points
-/// whenever localization is off by more than about 6 mm.
+/// whenever localization is off by more than about 6 mm. `d` grows with the
+/// squared distance from `camera` as `noise_k r^2` where that is larger
+/// (depth noise; board tops 3 m away otherwise leave specks that join objects).
 pub fn remove_map_explained_planes(
     points: &[Point3<f32>],
     idx: &mut Vec<usize>,
@@ -115,9 +117,14 @@ pub fn remove_map_explained_planes(
     normals: &[nalgebra::Vector3<f32>],
     d: f32,
     radius: f32,
+    camera: &Point3<f32>,
+    noise_k: f32,
 ) {
     idx.retain(|&i| {
         let p = &points[i];
+        // depth noise grows as z^2: 3 sigma of a Kinect-class sensor at 3 m is 4 cm
+        let d = d.max(noise_k * (p - camera).norm_squared());
+        let radius = radius.max(2.0 * d);
         match map.nearest_within(p, radius) {
             None => true,
             Some((j, d2)) => {

@@ -22,6 +22,8 @@ struct Cell {
     rgb: [u32; 3],
     count: u32,
     last_frame: u32,
+    /// Smallest camera range the voxel was seen from (m; infinite when unknown).
+    min_range: f32,
 }
 
 /// A voxel-hashed fused cloud.
@@ -64,6 +66,16 @@ impl VoxelCloud {
     /// Fuses one frame's points (non-finite ones are skipped). Colours are
     /// optional (`colors.len() != points.len()` means none).
     pub fn insert(&mut self, points: &[Point3<f32>], colors: &[[u8; 3]]) {
+        self.insert_from(points, colors, None);
+    }
+
+    /// [`Self::insert`], recording the range from `origin` (the camera) per voxel.
+    pub fn insert_from(
+        &mut self,
+        points: &[Point3<f32>],
+        colors: &[[u8; 3]],
+        origin: Option<&Point3<f32>>,
+    ) {
         self.frame += 1;
         let with_color = colors.len() == points.len();
         for (i, p) in points.iter().enumerate() {
@@ -75,7 +87,11 @@ impl VoxelCloud {
                 rgb: [0; 3],
                 count: 0,
                 last_frame: 0,
+                min_range: f32::INFINITY,
             });
+            if let Some(o) = origin {
+                c.min_range = c.min_range.min((p - o).norm());
+            }
             if c.count >= self.max_count {
                 // keep the mean, make room for the new sample
                 let keep = (c.count - 1) as f32 / c.count as f32;
@@ -114,6 +130,14 @@ impl VoxelCloud {
 
     /// The fused cloud: voxel centroids and mean colours, in a deterministic
     /// (sorted voxel index) order.
+    /// Per voxel, in the order of [`Self::points`], the smallest range it was seen from.
+    pub fn min_ranges(&self, out: &mut Vec<f32>) {
+        let mut keys: Vec<&(i32, i32, i32)> = self.cells.keys().collect();
+        keys.sort_unstable();
+        out.clear();
+        out.extend(keys.into_iter().map(|k| self.cells[k].min_range));
+    }
+
     pub fn points(&self, out_points: &mut Vec<Point3<f32>>, out_colors: &mut Vec<[u8; 3]>) {
         let mut keys: Vec<&(i32, i32, i32)> = self.cells.keys().collect();
         keys.sort_unstable();

@@ -85,6 +85,11 @@ pub struct GraspConfig {
     pub max_obstacle_points: usize,
     /// Mirror-complete the cluster across its box's vertical mid-planes.
     pub mirror_completion: bool,
+    /// Slack on the gripper opening for the estimated width (m): box and
+    /// surface estimates are noisy by about a centimetre, and an object exactly
+    /// as wide as the opening (hidden_2's 0.10 m box_front, 0.10 m gripper) got
+    /// no antipodal pair at all and r_move 0.
+    pub opening_tolerance: f32,
 }
 
 impl Default for GraspConfig {
@@ -100,6 +105,7 @@ impl Default for GraspConfig {
             approach_radius: 0.03,
             max_obstacle_points: 3,
             mirror_completion: true,
+            opening_tolerance: 0.015,
         }
     }
 }
@@ -165,7 +171,8 @@ pub fn estimate_move_ability<R: Rng + ?Sized>(
         return Err(PerceptionError::InvalidConfig("grasp: k = 0".into()));
     }
     let size = obox.size();
-    if size.x.min(size.y) > reach.gripper_opening {
+    let opening = reach.gripper_opening + cfg.opening_tolerance;
+    if size.x.min(size.y) > opening {
         return Ok(MoveAbility::none(0));
     }
     let cloud = if cfg.mirror_completion {
@@ -173,7 +180,7 @@ pub fn estimate_move_ability<R: Rng + ?Sized>(
     } else {
         points.to_vec()
     };
-    let grasps = sample_antipodal(&cloud, obox, reach.gripper_opening, cfg, rng)?;
+    let grasps = sample_antipodal(&cloud, obox, opening, cfg, rng)?;
     if grasps.is_empty() {
         return Ok(MoveAbility::none(0));
     }

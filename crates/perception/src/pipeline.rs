@@ -44,6 +44,14 @@ pub struct PipelineConfig {
     /// `map_radius` are explained by the map (m).
     pub map_distance: f32,
     pub map_radius: f32,
+    /// `map_distance` grows to `map_noise_k r^2` at range r (m^-1): 3 sigma of
+    /// the depth noise (sigma = 0.0015 r^2 for `NoiseModel::realistic`).
+    pub map_noise_k: f32,
+    /// A cluster's voxels seen only from farther than `range_ratio r_min +
+    /// range_slack` (r_min: the nearest any of its voxels was seen from) are
+    /// left out of it.
+    pub range_ratio: f32,
+    pub range_slack: f32,
     /// A cluster with more than this share of its points within
     /// `fragment_distance` of a mapped surface (plane distance, nearest map point
     /// within `map_radius`) is furniture or wall left over by map removal and dropped.
@@ -84,6 +92,9 @@ impl Default for PipelineConfig {
             fusion_voxel: 0.01,
             map_distance: 0.02,
             map_radius: 0.04,
+            map_noise_k: 0.0045,
+            range_ratio: 1.3,
+            range_slack: 0.2,
             fragment_share: 0.75,
             fragment_distance: 0.04,
             min_thickness: 0.025,
@@ -320,6 +331,8 @@ impl Pipeline {
             &self.map.normals,
             self.cfg.map_distance,
             self.cfg.map_radius,
+            &Point3::from(camera_pose.translation.vector),
+            self.cfg.map_noise_k,
         );
         let filtered = FrameCloud {
             points: self.idx.iter().map(|&i| cloud.points[i]).collect(),
@@ -329,9 +342,13 @@ impl Pipeline {
 
         // line 2: fusion
         let t = Instant::now();
-        self.fused.insert(&filtered.points, &filtered.colors);
+        let cam = Point3::from(camera_pose.translation.vector);
+        self.fused
+            .insert_from(&filtered.points, &filtered.colors, Some(&cam));
         let mut fused = FrameCloud::default();
         self.fused.points(&mut fused.points, &mut fused.colors);
+        let mut ranges = Vec::new();
+        self.fused.min_ranges(&mut ranges);
         tm.fusion_ms = ms(t);
 
         // line 4: segmentation of the fused cloud
@@ -339,6 +356,17 @@ impl Pipeline {
         let fused_index = PointIndex::new(&fused.points)?;
         let mut clusters = euclidean_clusters(&fused.points, &fused_index, &self.cfg.cluster)?;
         clusters.retain(|m| !self.is_map_fragment(&fused.points, m));
+        // depth noise grows as r^2: once an object has been seen from nearby,
+        // its voxels seen only from much farther away (a noisy shell, 2 sigma =
+        // 5 cm at 4 m) are left out of its box
+        for m in clusters.iter_mut() {
+            let rmin = m.iter().map(|&i| ranges[i]).fold(f32::INFINITY, f32::min);
+            if rmin.is_finite() {
+                let keep = rmin * self.cfg.range_ratio + self.cfg.range_slack;
+                m.retain(|&i| ranges[i] <= keep);
+            }
+        }
+        clusters.retain(|m| m.len() >= self.cfg.cluster.min_size);
         let mut labels = vec![usize::MAX; fused.points.len()];
         for (c, members) in clusters.iter().enumerate() {
             members.iter().for_each(|&i| labels[i] = c);
