@@ -359,17 +359,32 @@ impl Pipeline {
         // depth noise grows as r^2: once an object has been seen from nearby,
         // its voxels seen only from much farther away (a noisy shell, 2 sigma =
         // 5 cm at 4 m) are left out of its box
-        for m in clusters.iter_mut() {
+        // (they keep the cluster's label: the grasp check must not take them
+        // for another object's points)
+        let mut shells: Vec<Vec<usize>> = Vec::with_capacity(clusters.len());
+        let mut kept_clusters = Vec::with_capacity(clusters.len());
+        for mut m in clusters {
             let rmin = m.iter().map(|&i| ranges[i]).fold(f32::INFINITY, f32::min);
+            let mut shell = Vec::new();
             if rmin.is_finite() {
                 let keep = rmin * self.cfg.range_ratio + self.cfg.range_slack;
-                m.retain(|&i| ranges[i] <= keep);
+                m.retain(|&i| {
+                    let k = ranges[i] <= keep;
+                    if !k {
+                        shell.push(i);
+                    }
+                    k
+                });
+            }
+            if m.len() >= self.cfg.cluster.min_size {
+                kept_clusters.push(m);
+                shells.push(shell);
             }
         }
-        clusters.retain(|m| m.len() >= self.cfg.cluster.min_size);
+        let clusters = kept_clusters;
         let mut labels = vec![usize::MAX; fused.points.len()];
-        for (c, members) in clusters.iter().enumerate() {
-            members.iter().for_each(|&i| labels[i] = c);
+        for (c, (members, shell)) in clusters.iter().zip(&shells).enumerate() {
+            members.iter().chain(shell).for_each(|&i| labels[i] = c);
         }
         tm.segmentation_ms = ms(t);
 
