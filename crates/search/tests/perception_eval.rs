@@ -627,7 +627,11 @@ fn print_stages(label: &str, st: &mut [[f64; 10]]) {
     eprintln!("stage medians, {label}, {} frames:", st.len());
     for (k, n) in names.iter().enumerate() {
         let mut v: Vec<f64> = st.iter().map(|s| s[k]).collect();
-        eprintln!("| {n} | {:.1} |", median_f64(&mut v));
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let med = median_f64(&mut v);
+        let p90 = v.get((v.len() * 9) / 10).copied().unwrap_or(f64::NAN);
+        let max = v.last().copied().unwrap_or(f64::NAN);
+        eprintln!("| {n} | {med:.1} | {mean:.1} | {p90:.1} | {max:.1} |");
     }
 }
 
