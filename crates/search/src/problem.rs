@@ -362,11 +362,21 @@ impl ObjectSearch {
     }
 }
 
-/// The graspable-from mask of an object box: bit `w` set when the arm can
-/// grasp it from waypoint `w` (reach and gripper opening, MODEL.md section 3).
+/// The reach mask of an object box: bit `w` set when the object's centre is
+/// within the arm's reach from waypoint `w` at some lift height.
+///
+/// Whether the gripper can close on it is left to the move-ability `r_move`
+/// that perception estimates (0 for objects too large to grasp, appendix D):
+/// a size test on an estimated box would flip with a few millimetres of box
+/// noise around the gripper opening and hide `remove_object_i` for good.
 pub fn grasp_mask(robot: &world::RobotModel, obox: &OBox) -> u64 {
+    let reachable = |w: usize| {
+        robot
+            .base_pose(w, &world::PoseError::ZERO)
+            .is_some_and(|base| robot.lifts.iter().any(|&l| robot.in_reach(&base, l, obox)))
+    };
     (0..robot.waypoints.len().min(64))
-        .filter(|&w| robot.can_grasp_from(w, obox))
+        .filter(|&w| reachable(w))
         .fold(0u64, |m, w| m | (1u64 << w))
 }
 
@@ -747,8 +757,11 @@ mod tests {
     #[test]
     fn remove_needs_reach_size_and_movability() {
         let (scene, _) = setup();
-        let big = new_object(&scene, "big_box");
-        assert_eq!(big.grasp_from, 0, "the big box is wider than the gripper");
+        let big = scene.objects.iter().find(|o| o.name == "big_box").unwrap();
+        assert!(
+            !scene.robot.fits_gripper(&big.obox),
+            "the big box is wider than the gripper"
+        );
         // Some built-in scene has an obstacle the arm can reach.
         let (scene, name) = Scene::builtin_names()
             .into_iter()
@@ -766,6 +779,11 @@ mod tests {
         let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
             .unwrap();
         let cup = new_object(&scene, &name);
+        // Object 0: out of reach from everywhere.
+        let big = NewObject {
+            grasp_from: 0,
+            ..cup
+        };
         let w = (0..64)
             .find(|w| cup.grasp_from & (1 << w) != 0)
             .expect("the cup is reachable from some waypoint") as u8;
