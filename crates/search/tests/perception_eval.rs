@@ -70,7 +70,10 @@ impl Harness {
 
     pub fn with_scene(scene: Scene, seed: u64) -> Self {
         let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
-        let mut cfg = perception::PipelineConfig { seed, ..Default::default() };
+        let mut cfg = perception::PipelineConfig {
+            seed,
+            ..Default::default()
+        };
         if let Ok(r) = std::env::var("CLUSTER_R") {
             cfg.cluster.radius = r.parse().unwrap();
         }
@@ -375,7 +378,11 @@ fn hidden_1_at((waypoint, head, lift): (usize, usize, usize)) -> Harness {
     h.robot.conf.waypoint = waypoint;
     h.robot.conf.head = head;
     h.robot.conf.lift = lift;
-    h.robot.error = world::robot::PoseError { dx: 0.024, dy: 0.018, dyaw: 1.5f32.to_radians() };
+    h.robot.error = world::robot::PoseError {
+        dx: 0.024,
+        dy: 0.018,
+        dyaw: 1.5f32.to_radians(),
+    };
     h.step(None);
     h
 }
@@ -394,9 +401,16 @@ fn hidden_1_icp_recovers_3cm_1_5deg() {
         let (w, hd, _) = v;
         let h = hidden_1_at(v);
         let e = &h.frames[0];
-        eprintln!("view ({w}, {hd}): before {:?} after {:?}", e.icp_before, e.icp_after);
+        eprintln!(
+            "view ({w}, {hd}): before {:?} after {:?}",
+            e.icp_before, e.icp_after
+        );
         assert!(e.icp_before.0 > 2.0, "{e:?}");
-        assert!(e.icp_after.0 < 1.0 && e.icp_after.1 < 0.5, "view ({w}, {hd}): {:?}", e.icp_after);
+        assert!(
+            e.icp_after.0 < 1.0 && e.icp_after.1 < 0.5,
+            "view ({w}, {hd}): {:?}",
+            e.icp_after
+        );
     }
 }
 
@@ -411,11 +425,21 @@ fn hidden_1_boxes_match_the_visible_objects() {
             // IoU > 0.3, or (one face of a deep object seen from one side) a
             // slab lying inside the true box
             let t = &h.scene.objects[i].obox;
-            let ok = e.boxes.iter().any(|b| iou(b, t) > 0.3 || (containment(b, t) > 0.6 && iou(b, t) > 0.0));
-            assert!(ok, "view ({w}, {hd}): {} not matched", h.scene.objects[i].name);
+            let ok = e
+                .boxes
+                .iter()
+                .any(|b| iou(b, t) > 0.3 || (containment(b, t) > 0.6 && iou(b, t) > 0.0));
+            assert!(
+                ok,
+                "view ({w}, {hd}): {} not matched",
+                h.scene.objects[i].name
+            );
         }
         let spurious = e.reports.iter().filter(|r| r.2 < 0.1).count();
-        assert!(spurious <= 2, "view ({w}, {hd}): {spurious} spurious reports");
+        assert!(
+            spurious <= 2,
+            "view ({w}, {hd}): {spurious} spurious reports"
+        );
         assert!(e.reports.len() <= e.visible.len() + 2);
     }
 }
@@ -428,8 +452,18 @@ fn hidden_1_target_outscores_distractors() {
         let h = hidden_1_at(v);
         let e = &h.frames[0];
         let t = h.scene.target;
-        let tgt: Vec<f32> = e.reports.iter().filter(|r| r.1 == Some(t) && r.2 > 0.3).map(|r| r.3).collect();
-        let others: Vec<f32> = e.reports.iter().filter(|r| r.1 != Some(t)).map(|r| r.3).collect();
+        let tgt: Vec<f32> = e
+            .reports
+            .iter()
+            .filter(|r| r.1 == Some(t) && r.2 > 0.3)
+            .map(|r| r.3)
+            .collect();
+        let others: Vec<f32> = e
+            .reports
+            .iter()
+            .filter(|r| r.1 != Some(t))
+            .map(|r| r.3)
+            .collect();
         for s in &tgt {
             seen_target = true;
             assert!(*s > 0.5, "view ({w}, {hd}): target score {s}");
@@ -510,8 +544,10 @@ fn run_tour(h: &mut Harness, acc: &mut Acc) {
         h.step(Some(c));
     }
     let sc = &h.scene;
-    let mut id_truth: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>> = Default::default();
-    let mut truth_ids: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>> = Default::default();
+    let mut id_truth: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>> =
+        Default::default();
+    let mut truth_ids: std::collections::BTreeMap<usize, std::collections::BTreeSet<usize>> =
+        Default::default();
     for e in &h.frames {
         acc.frames += 1;
         acc.icp_b.0.push(e.icp_before.0);
@@ -522,7 +558,11 @@ fn run_tour(h: &mut Harness, acc: &mut Acc) {
         acc.reported += e.reports.len();
         for &i in &e.visible {
             let t = &sc.objects[i].obox;
-            if !e.boxes.iter().any(|b| iou(b, t) > 0.1 || (containment(b, t) > 0.6 && iou(b, t) > 0.0)) {
+            if !e
+                .boxes
+                .iter()
+                .any(|b| iou(b, t) > 0.1 || (containment(b, t) > 0.6 && iou(b, t) > 0.0))
+            {
                 acc.missed += 1;
             }
         }
@@ -535,15 +575,22 @@ fn run_tour(h: &mut Harness, acc: &mut Acc) {
             truth_ids.entry(t).or_default().insert(*id);
             let o = &sc.objects[t];
             acc.iou.push(*v);
-            acc.centre_cm.push((b.center - o.obox.center).norm() * 100.0);
+            acc.centre_cm
+                .push((b.center - o.obox.center).norm() * 100.0);
             let mut a = [b.half.x, b.half.y, b.half.z].map(|x| 2.0 * x);
             let mut q = [o.obox.half.x, o.obox.half.y, o.obox.half.z].map(|x| 2.0 * x);
             a.sort_by(f32::total_cmp);
             q.sort_by(f32::total_cmp);
-            acc.size_cm.extend(a.iter().zip(&q).map(|(x, y)| (x - y).abs() * 100.0));
-            if o.is_target { acc.s_target.push(*s) } else { acc.s_other.push(*s) }
+            acc.size_cm
+                .extend(a.iter().zip(&q).map(|(x, y)| (x - y).abs() * 100.0));
+            if o.is_target {
+                acc.s_target.push(*s)
+            } else {
+                acc.s_other.push(*s)
+            }
             // graspable from some waypoint (reach and gripper): then its movable, else 0
-            let reachable = (0..sc.robot.waypoints.len()).any(|w| sc.robot.can_grasp_from(w, &o.obox));
+            let reachable =
+                (0..sc.robot.waypoints.len()).any(|w| sc.robot.can_grasp_from(w, &o.obox));
             let truth_r = if reachable { o.movable } else { 0.0 };
             acc.rmove_err.push((r - truth_r).abs());
             acc.rmove_pairs.push((*r, truth_r));
@@ -555,19 +602,34 @@ fn run_tour(h: &mut Harness, acc: &mut Acc) {
     acc.swaps += id_truth.values().filter(|s| s.len() > 1).count();
     for t in &h.perc.timings {
         acc.stage.push([
-            t.backproject_ms, t.icp_ms, t.filter_ms, t.fusion_ms, t.segmentation_ms, t.obb_ms,
-            t.detector_ms, t.grasp_ms, t.association_ms, t.total_ms,
+            t.backproject_ms,
+            t.icp_ms,
+            t.filter_ms,
+            t.fusion_ms,
+            t.segmentation_ms,
+            t.obb_ms,
+            t.detector_ms,
+            t.grasp_ms,
+            t.association_ms,
+            t.total_ms,
         ]);
     }
 }
 
 fn print_acc(name: &str, a: &Acc) {
-    let right = a.s_target.iter().filter(|s| **s > 0.5).count() + a.s_other.iter().filter(|s| **s < 0.5).count();
+    let right = a.s_target.iter().filter(|s| **s > 0.5).count()
+        + a.s_other.iter().filter(|s| **s < 0.5).count();
     eprintln!(
         "| {name} | {} | {:.1} / {:.2} ({:.1} / {:.2}) | {:.2} / {:.2} ({:.2} / {:.2}) | {:.1} | {:.1} | {} | {} | {:.2} | {:.1} | {:.1} | {}/{}/{}/{} | {:.2} ({}) | {:.2} ({}) | {:.3} | {:.0}% | {:.2} |",
         a.frames,
-        quantile(&a.icp_b.0, 0.5), quantile(&a.icp_b.1, 0.5), quantile(&a.icp_b.0, 0.9), quantile(&a.icp_b.1, 0.9),
-        quantile(&a.icp_a.0, 0.5), quantile(&a.icp_a.1, 0.5), quantile(&a.icp_a.0, 0.9), quantile(&a.icp_a.1, 0.9),
+        quantile(&a.icp_b.0, 0.5),
+        quantile(&a.icp_b.1, 0.5),
+        quantile(&a.icp_b.0, 0.9),
+        quantile(&a.icp_b.1, 0.9),
+        quantile(&a.icp_a.0, 0.5),
+        quantile(&a.icp_a.1, 0.5),
+        quantile(&a.icp_a.0, 0.9),
+        quantile(&a.icp_a.1, 0.9),
         a.visible as f32 / a.frames as f32,
         a.reported as f32 / a.frames as f32,
         a.spurious,
@@ -575,9 +637,14 @@ fn print_acc(name: &str, a: &Acc) {
         quantile(&a.iou, 0.5),
         quantile(&a.centre_cm, 0.5),
         quantile(&a.size_cm, 0.5),
-        a.ids, a.truth_seen, a.duplicates, a.swaps,
-        quantile(&a.s_target, 0.5), a.s_target.len(),
-        quantile(&a.s_other, 0.5), a.s_other.len(),
+        a.ids,
+        a.truth_seen,
+        a.duplicates,
+        a.swaps,
+        quantile(&a.s_target, 0.5),
+        a.s_target.len(),
+        quantile(&a.s_other, 0.5),
+        a.s_other.len(),
         auc(&a.s_target, &a.s_other),
         100.0 * right as f32 / (a.s_target.len() + a.s_other.len()).max(1) as f32,
         a.rmove_err.iter().sum::<f32>() / a.rmove_err.len().max(1) as f32,
@@ -604,26 +671,60 @@ fn eval_tables() {
         print_acc(sc, &acc);
         let a = &mut all;
         a.frames += acc.frames;
-        a.icp_b.0.extend(acc.icp_b.0); a.icp_b.1.extend(acc.icp_b.1);
-        a.icp_a.0.extend(acc.icp_a.0); a.icp_a.1.extend(acc.icp_a.1);
-        a.visible += acc.visible; a.reported += acc.reported; a.spurious += acc.spurious; a.missed += acc.missed;
-        a.iou.extend(acc.iou); a.centre_cm.extend(acc.centre_cm); a.size_cm.extend(acc.size_cm);
-        a.s_target.extend(acc.s_target); a.s_other.extend(acc.s_other);
-        a.rmove_err.extend(acc.rmove_err); a.rmove_pairs.extend(acc.rmove_pairs);
-        a.ids += acc.ids; a.truth_seen += acc.truth_seen; a.duplicates += acc.duplicates; a.swaps += acc.swaps;
+        a.icp_b.0.extend(acc.icp_b.0);
+        a.icp_b.1.extend(acc.icp_b.1);
+        a.icp_a.0.extend(acc.icp_a.0);
+        a.icp_a.1.extend(acc.icp_a.1);
+        a.visible += acc.visible;
+        a.reported += acc.reported;
+        a.spurious += acc.spurious;
+        a.missed += acc.missed;
+        a.iou.extend(acc.iou);
+        a.centre_cm.extend(acc.centre_cm);
+        a.size_cm.extend(acc.size_cm);
+        a.s_target.extend(acc.s_target);
+        a.s_other.extend(acc.s_other);
+        a.rmove_err.extend(acc.rmove_err);
+        a.rmove_pairs.extend(acc.rmove_pairs);
+        a.ids += acc.ids;
+        a.truth_seen += acc.truth_seen;
+        a.duplicates += acc.duplicates;
+        a.swaps += acc.swaps;
         a.stage.extend(acc.stage);
     }
     print_acc("**all**", &all);
     // move-ability: estimate vs truth by true class
     for lo in [0.0f32, 0.2, 0.5, 0.9] {
-        let v: Vec<f32> = all.rmove_pairs.iter().filter(|(_, t)| (t - lo).abs() < 0.05).map(|(r, _)| *r).collect();
-        eprintln!("r_move for true {lo:.1}: n={} median {:.2} p10 {:.2} p90 {:.2}", v.len(), quantile(&v, 0.5), quantile(&v, 0.1), quantile(&v, 0.9));
+        let v: Vec<f32> = all
+            .rmove_pairs
+            .iter()
+            .filter(|(_, t)| (t - lo).abs() < 0.05)
+            .map(|(r, _)| *r)
+            .collect();
+        eprintln!(
+            "r_move for true {lo:.1}: n={} median {:.2} p10 {:.2} p90 {:.2}",
+            v.len(),
+            quantile(&v, 0.5),
+            quantile(&v, 0.1),
+            quantile(&v, 0.9)
+        );
     }
     print_stages("320x240 (tour frames, all scenes)", &mut all.stage);
 }
 
 fn print_stages(label: &str, st: &mut [[f64; 10]]) {
-    let names = ["back-projection", "ICP", "filter", "fusion", "segmentation", "OBB", "detector", "move-ability", "association", "total"];
+    let names = [
+        "back-projection",
+        "ICP",
+        "filter",
+        "fusion",
+        "segmentation",
+        "OBB",
+        "detector",
+        "move-ability",
+        "association",
+        "total",
+    ];
     eprintln!("stage medians, {label}, {} frames:", st.len());
     for (k, n) in names.iter().enumerate() {
         let mut v: Vec<f64> = st.iter().map(|s| s[k]).collect();
@@ -641,7 +742,8 @@ fn print_stages(label: &str, st: &mut [[f64; 10]]) {
 #[ignore]
 fn eval_timing() {
     for (w, hgt) in [(320u32, 240u32), (640, 480)] {
-        let mut scene = Scene::builtin(&std::env::var("EVAL_SCENE").unwrap_or("hidden_1".into())).unwrap();
+        let mut scene =
+            Scene::builtin(&std::env::var("EVAL_SCENE").unwrap_or("hidden_1".into())).unwrap();
         scene.robot.camera.width = w;
         scene.robot.camera.height = hgt;
         let mut h = Harness::with_scene(scene, 11);
@@ -657,13 +759,28 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
     use search::episode::{EpisodeConfig, PlannerKind, run_episode};
     use search::perceive::{OracleNoise, OraclePerception};
     let scene = Scene::builtin(scene).unwrap();
-    let cfg = EpisodeConfig { planner: PlannerKind::GpomcpM, sims, particles: 500, seed, ..Default::default() }
-        .with_scene_overrides(&scene);
-    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), pointcloud, seed ^ 1);
+    let cfg = EpisodeConfig {
+        planner: PlannerKind::GpomcpM,
+        sims,
+        particles: 500,
+        seed,
+        ..Default::default()
+    }
+    .with_scene_overrides(&scene);
+    let mut robot = SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        pointcloud,
+        seed ^ 1,
+    );
     let mut perc: Box<dyn Perceiver> = if pointcloud {
         Box::new(PointCloudPerception::new(&scene, seed ^ 2).unwrap())
     } else {
-        Box::new(OraclePerception::new(scene.clone(), OracleNoise::default(), seed ^ 2))
+        Box::new(OraclePerception::new(
+            scene.clone(),
+            OracleNoise::default(),
+            seed ^ 2,
+        ))
     };
     run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |_| {}).unwrap()
 }
@@ -674,12 +791,17 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
 #[ignore]
 fn eval_episodes() {
     use rayon::prelude::*;
-    let scenes = std::env::var("EVAL_SCENES").unwrap_or("hidden_1,hidden_2,hidden_3,hidden_4".into());
+    let scenes =
+        std::env::var("EVAL_SCENES").unwrap_or("hidden_1,hidden_2,hidden_3,hidden_4".into());
     let seeds = env_usize("EVAL_SEEDS", 3) as u64;
     let sims = env_usize("EVAL_SIMS", 1000) as u64;
     let jobs: Vec<(String, bool, u64)> = scenes
         .split(',')
-        .flat_map(|s| [false, true].into_iter().flat_map(move |pc| (0..seeds).map(move |k| (s.to_string(), pc, 1 + k))))
+        .flat_map(|s| {
+            [false, true]
+                .into_iter()
+                .flat_map(move |pc| (0..seeds).map(move |k| (s.to_string(), pc, 1 + k)))
+        })
         .collect();
     let logs: Vec<_> = jobs
         .par_iter()
@@ -688,15 +810,25 @@ fn eval_episodes() {
             eprintln!(
                 "{s} {} seed {seed}: success {} steps {} return {:.0} objects {} err {:?}",
                 if *pc { "pointcloud" } else { "oracle" },
-                l.success, l.n_steps, l.discounted_return, l.objects_detected, l.error
+                l.success,
+                l.n_steps,
+                l.discounted_return,
+                l.objects_detected,
+                l.error
             );
             (s.clone(), *pc, l)
         })
         .collect();
-    eprintln!("| scene | perception | success | mean steps | mean return | objects detected (mean) |\n|---|---|---|---|---|---|");
+    eprintln!(
+        "| scene | perception | success | mean steps | mean return | objects detected (mean) |\n|---|---|---|---|---|---|"
+    );
     for s in scenes.split(',') {
         for pc in [false, true] {
-            let v: Vec<_> = logs.iter().filter(|(x, p, _)| x == s && *p == pc).map(|(_, _, l)| l).collect();
+            let v: Vec<_> = logs
+                .iter()
+                .filter(|(x, p, _)| x == s && *p == pc)
+                .map(|(_, _, l)| l)
+                .collect();
             let n = v.len().max(1) as f64;
             eprintln!(
                 "| {s} | {} | {}/{} | {:.1} | {:.0} | {:.1} |",
@@ -709,4 +841,46 @@ fn eval_episodes() {
             );
         }
     }
+}
+
+/// One view of a scene (EVAL_SCENE, VIEW=w,h,l) through a fresh pipeline, printed.
+#[test]
+#[ignore]
+fn diag_view() {
+    let scene = std::env::var("EVAL_SCENE").unwrap_or("hidden_2".into());
+    let v: Vec<usize> = std::env::var("VIEW")
+        .unwrap_or("2,1,0".into())
+        .split(',')
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let mut h = Harness::new(&scene, 5);
+    h.robot.conf.waypoint = v[0];
+    h.robot.conf.head = v[1];
+    h.robot.conf.lift = v[2];
+    h.step(None);
+    print_frame(0, &h.frames[0], &h.scene);
+    let d = h.perc.pipeline().debug();
+    eprintln!(
+        "filtered points {} fused {} clusters {}",
+        d.filtered.points.len(),
+        d.fused.points.len(),
+        d.labels.iter().filter(|&&l| l != usize::MAX).count()
+    );
+    let t = h.scene.objects[h.scene.target].obox;
+    let near = |pts: &[nalgebra::Point3<f32>]| {
+        pts.iter()
+            .filter(|p| {
+                let l = t.to_local(p);
+                l.x.abs() <= t.half.x + 0.01
+                    && l.y.abs() <= t.half.y + 0.01
+                    && l.z.abs() <= t.half.z + 0.01
+            })
+            .count()
+    };
+    eprintln!(
+        "target-box points: frame {} filtered {} fused {}",
+        near(&d.frame.points),
+        near(&d.filtered.points),
+        near(&d.fused.points)
+    );
 }
