@@ -58,11 +58,16 @@ impl PointCloudPerception {
             (scene.room.min.x, scene.room.min.y),
             (scene.room.max.x, scene.room.max.y),
         );
-        let refs = world::render::render_target_reference(scene, REFERENCE_VIEWS, REFERENCE_SIZE.0, REFERENCE_SIZE.1)
-            .into_iter()
-            .map(|f| RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
+        let refs = world::render::render_target_reference(
+            scene,
+            REFERENCE_VIEWS,
+            REFERENCE_SIZE.0,
+            REFERENCE_SIZE.1,
+        )
+        .into_iter()
+        .map(|f| RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
         let class = TargetClass {
             name: scene.target_class.clone(),
             nominal_size: scene.target_size,
@@ -79,7 +84,14 @@ impl PointCloudPerception {
         pipeline.set_grasp_poses(
             r.waypoints
                 .iter()
-                .flat_map(|w| r.lifts.iter().map(move |&lift| perception::BasePose { x: w.x, y: w.y, yaw: w.yaw, lift }))
+                .flat_map(|w| {
+                    r.lifts.iter().map(move |&lift| perception::BasePose {
+                        x: w.x,
+                        y: w.y,
+                        yaw: w.yaw,
+                        lift,
+                    })
+                })
                 .collect(),
         );
         Ok(Self {
