@@ -31,13 +31,18 @@ pub struct KnownObject {
 
 impl KnownObject {
     /// Adds one perception report: `logit(score)` on each seen cell, clamped.
+    ///
+    /// One report moves a cell by at most the planner's own detection step
+    /// `Delta = logit(p_d)`: the tree predicts evidence at that rate, and a
+    /// single overconfident score (a sliver of the target behind an obstacle
+    /// scored 0.05) must not mark an object as an obstacle on its own.
     pub fn report(&mut self, score: f32, seen_cells: u8, p: &SearchParams) {
         self.reports += 1;
         self.mean_score += (score - self.mean_score) / self.reports as f32;
         if self.obstacle {
             return;
         }
-        let d = logit(score);
+        let d = logit(score).clamp(-p.delta(), p.delta());
         for (c, lo) in self.log_odds.iter_mut().enumerate() {
             if seen_cells & (1 << c) != 0 {
                 *lo = (*lo + d).clamp(-p.l_max, p.l_max);
