@@ -314,6 +314,20 @@ mod tests {
     }
 
     #[test]
+    fn a_report_moves_seen_cells_by_at_most_delta() {
+        let (scene, _, _, _) = setup();
+        let p = SearchParams::default();
+        let mut k = known_object(&scene, 0, 0.0);
+        k.report(0.01, 0b0000_0011, &p);
+        assert_eq!(k.log_odds[0], -p.delta(), "0.01 would be -4.6: capped at -Delta");
+        assert_eq!(k.log_odds[2], 0.0, "unseen cells keep their log-odds");
+        assert!(!k.obstacle, "one report cannot make an obstacle");
+        k.report(0.6, 0b0000_0001, &p);
+        assert!((k.log_odds[0] - (-p.delta() + logit(0.6))).abs() < 1e-6);
+        assert!((k.mean_score - 0.305).abs() < 1e-6);
+    }
+
+    #[test]
     fn the_filter_never_runs_out_of_particles() {
         let (scene, p, g, ts) = setup();
         let mut rng = Pcg64Mcg::seed_from_u64(1);
