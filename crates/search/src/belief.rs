@@ -319,12 +319,19 @@ mod tests {
         let p = SearchParams::default();
         let mut k = known_object(&scene, 0, 0.0);
         k.report(0.01, 0b0000_0011, &p);
-        assert_eq!(k.log_odds[0], -p.delta(), "0.01 would be -4.6: capped at -Delta");
+        assert_eq!(
+            k.log_odds[0],
+            -p.delta(),
+            "0.01 would be -4.6: capped at -Delta"
+        );
         assert_eq!(k.log_odds[2], 0.0, "unseen cells keep their log-odds");
         assert!(!k.obstacle, "one report cannot make an obstacle");
         k.report(0.6, 0b0000_0001, &p);
         assert!((k.log_odds[0] - (-p.delta() + logit(0.6))).abs() < 1e-6);
-        assert!((k.mean_score - 0.305).abs() < 1e-6);
+        assert!(
+            (k.mean_score - (0.5 + 0.01 + 0.6) / 3.0).abs() < 1e-6,
+            "running mean over the three reports"
+        );
     }
 
     #[test]
