@@ -14,7 +14,11 @@ mod table;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "gpomcp", version, about = "Online POMDP object search with a growing state space (GPOMCP)")]
+#[command(
+    name = "gpomcp",
+    version,
+    about = "Online POMDP object search with a growing state space (GPOMCP)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

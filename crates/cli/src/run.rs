@@ -130,8 +130,9 @@ pub fn make_perceiver(
             seed,
         ))),
         PerceptionKind::Pointcloud => Ok(Box::new(
-            search::pointcloud::PointCloudPerception::new(scene, seed)
-                .map_err(|e| anyhow::anyhow!("pointcloud perception for scene '{}': {e}", scene.name))?,
+            search::pointcloud::PointCloudPerception::new(scene, seed).map_err(|e| {
+                anyhow::anyhow!("pointcloud perception for scene '{}': {e}", scene.name)
+            })?,
         )),
     }
 }

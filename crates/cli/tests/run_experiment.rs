@@ -227,7 +227,10 @@ fn pointcloud_perception_runs_an_episode_from_rendered_frames() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("episode.json")).unwrap()).unwrap();
     assert_eq!(ep["log"]["perception"], "pointcloud", "{ep}");
     assert!(ep["log"]["steps"].as_array().is_some_and(|s| !s.is_empty()));
-    assert!(ep["log"]["objects_detected"].as_u64().unwrap() >= 1, "the pipeline finds objects in rendered frames");
+    assert!(
+        ep["log"]["objects_detected"].as_u64().unwrap() >= 1,
+        "the pipeline finds objects in rendered frames"
+    );
 }
 
 #[test]
