@@ -113,7 +113,7 @@ fn preferred_knowledge_runs_and_uses_priors() {
         belief_particles: 300,
         ..Default::default()
     };
-    // Prior value 20 (the reward range): see docs/results-solver.md.
+    // Prior value 20 (the reward range): see docs/results.md (section 1).
     let cfg = PlannerConfig {
         knowledge: Knowledge::Preferred,
         prior_value: 20.0,

@@ -90,7 +90,7 @@ pub struct DetectorConfig {
     /// built-in scenes, the raw combination of the target lies at 0.25-0.33
     /// (10-90 %) and that of other objects at 0.01-0.25 (median 0.07), so the
     /// raw value is never above 0.5 and the belief's logit would count every
-    /// sighting of the target as evidence against it. See docs/results-perception.md.
+    /// sighting of the target as evidence against it. See docs/results.md (section 4).
     pub calib_center: f32,
     pub calib_slope: f32,
     pub score_min: f32,

@@ -18,7 +18,7 @@ pub const MAP_SPACING: f32 = 0.02;
 pub const REFERENCE_VIEWS: usize = 6;
 /// Their size: at 160x120 (40 deg hfov, 0.6 m) the target covers about 30 px
 /// and SIFT on rendered frames is at chance (ROC area 0.53-0.62); at 480x360 it
-/// covers about 90 px (see docs/results-perception.md).
+/// covers about 90 px (see docs/results.md (section 4)).
 pub const REFERENCE_SIZE: (u32, u32) = (480, 360);
 
 /// The point-cloud pipeline behind the [`Perceiver`] interface.

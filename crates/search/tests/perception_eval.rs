@@ -3,7 +3,7 @@
 //!
 //! Fast checks (run by `cargo test -p search --test perception_eval`, release
 //! recommended) assert on hidden_1; the ignored `eval_tables` prints the
-//! accuracy tables of docs/results-perception.md:
+//! accuracy tables of docs/results.md (section 4):
 //!
 //! ```text
 //! cargo test --release -p search --test perception_eval eval_tables -- --ignored --nocapture
@@ -396,7 +396,7 @@ const CHECK_VIEWS: [(usize, usize, usize); 3] = [(2, 4, 0), (5, 4, 0), (0, 4, 2)
 fn hidden_1_icp_recovers_3cm_1_5deg() {
     // at (0, 4, 2) the frame holds the shelf's inside and the north wall
     // only, x along the wall is barely constrained and ICP ends 4 cm off
-    // (docs/results-perception.md); the lift-0 view there sees the floor edge and the cabinet too
+    // (docs/results.md (section 4)); the lift-0 view there sees the floor edge and the cabinet too
     for v in [(2, 4, 0), (5, 4, 0), (0, 4, 0)] {
         let (w, hd, _) = v;
         let h = hidden_1_at(v);
