@@ -283,34 +283,18 @@ pub fn visible_cells_reference(
     skip: usize,
     n: usize,
 ) -> u8 {
-    let tb = RayBox::from_obox(target);
-    let o = view.origin;
-    let mut mask = 0u8;
     let n = n.max(1);
-    for_each_facing_patch(&tb, &tb.to_local(&o), |oct, a, centre| {
-        let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-        for i in 0..n {
-            for j in 0..n {
-                let f = |k: usize| {
-                    if n == 1 {
-                        0.0
-                    } else {
-                        -0.7 + 1.4 * k as f32 / (n - 1) as f32
-                    }
-                };
-                let mut p = centre;
-                p[b] += f(i) * 0.5 * tb.h[b];
-                p[c] += f(j) * 0.5 * tb.h[c];
-                let w = local_to_world(&tb, &p);
-                let d = [w[0] - o[0], w[1] - o[1], w[2] - o[2]];
-                if view.in_frustum(&w) && !blocked_by_all(&o, &d, occ, others, active, skip) {
-                    mask |= 1 << oct;
-                }
-            }
+    let f = |k: usize| {
+        if n == 1 {
+            0.0
+        } else {
+            -0.7 + 1.4 * k as f32 / (n - 1) as f32
         }
-        false
-    });
-    mask
+    };
+    let samples: Vec<[f32; 2]> = (0..n)
+        .flat_map(|i| (0..n).map(move |j| [f(i), f(j)]))
+        .collect();
+    cells_by_samples(view, target, occ, others, active, skip, &samples)
 }
 
 /// [`visible_cells_reference`] restricted to the exact [`PATCH_SAMPLES`]: must equal [`visible_cells`].
@@ -322,12 +306,27 @@ pub fn visible_cells_exact(
     active: u64,
     skip: usize,
 ) -> u8 {
+    cells_by_samples(view, target, occ, others, active, skip, &PATCH_SAMPLES)
+}
+
+/// The brute-force cell mask behind both references: every given sample
+/// offset (in units of the patch half size) on every facing patch, every ray
+/// tested against every box, no culling.
+fn cells_by_samples(
+    view: &View,
+    target: &OBox,
+    occ: &Occluders,
+    others: &[OBox],
+    active: u64,
+    skip: usize,
+    samples: &[[f32; 2]],
+) -> u8 {
     let tb = RayBox::from_obox(target);
     let o = view.origin;
     let mut mask = 0u8;
     for_each_facing_patch(&tb, &tb.to_local(&o), |oct, a, centre| {
         let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-        for s in PATCH_SAMPLES {
+        for s in samples {
             let mut p = centre;
             p[b] += s[0] * 0.5 * tb.h[b];
             p[c] += s[1] * 0.5 * tb.h[c];
