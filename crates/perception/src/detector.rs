@@ -16,6 +16,7 @@ use kornia_imgproc::features::{
 use nalgebra::{Isometry3, Point3, Vector3};
 use world::{Intrinsics, OBox};
 
+use crate::appearance::{ColorHistogram, ReferenceView};
 use crate::image::{GrayImage, gray_crop, luma};
 use crate::{PerceptionError, RgbImage};
 
@@ -143,9 +144,12 @@ pub struct SiftMatcher {
 
 impl SiftMatcher {
     /// Extracts the reference images' features once.
-    pub fn new(cfg: DetectorConfig, refs: &[RgbImage]) -> Result<Self, PerceptionError> {
+    pub fn new<'a>(
+        cfg: DetectorConfig,
+        refs: impl IntoIterator<Item = &'a RgbImage>,
+    ) -> Result<Self, PerceptionError> {
         let mut ws = SiftWorkspace::new();
-        let mut feats = Vec::with_capacity(refs.len());
+        let mut feats = Vec::new();
         for r in refs {
             if r.pixels.len() != r.width as usize * r.height as usize {
                 return Err(PerceptionError::MalformedImage("reference image".into()));
@@ -290,11 +294,13 @@ pub struct TargetClass {
     pub nominal_size: Vector3<f32>,
 }
 
-/// A cluster offered to the semantic scorer.
+/// A cluster offered to the semantic scorer: its rectangle in this frame,
+/// its box, and the colours of its fused points (every frame's).
 #[derive(Clone, Copy, Debug)]
-pub struct Candidate {
+pub struct Candidate<'a> {
     pub rect: PixelRect,
     pub obox: OBox,
+    pub colors: &'a [[u8; 3]],
 }
 
 /// A semantic detection: a 2D box and its class score `s^y`.
@@ -313,39 +319,37 @@ pub trait SemanticScorer: Send {
     fn propose(
         &mut self,
         image: RgbView<'_>,
-        candidates: &[Candidate],
+        candidates: &[Candidate<'_>],
         target: &TargetClass,
     ) -> Vec<SemanticProposal>;
 }
 
-/// A real, simple semantic scorer: the mean of a size prior (sorted box
-/// extents against the class's nominal size, log-ratio Gaussian with
-/// `size_sigma`) and a colour prior (histogram intersection of the
-/// sub-image's 4x4x4 RGB histogram with the reference images').
+/// A real, simple semantic scorer: a colour prior (the [`ColorHistogram`]
+/// similarity of the cluster's point colours, or of its sub-image when it
+/// has none, with the target pixels of the reference views) gated by a size
+/// prior: `s^y = colour * size`.
+///
+/// The size prior only penalises extents larger than the class's nominal
+/// size (sorted, log-ratio Gaussian with `size_sigma`): a book cannot be a
+/// cup, but a cup seen behind a book is a sliver of itself, so a smaller box
+/// says nothing. A product, not a mean: an object must look like the target
+/// and fit it (a mean scored the right colour at the wrong size 0.5).
 pub struct SizeColorScorer {
     pub size_sigma: f32,
-    ref_hist: Option<[f32; 64]>,
+    ref_hist: Option<ColorHistogram>,
 }
 
 impl SizeColorScorer {
     /// `refs` may be empty: then only the size prior counts.
-    pub fn new(refs: &[RgbImage], size_sigma: f32) -> Self {
-        let mut h = [0.0f32; 64];
-        let mut n = 0usize;
-        for r in refs {
-            for &p in &r.pixels {
-                h[hist_bin(p)] += 1.0;
-                n += 1;
-            }
-        }
-        let ref_hist = (n > 0).then(|| h.map(|v| v / n as f32));
+    pub fn new(refs: &[ReferenceView], size_sigma: f32) -> Self {
+        let h = ColorHistogram::from_views(refs);
         Self {
             size_sigma,
-            ref_hist,
+            ref_hist: (h.count > 0).then_some(h),
         }
     }
 
-    /// The size prior of a box for a class.
+    /// The size prior of a box for a class: 1 up to the nominal size.
     pub fn size_score(&self, b: &OBox, nominal: &Vector3<f32>) -> f32 {
         let mut a = [b.half.x * 2.0, b.half.y * 2.0, b.half.z * 2.0];
         let mut n = [nominal.x, nominal.y, nominal.z];
@@ -354,45 +358,40 @@ impl SizeColorScorer {
         let e: f32 = a
             .iter()
             .zip(&n)
-            .map(|(x, y)| (x.max(1e-3) / y.max(1e-3)).ln().powi(2))
+            .map(|(x, y)| (x.max(1e-3) / y.max(1e-3)).ln().max(0.0).powi(2))
             .sum();
         (-e / (2.0 * self.size_sigma * self.size_sigma)).exp()
     }
 
-    /// Histogram intersection of the rectangle with the references.
-    pub fn color_score(&self, img: RgbView<'_>, r: &PixelRect) -> Option<f32> {
+    /// Colour similarity of a candidate with the references (`None` without references).
+    pub fn color_score(&self, img: RgbView<'_>, c: &Candidate<'_>) -> Option<f32> {
         let rh = self.ref_hist.as_ref()?;
-        let mut h = [0.0f32; 64];
-        let mut n = 0usize;
-        for v in r.v0..r.v1.min(img.height) {
-            for u in r.u0..r.u1.min(img.width) {
-                h[hist_bin(img.pixels[(v * img.width + u) as usize])] += 1.0;
-                n += 1;
-            }
-        }
-        (n > 0).then(|| h.iter().zip(rh).map(|(a, b)| (a / n as f32).min(*b)).sum())
+        let h =
+            if c.colors.is_empty() {
+                let r = &c.rect;
+                let (u1, v1) = (r.u1.min(img.width), r.v1.min(img.height));
+                ColorHistogram::from_colors((r.v0..v1).flat_map(|v| {
+                    (r.u0..u1).map(move |u| &img.pixels[(v * img.width + u) as usize])
+                }))
+            } else {
+                ColorHistogram::from_colors(c.colors)
+            };
+        (h.count > 0).then(|| h.similarity(rh))
     }
-}
-
-fn hist_bin(p: [u8; 3]) -> usize {
-    (p[0] as usize >> 6) * 16 + (p[1] as usize >> 6) * 4 + (p[2] as usize >> 6)
 }
 
 impl SemanticScorer for SizeColorScorer {
     fn propose(
         &mut self,
         image: RgbView<'_>,
-        candidates: &[Candidate],
+        candidates: &[Candidate<'_>],
         target: &TargetClass,
     ) -> Vec<SemanticProposal> {
         candidates
             .iter()
             .map(|c| {
                 let s = self.size_score(&c.obox, &target.nominal_size);
-                let score = match self.color_score(image, &c.rect) {
-                    Some(h) => 0.5 * (s + h),
-                    None => s,
-                };
+                let score = s * self.color_score(image, c).unwrap_or(1.0);
                 SemanticProposal {
                     rect: c.rect,
                     score,
@@ -535,8 +534,11 @@ mod tests {
         let nominal = Vector3::new(0.08, 0.08, 0.12);
         let good = OBox::new(Point3::origin(), 0.0, Vector3::new(0.12, 0.08, 0.085));
         let bad = OBox::new(Point3::origin(), 0.0, Vector3::new(0.3, 0.3, 0.3));
+        // a sliver of the target (seen past an obstacle) is not penalised
+        let sliver = OBox::new(Point3::origin(), 0.0, Vector3::new(0.012, 0.03, 0.1));
         assert!(s.size_score(&good, &nominal) > 0.9);
         assert!(s.size_score(&bad, &nominal) < 0.01);
+        assert_eq!(s.size_score(&sliver, &nominal), 1.0);
     }
 
     #[test]

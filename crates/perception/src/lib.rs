@@ -18,6 +18,7 @@
 //! [`world::RgbdFrame`] into the planner's [`Observation`]. [`synthetic`] holds
 //! the deterministic scenes, textures and ray-caster the tests and benches use.
 
+pub mod appearance;
 pub mod association;
 pub mod cloud;
 pub mod detector;
@@ -36,6 +37,7 @@ pub mod segment;
 pub mod synthetic;
 pub mod timing;
 
+pub use appearance::{ColorHistogram, ReferenceView};
 pub use association::{KnownObject, ObjectTracker};
 pub use detector::{SemanticScorer, SizeColorScorer, TargetClass};
 pub use error::PerceptionError;

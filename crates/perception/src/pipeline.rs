@@ -12,6 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use world::RgbdFrame;
 
+use crate::appearance::ReferenceView;
 use crate::association::{AssociationConfig, ObjectTracker, seen_cells};
 use crate::cloud::{FrameCloud, frame_points};
 use crate::detector::{
@@ -25,7 +26,7 @@ use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
 use crate::obb::{ObbConfig, fit_obox};
 use crate::segment::{ClusterConfig, euclidean_clusters};
 use crate::{
-    GrayImage, ObjectReport, Observation, PerceptionError, PointIndex, RgbImage, Surface, Workspace,
+    GrayImage, ObjectReport, Observation, PerceptionError, PointIndex, Surface, Workspace,
 };
 
 /// Every stage's parameters.
@@ -180,6 +181,7 @@ pub struct Pipeline {
 /// One cluster of the fused cloud in this frame.
 struct ClusterView {
     points: Vec<Point3<f32>>,
+    colors: Vec<[u8; 3]>,
     obox: world::OBox,
     frame_points: Vec<Point3<f32>>,
 }
@@ -197,7 +199,7 @@ impl Pipeline {
         prior_map: Vec<Point3<f32>>,
         surfaces: Vec<Surface>,
         room: ((f32, f32), (f32, f32)),
-        target_refs: Vec<RgbImage>,
+        target_refs: Vec<ReferenceView>,
         target_class: Option<TargetClass>,
         reach: ReachModel,
     ) -> Result<Self, PerceptionError> {
@@ -212,7 +214,7 @@ impl Pipeline {
             surfaces,
             min_height: cfg.min_height,
         };
-        let matcher = SiftMatcher::new(cfg.detector.clone(), &target_refs)?;
+        let matcher = SiftMatcher::new(cfg.detector.clone(), target_refs.iter().map(|r| &r.image))?;
         let semantic: Option<Box<dyn SemanticScorer>> = target_class
             .as_ref()
             .map(|_| Box::new(SizeColorScorer::new(&target_refs, 0.3)) as Box<dyn SemanticScorer>);
@@ -415,6 +417,7 @@ impl Pipeline {
                 .collect();
             views.push(ClusterView {
                 points: members.iter().map(|&i| fused.points[i]).collect(),
+                colors: members.iter().map(|&i| fused.colors[i]).collect(),
                 obox,
                 frame_points: fp,
             });
@@ -694,6 +697,7 @@ impl Pipeline {
                 rects[i].map(|rect| Candidate {
                     rect,
                     obox: views[reported[i]].obox,
+                    colors: &views[reported[i]].colors,
                 })
             })
             .collect();
@@ -703,7 +707,12 @@ impl Pipeline {
         for (ci, &i) in cand_idx.iter().enumerate() {
             let sy = assoc[ci].map_or(self.cfg.detector.unmatched_semantic, |j| props[j].score);
             self.detections[i].semantic = Some(sy);
-            sd[i] = sd[i].map(|d| 0.5 * (d + sy));
+            // a sub-image with too few features has no SIFT evidence (an
+            // object 10-20 px across): s^y alone, not averaged with a prior
+            let informative = self.detections[i]
+                .sift
+                .is_some_and(|d| d.features >= self.cfg.detector.min_features);
+            sd[i] = sd[i].map(|d| if informative { 0.5 * (d + sy) } else { sy });
         }
         Ok(sd)
     }

@@ -8,7 +8,7 @@ use nalgebra::{
 use rand::{Rng, RngExt};
 use world::{Intrinsics, OBox, RgbdFrame};
 
-use crate::{RgbImage, Surface};
+use crate::{ReferenceView, RgbImage, Surface};
 
 /// Points on a regular grid of spacing `spacing` over the six faces of `b`.
 pub fn sample_box_surface(b: &OBox, spacing: f32) -> Vec<Point3<f32>> {
@@ -311,7 +311,7 @@ impl SynthScene {
         eye: Point3<f32>,
         k: Intrinsics,
         margin: u32,
-    ) -> Option<RgbImage> {
+    ) -> Option<ReferenceView> {
         let obj = self.objects.get(i)?;
         let solo = SynthScene {
             furniture: vec![],
@@ -321,6 +321,7 @@ impl SynthScene {
         let pose = look_at(eye, obj.obox.center);
         let (w, h) = (k.width as usize, k.height as usize);
         let mut img = vec![[128u8; 3]; w * h];
+        let mut hit = vec![false; w * h];
         let (mut u0, mut v0, mut u1, mut v1) = (w, h, 0, 0);
         for v in 0..h {
             for u in 0..w {
@@ -333,6 +334,7 @@ impl SynthScene {
                 let o = Point3::from(pose.translation.vector);
                 if let Some((_, lp, axis)) = ray_box(&obj.obox, &o, &dw) {
                     img[v * w + u] = solo.object_color(obj, &lp, axis);
+                    hit[v * w + u] = true;
                     (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
                 }
             }
@@ -348,13 +350,18 @@ impl SynthScene {
             (v1 + 1 + m).min(h),
         );
         let mut pixels = Vec::with_capacity((u1 - u0) * (v1 - v0));
+        let mut mask = Vec::with_capacity(pixels.capacity());
         for v in v0..v1 {
             pixels.extend_from_slice(&img[v * w + u0..v * w + u1]);
+            mask.extend_from_slice(&hit[v * w + u0..v * w + u1]);
         }
-        Some(RgbImage {
-            width: (u1 - u0) as u32,
-            height: (v1 - v0) as u32,
-            pixels,
+        Some(ReferenceView {
+            image: RgbImage {
+                width: (u1 - u0) as u32,
+                height: (v1 - v0) as u32,
+                pixels,
+            },
+            mask: Some(mask),
         })
     }
 

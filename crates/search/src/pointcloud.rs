@@ -5,7 +5,8 @@
 //! reference images and class, and the arm's reach.
 
 use perception::{
-    Observation, Pipeline, PipelineConfig, ReachModel, RgbImage, StageTimings, Surface, TargetClass,
+    Observation, Pipeline, PipelineConfig, ReachModel, ReferenceView, RgbImage, StageTimings,
+    Surface, TargetClass,
 };
 use world::Scene;
 
@@ -65,7 +66,16 @@ impl PointCloudPerception {
             REFERENCE_SIZE.1,
         )
         .into_iter()
-        .map(|f| RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color))
+        .map(|f| {
+            // the rendered view's depth is the target's matte
+            let mask = f.depth.iter().map(|&d| d > 0.0).collect();
+            RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).map(|image| {
+                ReferenceView {
+                    image,
+                    mask: Some(mask),
+                }
+            })
+        })
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
         let class = TargetClass {

@@ -884,3 +884,196 @@ fn diag_view() {
         near(&d.fused.points)
     );
 }
+
+/// One gpomcp_m episode with the point-cloud perception, each step's reports
+/// printed beside the true object they overlap most:
+/// `EVAL_SCENE=hidden_3 EP_SEED=1 cargo test --release -p search --test perception_eval diag_episode -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn diag_episode() {
+    use search::episode::{EpisodeConfig, PlannerKind, run_episode};
+    let scene = Scene::builtin(&std::env::var("EVAL_SCENE").unwrap_or("hidden_3".into())).unwrap();
+    let seed = env_usize("EP_SEED", 1) as u64;
+    let cfg = EpisodeConfig {
+        planner: PlannerKind::GpomcpM,
+        sims: env_usize("EVAL_SIMS", 1000) as u64,
+        particles: 1000,
+        seed,
+        ..Default::default()
+    }
+    .with_scene_overrides(&scene);
+    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed ^ 1);
+    let mut perc = PointCloudPerception::new(&scene, seed ^ 2).unwrap();
+    let log = run_episode(&scene, &cfg, &mut robot, &mut perc, &mut |v| {
+        let reps: Vec<String> = v
+            .observation
+            .objects
+            .iter()
+            .map(|o| {
+                let best = scene
+                    .objects
+                    .iter()
+                    .map(|t| (iou(&o.obox, &t.obox), t.name.as_str()))
+                    .max_by(|a, b| a.0.total_cmp(&b.0))
+                    .filter(|b| b.0 > 0.05)
+                    .map_or_else(
+                        || {
+                            let (c, h) = (o.obox.center, o.obox.half * 2.0);
+                            format!(
+                                "?({:.2},{:.2},{:.2})[{:.2}x{:.2}x{:.2}]",
+                                c.x, c.y, c.z, h.x, h.y, h.z
+                            )
+                        },
+                        |(i, n)| format!("{n}@{i:.2}"),
+                    );
+                format!(
+                    "#{}={} s{:.2} m{:.2} c{:08b}",
+                    o.id, best, o.score, o.r_move, o.seen_cells
+                )
+            })
+            .collect();
+        eprintln!(
+            "{:>2} {:<18} r={:>7.0} {:?} belief={:?}",
+            v.log.step,
+            v.log.action,
+            v.log.reward,
+            reps,
+            v.log
+                .belief
+                .iter()
+                .map(|(n, p)| format!("{n}:{p:.2}"))
+                .collect::<Vec<_>>()
+        );
+    })
+    .unwrap();
+    eprintln!(
+        "success {} steps {} declared {:?} err {:?}",
+        log.success, log.n_steps, log.declared, log.error
+    );
+}
+
+/// Records every frame's detector parts beside the truth while an episode runs.
+struct Recording<'a> {
+    inner: PointCloudPerception,
+    scene: &'a Scene,
+    /// (is target, SIFT features, s^d, s^y, reported score)
+    rows: Vec<(bool, usize, f32, f32, f32)>,
+}
+
+impl Perceiver for Recording<'_> {
+    fn perceive(
+        &mut self,
+        frame: &SensorFrame,
+    ) -> Result<Observation, search::perceive::PerceiveError> {
+        let obs = self.inner.perceive(frame)?;
+        let d = self.inner.pipeline().debug();
+        for (o, det) in obs.objects.iter().zip(&d.detections) {
+            let (Some(sift), Some(sy)) = (det.sift, det.semantic) else {
+                continue;
+            };
+            let best = self
+                .scene
+                .objects
+                .iter()
+                .map(|t| (iou(&o.obox, &t.obox), t.is_target))
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .filter(|b| b.0 > 0.1);
+            if let Some((_, tgt)) = best {
+                self.rows
+                    .push((tgt, sift.features, sift.score, sy, o.score));
+            }
+        }
+        Ok(obs)
+    }
+
+    fn name(&self) -> &'static str {
+        "pointcloud"
+    }
+}
+
+/// Raw detector parts over gpomcp_m episodes (what calibration is fitted on):
+/// `EVAL_SCENES=.. EVAL_SEEDS=3 cargo test --release -p search --test perception_eval diag_scores -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn diag_scores() {
+    use rayon::prelude::*;
+    use search::episode::{EpisodeConfig, PlannerKind, run_episode};
+    let scenes = std::env::var("EVAL_SCENES").unwrap_or_else(|_| Scene::builtin_names().join(","));
+    let seeds = env_usize("EVAL_SEEDS", 2) as u64;
+    let jobs: Vec<(String, u64)> = scenes
+        .split(',')
+        .flat_map(|s| (0..seeds).map(move |k| (s.to_string(), 1 + k)))
+        .collect();
+    let rows: Vec<(String, Vec<(bool, usize, f32, f32, f32)>)> = jobs
+        .par_iter()
+        .map(|(name, seed)| {
+            let scene = Scene::builtin(name).unwrap();
+            let cfg = EpisodeConfig {
+                planner: PlannerKind::GpomcpM,
+                sims: env_usize("EVAL_SIMS", 1000) as u64,
+                particles: 1000,
+                seed: *seed,
+                ..Default::default()
+            }
+            .with_scene_overrides(&scene);
+            let mut robot =
+                SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed ^ 1);
+            let mut rec = Recording {
+                inner: PointCloudPerception::new(&scene, seed ^ 2).unwrap(),
+                scene: &scene,
+                rows: Vec::new(),
+            };
+            let _ = run_episode(&scene, &cfg, &mut robot, &mut rec, &mut |_| {});
+            (name.clone(), rec.rows)
+        })
+        .collect();
+    let q = |v: &mut Vec<f32>| {
+        v.sort_by(f32::total_cmp);
+        [0.1, 0.25, 0.5, 0.75, 0.9].map(|f| {
+            v.get((f * v.len() as f32) as usize)
+                .copied()
+                .unwrap_or(f32::NAN)
+        })
+    };
+    let all: Vec<_> = rows.iter().flat_map(|(_, r)| r.iter().copied()).collect();
+    let min_f = perception::detector::DetectorConfig::default().min_features;
+    for (label, informative) in [("SIFT informative", true), ("too few features", false)] {
+        let sel: Vec<_> = all
+            .iter()
+            .filter(|r| (r.1 >= min_f) == informative)
+            .collect();
+        let mut sd_t: Vec<f32> = sel.iter().filter(|r| r.0).map(|r| r.2).collect();
+        let mut sd_o: Vec<f32> = sel.iter().filter(|r| !r.0).map(|r| r.2).collect();
+        let mut sy_t: Vec<f32> = sel.iter().filter(|r| r.0).map(|r| r.3).collect();
+        let mut sy_o: Vec<f32> = sel.iter().filter(|r| !r.0).map(|r| r.3).collect();
+        eprintln!(
+            "{label}: s^d AUC {:.3} target {:?} others {:?}",
+            auc(&sd_t, &sd_o),
+            q(&mut sd_t),
+            q(&mut sd_o)
+        );
+        eprintln!(
+            "{label}: s^y AUC {:.3} target {:?} others {:?}",
+            auc(&sy_t, &sy_o),
+            q(&mut sy_t),
+            q(&mut sy_o)
+        );
+    }
+    for (name, r) in &rows {
+        let _ = name;
+        let _ = r;
+    }
+    let mut fin_t: Vec<f32> = all.iter().filter(|r| r.0).map(|r| r.4).collect();
+    let mut fin_o: Vec<f32> = all.iter().filter(|r| !r.0).map(|r| r.4).collect();
+    let right =
+        fin_t.iter().filter(|s| **s > 0.5).count() + fin_o.iter().filter(|s| **s < 0.5).count();
+    eprintln!(
+        "reported: AUC {:.3} target n={} {:?} others n={} {:?}; right side of 0.5: {:.0}%",
+        auc(&fin_t, &fin_o),
+        fin_t.len(),
+        q(&mut fin_t),
+        fin_o.len(),
+        q(&mut fin_o),
+        100.0 * right as f32 / all.len().max(1) as f32
+    );
+}

@@ -1,0 +1,198 @@
+//! Appendix C's semantic score `s^y`, the colour part: a hue-saturation
+//! histogram of the target (from the reference views' target pixels)
+//! against that of each cluster (from its fused points' colours).
+//!
+//! Why a histogram of the cluster's points and not of its sub-image: an
+//! object seen from 2-3 m at 320x240 covers 10-20 px, where SIFT finds no
+//! features at all, and its rectangle is half background; the fused points
+//! are the object's own and accumulate over every frame that saw it.
+//! Hue and saturation, not RGB: Lambert shading scales RGB and leaves both
+//! unchanged, so the faces of one object agree (Swain and Ballard's colour
+//! indexing, with Bhattacharyya's coefficient for the comparison).
+
+use crate::RgbImage;
+
+/// Hue bins (soft: each chromatic colour is split between its two nearest).
+const HUE_BINS: usize = 18;
+/// Saturation bands of a chromatic colour: `[S_CHROMA, 0.5)`, `[0.5, 1]`.
+const SAT_BANDS: usize = 2;
+/// Achromatic colours (saturation below `S_CHROMA` or value below
+/// `V_DARK`) by value: dark, mid, light.
+const GREY_BINS: usize = 3;
+/// Length of a [`ColorHistogram`].
+pub const BINS: usize = HUE_BINS * SAT_BANDS + GREY_BINS;
+const S_CHROMA: f32 = 0.15;
+const V_DARK: f32 = 0.15;
+
+/// A normalised hue-saturation histogram (sums to 1, or all zero when empty).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ColorHistogram {
+    pub bins: [f32; BINS],
+    /// How many colours went in.
+    pub count: usize,
+}
+
+impl Default for ColorHistogram {
+    fn default() -> Self {
+        Self {
+            bins: [0.0; BINS],
+            count: 0,
+        }
+    }
+}
+
+/// Hue in [0, 1), saturation and value in [0, 1].
+fn hsv(p: [u8; 3]) -> (f32, f32, f32) {
+    let [r, g, b] = p.map(|c| c as f32 / 255.0);
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let c = max - min;
+    let s = if max > 0.0 { c / max } else { 0.0 };
+    let h = if c <= 0.0 {
+        0.0
+    } else if max == r {
+        ((g - b) / c).rem_euclid(6.0) / 6.0
+    } else if max == g {
+        ((b - r) / c + 2.0) / 6.0
+    } else {
+        ((r - g) / c + 4.0) / 6.0
+    };
+    (h, s, max)
+}
+
+impl ColorHistogram {
+    /// The histogram of some colours.
+    pub fn from_colors<'a>(colors: impl IntoIterator<Item = &'a [u8; 3]>) -> Self {
+        let mut h = Self::default();
+        for &c in colors {
+            h.add(c);
+        }
+        h.normalize();
+        h
+    }
+
+    /// The histogram of the masked pixels of reference views (every pixel
+    /// where a view has no mask).
+    pub fn from_views(views: &[ReferenceView]) -> Self {
+        let mut h = Self::default();
+        for v in views {
+            for (i, &p) in v.image.pixels.iter().enumerate() {
+                if v.mask
+                    .as_ref()
+                    .is_none_or(|m| m.get(i).copied().unwrap_or(false))
+                {
+                    h.add(p);
+                }
+            }
+        }
+        h.normalize();
+        h
+    }
+
+    fn add(&mut self, p: [u8; 3]) {
+        let (hue, s, v) = hsv(p);
+        self.count += 1;
+        if s < S_CHROMA || v < V_DARK {
+            let g = ((v * GREY_BINS as f32) as usize).min(GREY_BINS - 1);
+            self.bins[HUE_BINS * SAT_BANDS + g] += 1.0;
+            return;
+        }
+        let band = usize::from(s >= 0.5);
+        let x = hue * HUE_BINS as f32 - 0.5;
+        let lo = x.floor();
+        let w = x - lo;
+        let i0 = (lo as i64).rem_euclid(HUE_BINS as i64) as usize;
+        let i1 = (i0 + 1) % HUE_BINS;
+        self.bins[band * HUE_BINS + i0] += 1.0 - w;
+        self.bins[band * HUE_BINS + i1] += w;
+    }
+
+    fn normalize(&mut self) {
+        let t: f32 = self.bins.iter().sum();
+        if t > 0.0 {
+            self.bins.iter_mut().for_each(|b| *b /= t);
+        }
+    }
+
+    /// Bhattacharyya's coefficient `sum sqrt(p q)` in [0, 1] (1: the same
+    /// distribution); 0 when either is empty.
+    pub fn similarity(&self, o: &ColorHistogram) -> f32 {
+        if self.count == 0 || o.count == 0 {
+            return 0.0;
+        }
+        self.bins
+            .iter()
+            .zip(&o.bins)
+            .map(|(a, b)| (a * b).sqrt())
+            .sum::<f32>()
+            .min(1.0)
+    }
+}
+
+/// A reference view of the target: an image and, where known, which of its
+/// pixels show the target (a rendered view's depth, a product photo's
+/// matte). Without a mask the whole image counts as the target.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceView {
+    pub image: RgbImage,
+    pub mask: Option<Vec<bool>>,
+}
+
+impl From<RgbImage> for ReferenceView {
+    fn from(image: RgbImage) -> Self {
+        Self { image, mask: None }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shade(p: [u8; 3], k: f32) -> [u8; 3] {
+        p.map(|c| (c as f32 * k) as u8)
+    }
+
+    #[test]
+    fn shading_keeps_the_histogram_and_hues_tell_apart() {
+        let teal = [60u8, 170, 160];
+        let orange = [220u8, 130, 40];
+        let lit: Vec<[u8; 3]> = (0..50)
+            .map(|i| shade(teal, 0.5 + i as f32 * 0.01))
+            .collect();
+        let dark: Vec<[u8; 3]> = (0..50)
+            .map(|i| shade(teal, 0.3 + i as f32 * 0.01))
+            .collect();
+        let other: Vec<[u8; 3]> = (0..50)
+            .map(|i| shade(orange, 0.5 + i as f32 * 0.01))
+            .collect();
+        let (a, b, c) = (
+            ColorHistogram::from_colors(&lit),
+            ColorHistogram::from_colors(&dark),
+            ColorHistogram::from_colors(&other),
+        );
+        assert!(a.similarity(&b) > 0.95, "{}", a.similarity(&b));
+        assert!(a.similarity(&c) < 0.05, "{}", a.similarity(&c));
+        assert_eq!(a.similarity(&ColorHistogram::default()), 0.0);
+        let s: f32 = a.bins.iter().sum();
+        assert!((s - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn masks_leave_the_background_out() {
+        let mut px = vec![[128u8; 3]; 100];
+        let mut mask = vec![false; 100];
+        for i in 0..20 {
+            px[i] = [200, 40, 40];
+            mask[i] = true;
+        }
+        let img = RgbImage::new(10, 10, px).unwrap();
+        let red = ColorHistogram::from_colors(&[[200u8, 40, 40]]);
+        let masked = ColorHistogram::from_views(&[ReferenceView {
+            image: img.clone(),
+            mask: Some(mask),
+        }]);
+        let whole = ColorHistogram::from_views(&[img.into()]);
+        assert!(masked.similarity(&red) > 0.99);
+        assert!(whole.similarity(&red) < 0.5, "{}", whole.similarity(&red));
+    }
+}
