@@ -89,13 +89,13 @@ impl ColorHistogram {
         h
     }
 
-    fn add(&mut self, p: [u8; 3]) {
+    /// The bins a colour falls in and their weights (summing to 1): two
+    /// neighbouring hue bins for a chromatic colour, one grey bin otherwise.
+    pub fn soft_bins(p: [u8; 3]) -> [(usize, f32); 2] {
         let (hue, s, v) = hsv(p);
-        self.count += 1;
         if s < S_CHROMA || v < V_DARK {
             let g = ((v * GREY_BINS as f32) as usize).min(GREY_BINS - 1);
-            self.bins[HUE_BINS * SAT_BANDS + g] += 1.0;
-            return;
+            return [(HUE_BINS * SAT_BANDS + g, 1.0), (0, 0.0)];
         }
         let band = usize::from(s >= 0.5);
         let x = hue * HUE_BINS as f32 - 0.5;
@@ -103,8 +103,14 @@ impl ColorHistogram {
         let w = x - lo;
         let i0 = (lo as i64).rem_euclid(HUE_BINS as i64) as usize;
         let i1 = (i0 + 1) % HUE_BINS;
-        self.bins[band * HUE_BINS + i0] += 1.0 - w;
-        self.bins[band * HUE_BINS + i1] += w;
+        [(band * HUE_BINS + i0, 1.0 - w), (band * HUE_BINS + i1, w)]
+    }
+
+    fn add(&mut self, p: [u8; 3]) {
+        self.count += 1;
+        for (b, w) in Self::soft_bins(p) {
+            self.bins[b] += w;
+        }
     }
 
     fn normalize(&mut self) {

@@ -58,8 +58,13 @@ pub struct KnownObject {
     /// the calibrated mean, `DetectorConfig::calibrate`).
     pub score_sum: f32,
     pub score_count: u32,
-    /// Latest move-ability estimate.
+    /// Exponential moving average of the raw scores (what is reported).
+    pub score_ema: f32,
+    /// Move-ability: the mean of the per-frame estimates weighted by the
+    /// cluster's point count (see [`KnownObject::add_move_ability`]).
     pub r_move: f32,
+    /// Sum of the weights behind `r_move`.
+    pub r_move_weight: f32,
     pub first_frame: u32,
     pub last_frame: u32,
 }
@@ -72,6 +77,28 @@ impl KnownObject {
         } else {
             self.score_sum / self.score_count as f32
         }
+    }
+
+    /// Adds one frame's raw detection score; `alpha` is the newest score's
+    /// weight in the moving average (the first score is taken as it is).
+    pub fn add_score(&mut self, s: f32, alpha: f32) {
+        self.score_ema = if self.score_count == 0 {
+            s
+        } else {
+            (1.0 - alpha) * self.score_ema + alpha * s
+        };
+        self.score_sum += s;
+        self.score_count += 1;
+    }
+
+    /// Adds one frame's move-ability estimate made from `points` cluster
+    /// points. Per frame the estimate is a share of k grasp representatives
+    /// of a partial cloud (a far view or a box inflated by noise gives 0 where
+    /// the next gives 1); weighting by points lets the fuller views decide.
+    pub fn add_move_ability(&mut self, r: f32, points: usize) {
+        let w = points.max(1) as f32;
+        self.r_move = (self.r_move * self.r_move_weight + r * w) / (self.r_move_weight + w);
+        self.r_move_weight += w;
     }
 }
 
@@ -102,8 +129,11 @@ impl ObjectTracker {
         let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
         if vol(a).min(vol(b)) < self.cfg.tiny_volume {
             let d = (a.center - b.center).norm();
-            return (d < self.cfg.max_center_distance)
-                .then(|| 1.0 - d / self.cfg.max_center_distance);
+            if d < self.cfg.max_center_distance {
+                return Some(1.0 - d / self.cfg.max_center_distance);
+            }
+            // else: a sliver seen past an obstacle whose whole box, once the
+            // obstacle is gone, centres farther away but contains it (below)
         }
         let iou = box_iou(a, b);
         if iou >= self.cfg.min_iou {
@@ -154,7 +184,9 @@ impl ObjectTracker {
                         obox: boxes[i],
                         score_sum: 0.0,
                         score_count: 0,
+                        score_ema: 0.0,
                         r_move: 0.0,
+                        r_move_weight: 0.0,
                         first_frame: frame,
                         last_frame: frame,
                     });

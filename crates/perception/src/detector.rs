@@ -95,6 +95,8 @@ pub struct DetectorConfig {
     pub calib_center: f32,
     pub calib_slope: f32,
     pub score_min: f32,
+    /// Width of the size prior's log-ratio Gaussian ([`size_prior`]).
+    pub size_sigma: f32,
 }
 
 impl DetectorConfig {
@@ -121,6 +123,7 @@ impl Default for DetectorConfig {
             calib_center: 0.22,
             calib_slope: 23.0,
             score_min: 0.05,
+            size_sigma: 0.3,
         }
     }
 }
@@ -349,18 +352,9 @@ impl SizeColorScorer {
         }
     }
 
-    /// The size prior of a box for a class: 1 up to the nominal size.
+    /// The size prior of a box for a class ([`size_prior`]).
     pub fn size_score(&self, b: &OBox, nominal: &Vector3<f32>) -> f32 {
-        let mut a = [b.half.x * 2.0, b.half.y * 2.0, b.half.z * 2.0];
-        let mut n = [nominal.x, nominal.y, nominal.z];
-        a.sort_by(f32::total_cmp);
-        n.sort_by(f32::total_cmp);
-        let e: f32 = a
-            .iter()
-            .zip(&n)
-            .map(|(x, y)| (x.max(1e-3) / y.max(1e-3)).ln().max(0.0).powi(2))
-            .sum();
-        (-e / (2.0 * self.size_sigma * self.size_sigma)).exp()
+        size_prior(b, nominal, self.size_sigma)
     }
 
     /// Colour similarity of a candidate with the references (`None` without references).
@@ -399,6 +393,22 @@ impl SemanticScorer for SizeColorScorer {
             })
             .collect()
     }
+}
+
+/// The size prior of a box for a class of nominal full size `nominal`: 1 up
+/// to the nominal size, then a log-ratio Gaussian of width `sigma` on each
+/// sorted extent that exceeds it.
+pub fn size_prior(b: &OBox, nominal: &Vector3<f32>, sigma: f32) -> f32 {
+    let mut a = [b.half.x * 2.0, b.half.y * 2.0, b.half.z * 2.0];
+    let mut n = [nominal.x, nominal.y, nominal.z];
+    a.sort_by(f32::total_cmp);
+    n.sort_by(f32::total_cmp);
+    let e: f32 = a
+        .iter()
+        .zip(&n)
+        .map(|(x, y)| (x.max(1e-3) / y.max(1e-3)).ln().max(0.0).powi(2))
+        .sum();
+    (-e / (2.0 * sigma * sigma)).exp()
 }
 
 /// Appendix C's association of the semantic boxes `I^y` to the cluster

@@ -12,8 +12,9 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use world::RgbdFrame;
 
-use crate::appearance::ReferenceView;
+use crate::appearance::{ColorHistogram, ReferenceView};
 use crate::association::{AssociationConfig, ObjectTracker, seen_cells};
+use crate::backproject::{BackprojectionConfig, TargetModel, split_target};
 use crate::cloud::{FrameCloud, frame_points};
 use crate::detector::{
     Candidate, DetectorConfig, PixelRect, RgbView, SemanticScorer, SiftMatcher, SizeColorScorer,
@@ -64,6 +65,8 @@ pub struct PipelineConfig {
     /// Points this close above a support surface are the surface (m).
     pub min_height: f32,
     pub cluster: ClusterConfig,
+    /// Splitting the target off clusters it merged into.
+    pub backprojection: BackprojectionConfig,
     pub obb: ObbConfig,
     pub detector: DetectorConfig,
     pub grasp: GraspConfig,
@@ -78,9 +81,16 @@ pub struct PipelineConfig {
     /// the base's localization error is the same: ICP starts from the last
     /// correction at that base, with this first correspondence threshold (m).
     pub icp_warm_dist_start: f32,
-    /// Objects scored in this many frames keep their mean score and are not
+    /// Objects scored in this many frames keep their score and are not
     /// scored again (0: always score).
     pub settle_frames: u32,
+    /// Weight of the newest frame in the moving average of an object's raw
+    /// score. The colour prior is computed on the fused cloud, which already
+    /// holds every view, and an object first seen as a sliver (a box's
+    /// target-coloured face) looks more like the target than it does once
+    /// seen whole: a running mean (1/n) kept such early scores for the whole
+    /// episode, and the planner declared them (hidden_2).
+    pub score_ema: f32,
 }
 
 impl Default for PipelineConfig {
@@ -101,6 +111,7 @@ impl Default for PipelineConfig {
             min_thickness: 0.025,
             min_height: 0.01,
             cluster: ClusterConfig::default(),
+            backprojection: BackprojectionConfig::default(),
             obb: ObbConfig::default(),
             detector: DetectorConfig::default(),
             grasp: GraspConfig::default(),
@@ -109,7 +120,8 @@ impl Default for PipelineConfig {
             visited_merge_distance: 0.05,
             seed: 0x5EED,
             icp_warm_dist_start: 0.08,
-            settle_frames: 6,
+            settle_frames: 0,
+            score_ema: 0.5,
         }
     }
 }
@@ -161,6 +173,8 @@ pub struct Pipeline {
     matcher: SiftMatcher,
     semantic: Option<Box<dyn SemanticScorer>>,
     target_class: Option<TargetClass>,
+    /// The target's colours (reference views' target pixels), for the split.
+    target_hist: Option<ColorHistogram>,
     reach: ReachModel,
     fused: VoxelCloud,
     tracker: ObjectTracker,
@@ -215,9 +229,11 @@ impl Pipeline {
             min_height: cfg.min_height,
         };
         let matcher = SiftMatcher::new(cfg.detector.clone(), target_refs.iter().map(|r| &r.image))?;
-        let semantic: Option<Box<dyn SemanticScorer>> = target_class
-            .as_ref()
-            .map(|_| Box::new(SizeColorScorer::new(&target_refs, 0.3)) as Box<dyn SemanticScorer>);
+        let semantic: Option<Box<dyn SemanticScorer>> = target_class.as_ref().map(|_| {
+            Box::new(SizeColorScorer::new(&target_refs, cfg.detector.size_sigma))
+                as Box<dyn SemanticScorer>
+        });
+        let target_hist = Some(ColorHistogram::from_views(&target_refs)).filter(|h| h.count > 0);
         Ok(Self {
             fused: VoxelCloud::new(cfg.fusion_voxel),
             tracker: ObjectTracker::new(cfg.association.clone()),
@@ -228,6 +244,7 @@ impl Pipeline {
             matcher,
             semantic,
             target_class,
+            target_hist,
             reach,
             visited: Vec::new(),
             frame_index: 0,
@@ -358,6 +375,7 @@ impl Pipeline {
         let fused_index = PointIndex::new(&fused.points)?;
         let mut clusters = euclidean_clusters(&fused.points, &fused_index, &self.cfg.cluster)?;
         clusters.retain(|m| !self.is_map_fragment(&fused.points, m));
+        let clusters = self.split_targets(&fused, clusters)?;
         // depth noise grows as r^2: once an object has been seen from nearby,
         // its voxels seen only from much farther away (a noisy shell, 2 sigma =
         // 5 cm at 4 m) are left out of its box
@@ -489,24 +507,22 @@ impl Pipeline {
             let a = assoc[c];
             let o = &mut self.tracker.objects[a.id];
             if let Some(s) = scores[k] {
-                o.score_sum += s;
-                o.score_count += 1;
+                o.add_score(s, self.cfg.score_ema);
             }
-            o.r_move = r_moves[k];
+            o.add_move_ability(r_moves[k], views[c].points.len());
             let mask = seen_cells(&o.obox, &views[c].frame_points, &self.cfg.association);
-            // the reported score is the calibrated mean of the object's raw
-            // scores so far (single sub-images are noisy: the running mean
-            // puts more reports on the right side of 0.5)
+            // the reported score is the calibrated moving average of the
+            // object's raw scores (see `PipelineConfig::score_ema`)
             let score = match (o.score_count, self.semantic.is_some()) {
                 (0, _) => 0.5,
-                (_, true) => self.cfg.detector.calibrate(o.mean_score()),
-                (_, false) => o.mean_score(),
+                (_, true) => self.cfg.detector.calibrate(o.score_ema),
+                (_, false) => o.score_ema,
             };
             objects.push(ObjectReport {
                 id: a.id,
                 obox: o.obox,
                 score,
-                r_move: r_moves[k],
+                r_move: o.r_move,
                 seen_cells: mask,
             });
             if a.is_new {
@@ -586,6 +602,47 @@ impl Pipeline {
             }
             Err(e) => Err(e),
         }
+    }
+
+    /// Line 4, refined ([`crate::backproject`]): the target split off the
+    /// clusters it merged into; without a target class, the clusters as they are.
+    fn split_targets(
+        &self,
+        fused: &FrameCloud,
+        clusters: Vec<Vec<usize>>,
+    ) -> Result<Vec<Vec<usize>>, PerceptionError> {
+        let (Some(colors), Some(class)) = (&self.target_hist, &self.target_class) else {
+            return Ok(clusters);
+        };
+        let model = TargetModel {
+            colors,
+            nominal_size: class.nominal_size,
+            size_sigma: self.cfg.detector.size_sigma,
+        };
+        let mut out = Vec::with_capacity(clusters.len() + 1);
+        for m in clusters {
+            let split = split_target(
+                &fused.points,
+                &fused.colors,
+                &m,
+                &model,
+                &self.cfg.backprojection,
+                &self.cfg.cluster,
+                Some(&self.ws),
+                &self.cfg.obb,
+            )?;
+            match split {
+                Some(s) => {
+                    out.push(s.candidate);
+                    // a handful of the neighbour's points is what stretched the box: dropped
+                    if s.rest.len() >= self.cfg.cluster.min_size {
+                        out.push(s.rest);
+                    }
+                }
+                None => out.push(m),
+            }
+        }
+        Ok(out)
     }
 
     /// Whether most of a cluster's points lie on a mapped surface (plane

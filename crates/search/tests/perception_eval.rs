@@ -40,6 +40,37 @@ fn containment(a: &OBox, b: &OBox) -> f32 {
     i * (v(a) + v(b)) / (1.0 + i) / v(a).min(v(b)).max(1e-12)
 }
 
+/// The default pipeline configuration with the tuning knobs of the
+/// environment (CLUSTER_R, SETTLE_FRAMES, ICP_WARM_START, ATTACH_R).
+fn pipeline_config(seed: u64) -> perception::PipelineConfig {
+    let mut cfg = perception::PipelineConfig {
+        seed,
+        ..Default::default()
+    };
+    if let Ok(r) = std::env::var("CLUSTER_R") {
+        cfg.cluster.radius = r.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("SIZE_SIGMA") {
+        cfg.detector.size_sigma = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("NO_SPLIT") {
+        cfg.backprojection.enabled = v != "1";
+    }
+    if let Ok(v) = std::env::var("SCORE_EMA") {
+        cfg.score_ema = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("SETTLE_FRAMES") {
+        cfg.settle_frames = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("ICP_WARM_START") {
+        cfg.icp_warm_dist_start = v.parse().unwrap();
+    }
+    if let Ok(r) = std::env::var("ATTACH_R") {
+        cfg.cluster.attach_radius = r.parse().unwrap();
+    }
+    cfg
+}
+
 /// One frame's comparison with the truth.
 #[derive(Clone, Debug, Default)]
 pub struct FrameEval {
@@ -70,22 +101,7 @@ impl Harness {
 
     pub fn with_scene(scene: Scene, seed: u64) -> Self {
         let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
-        let mut cfg = perception::PipelineConfig {
-            seed,
-            ..Default::default()
-        };
-        if let Ok(r) = std::env::var("CLUSTER_R") {
-            cfg.cluster.radius = r.parse().unwrap();
-        }
-        if let Ok(v) = std::env::var("SETTLE_FRAMES") {
-            cfg.settle_frames = v.parse().unwrap();
-        }
-        if let Ok(v) = std::env::var("ICP_WARM_START") {
-            cfg.icp_warm_dist_start = v.parse().unwrap();
-        }
-        if let Ok(r) = std::env::var("ATTACH_R") {
-            cfg.cluster.attach_radius = r.parse().unwrap();
-        }
+        let cfg = pipeline_config(seed);
         let perc = PointCloudPerception::with_config(&scene, cfg).unwrap();
         let occ = Occluders::from_scene(&scene);
         Self {
@@ -762,7 +778,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
     let cfg = EpisodeConfig {
         planner: PlannerKind::GpomcpM,
         sims,
-        particles: 500,
+        particles: 1000,
         seed,
         ..Default::default()
     }
@@ -774,7 +790,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
         seed ^ 1,
     );
     let mut perc: Box<dyn Perceiver> = if pointcloud {
-        Box::new(PointCloudPerception::new(&scene, seed ^ 2).unwrap())
+        Box::new(PointCloudPerception::with_config(&scene, pipeline_config(seed ^ 2)).unwrap())
     } else {
         Box::new(OraclePerception::new(
             scene.clone(),
@@ -798,8 +814,14 @@ fn eval_episodes() {
     let jobs: Vec<(String, bool, u64)> = scenes
         .split(',')
         .flat_map(|s| {
-            [false, true]
-                .into_iter()
+            let kinds: &[bool] = if std::env::var("EVAL_NO_ORACLE").is_ok() {
+                &[true]
+            } else {
+                &[false, true]
+            };
+            kinds
+                .iter()
+                .copied()
                 .flat_map(move |pc| (0..seeds).map(move |k| (s.to_string(), pc, 1 + k)))
         })
         .collect();
@@ -903,7 +925,12 @@ fn diag_episode() {
     }
     .with_scene_overrides(&scene);
     let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed ^ 1);
-    let mut perc = PointCloudPerception::new(&scene, seed ^ 2).unwrap();
+    let mut perc = Recording {
+        inner: PointCloudPerception::with_config(&scene, pipeline_config(seed ^ 2)).unwrap(),
+        scene: &scene,
+        rows: Vec::new(),
+        verbose: std::env::var("EP_DETAIL").is_ok(),
+    };
     let log = run_episode(&scene, &cfg, &mut robot, &mut perc, &mut |v| {
         let reps: Vec<String> = v
             .observation
@@ -932,12 +959,34 @@ fn diag_episode() {
                 )
             })
             .collect();
+        let known: Vec<String> = v
+            .known
+            .objects
+            .iter()
+            .enumerate()
+            .map(|(i, k)| {
+                format!(
+                    "k{i}{}{}{} m{:.1} g{:x}",
+                    if k.removed { "R" } else { "" },
+                    match k.movable {
+                        Some(true) => "+",
+                        Some(false) => "x",
+                        None => "",
+                    },
+                    if k.obstacle { "O" } else { "" },
+                    k.r_move,
+                    k.grasp_from
+                )
+            })
+            .collect();
         eprintln!(
-            "{:>2} {:<18} r={:>7.0} {:?} belief={:?}",
+            "{:>2} {:<18} r={:>7.0} removed={:?} {:?} known={:?} belief={:?}",
             v.log.step,
             v.log.action,
             v.log.reward,
+            v.log.removed,
             reps,
+            known,
             v.log
                 .belief
                 .iter()
@@ -958,6 +1007,8 @@ struct Recording<'a> {
     scene: &'a Scene,
     /// (is target, SIFT features, s^d, s^y, reported score)
     rows: Vec<(bool, usize, f32, f32, f32)>,
+    /// Print each report's detector parts.
+    verbose: bool,
 }
 
 impl Perceiver for Recording<'_> {
@@ -978,6 +1029,31 @@ impl Perceiver for Recording<'_> {
                 .map(|t| (iou(&o.obox, &t.obox), t.is_target))
                 .max_by(|a, b| a.0.total_cmp(&b.0))
                 .filter(|b| b.0 > 0.1);
+            if self.verbose {
+                // what the fused points in the reported box are (true object or nothing)
+                let inside = |b: &OBox, p: &nalgebra::Point3<f32>, m: f32| {
+                    let l = b.to_local(p);
+                    l.x.abs() <= b.half.x + m
+                        && l.y.abs() <= b.half.y + m
+                        && l.z.abs() <= b.half.z + m
+                };
+                let mut comp: std::collections::BTreeMap<String, usize> = Default::default();
+                for p in d.fused.points.iter().filter(|p| inside(&o.obox, p, 0.0)) {
+                    let owner = self
+                        .scene
+                        .objects
+                        .iter()
+                        .find(|t| inside(&t.obox, p, 0.01))
+                        .map_or("none".to_string(), |t| t.name.clone());
+                    *comp.entry(owner).or_default() += 1;
+                }
+                eprintln!("       points {comp:?}");
+                let (c, h) = (o.obox.center, o.obox.half * 2.0);
+                eprintln!(
+                    "     #{} ({:.2},{:.2},{:.2}) [{:.2}x{:.2}x{:.2}] target {:?} sift {}/{} s^y {sy:.2} -> {:.2}",
+                    o.id, c.x, c.y, c.z, h.x, h.y, h.z, best, sift.matched, sift.features, o.score
+                );
+            }
             if let Some((_, tgt)) = best {
                 self.rows
                     .push((tgt, sift.features, sift.score, sy, o.score));
@@ -1022,6 +1098,7 @@ fn diag_scores() {
                 inner: PointCloudPerception::new(&scene, seed ^ 2).unwrap(),
                 scene: &scene,
                 rows: Vec::new(),
+                verbose: false,
             };
             let _ = run_episode(&scene, &cfg, &mut robot, &mut rec, &mut |_| {});
             (name.clone(), rec.rows)
@@ -1029,7 +1106,7 @@ fn diag_scores() {
         .collect();
     let q = |v: &mut Vec<f32>| {
         v.sort_by(f32::total_cmp);
-        [0.1, 0.25, 0.5, 0.75, 0.9].map(|f| {
+        [0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95].map(|f| {
             v.get((f * v.len() as f32) as usize)
                 .copied()
                 .unwrap_or(f32::NAN)
@@ -1058,11 +1135,64 @@ fn diag_scores() {
             q(&mut sy_t),
             q(&mut sy_o)
         );
+        let mut c_t: Vec<f32> = sel
+            .iter()
+            .filter(|r| r.0)
+            .map(|r| if informative { 0.5 * (r.2 + r.3) } else { r.3 })
+            .collect();
+        let mut c_o: Vec<f32> = sel
+            .iter()
+            .filter(|r| !r.0)
+            .map(|r| if informative { 0.5 * (r.2 + r.3) } else { r.3 })
+            .collect();
+        eprintln!(
+            "{label}: raw AUC {:.3} target n={} {:?} others n={} {:?}",
+            auc(&c_t, &c_o),
+            c_t.len(),
+            q(&mut c_t),
+            c_o.len(),
+            q(&mut c_o)
+        );
     }
-    for (name, r) in &rows {
-        let _ = name;
-        let _ = r;
+    // balanced logistic regression of the target label on the raw combination
+    let raw: Vec<(f64, bool)> = all
+        .iter()
+        .map(|r| {
+            let c = if r.1 >= min_f { 0.5 * (r.2 + r.3) } else { r.3 };
+            (c as f64, r.0)
+        })
+        .collect();
+    let (np, nn) = (
+        raw.iter().filter(|r| r.1).count().max(1) as f64,
+        raw.iter().filter(|r| !r.1).count().max(1) as f64,
+    );
+    let (mut a, mut b) = (1.0f64, 0.0f64);
+    for _ in 0..50 {
+        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(x, y) in &raw {
+            let w = if y { 0.5 / np } else { 0.5 / nn };
+            let p = 1.0 / (1.0 + (-(a * x + b)).exp());
+            let e = p - if y { 1.0 } else { 0.0 };
+            ga += w * e * x;
+            gb += w * e;
+            let v = w * p * (1.0 - p);
+            haa += v * x * x;
+            hab += v * x;
+            hbb += v;
+        }
+        // a weak ridge keeps separable data finite
+        haa += 1e-4;
+        hbb += 1e-4;
+        ga += 1e-4 * a;
+        gb += 1e-4 * b;
+        let det = haa * hbb - hab * hab;
+        a -= (hbb * ga - hab * gb) / det;
+        b -= (haa * gb - hab * ga) / det;
     }
+    eprintln!(
+        "balanced logistic fit of the raw score: slope {a:.1}, centre {:.3} (n target {np}, others {nn})",
+        -b / a
+    );
     let mut fin_t: Vec<f32> = all.iter().filter(|r| r.0).map(|r| r.4).collect();
     let mut fin_o: Vec<f32> = all.iter().filter(|r| !r.0).map(|r| r.4).collect();
     let right =
@@ -1076,4 +1206,43 @@ fn diag_scores() {
         q(&mut fin_o),
         100.0 * right as f32 / all.len().max(1) as f32
     );
+}
+
+/// Colour similarity of every object's whole texture with the target's
+/// reference views (the ceiling of the colour prior), per scene.
+#[test]
+#[ignore]
+fn diag_texture_similarity() {
+    for name in Scene::builtin_names() {
+        let scene = Scene::builtin(name).unwrap();
+        let refs: Vec<perception::ReferenceView> =
+            world::render::render_target_reference(&scene, 6, 160, 120)
+                .into_iter()
+                .map(|f| perception::ReferenceView {
+                    mask: Some(f.depth.iter().map(|&d| d > 0.0).collect()),
+                    image: perception::RgbImage::new(
+                        f.intrinsics.width,
+                        f.intrinsics.height,
+                        f.color,
+                    )
+                    .unwrap(),
+                })
+                .collect();
+        let rh = perception::ColorHistogram::from_views(&refs);
+        let sims: Vec<String> = scene
+            .objects
+            .iter()
+            .map(|o| {
+                let t = world::render::Texture::procedural(o.texture_seed);
+                let h = perception::ColorHistogram::from_colors(&t.texels);
+                format!(
+                    "{}{}:{:.2}",
+                    o.name,
+                    if o.is_target { "*" } else { "" },
+                    h.similarity(&rh)
+                )
+            })
+            .collect();
+        eprintln!("{name}: {}", sims.join(" "));
+    }
 }
