@@ -6,7 +6,7 @@
 //! preferred-actions knowledge (they are functions of the action-observation
 //! history, so every particle of a node agrees on them).
 
-use pomdp::util::uniform_index;
+use pomdp::util::{Preferred, uniform_index};
 use pomdp::{Pomdp, Step};
 use rand::{Rng, RngExt};
 
@@ -432,17 +432,9 @@ impl Pomdp for RockSample {
         legal: &[RockAction],
         rng: &mut R,
     ) -> RockAction {
-        let mut buf = [RockAction::East; MAX_ROCKS + 5];
-        let mut len = 0;
-        self.for_each_preferred(s, |a| {
-            buf[len] = a;
-            len += 1;
-        });
-        if len == 0 {
-            legal[uniform_index(rng, legal.len())]
-        } else {
-            buf[uniform_index(rng, len)]
-        }
+        let mut p = Preferred::<_, { MAX_ROCKS + 5 }>::new(RockAction::East);
+        self.for_each_preferred(s, |a| p.push(a));
+        p.draw_or(legal, rng)
     }
 
     /// POMCP's local transformation: a random survivor with one random

@@ -5,7 +5,7 @@
 //! columns 5-7 free (`#####...##`), rows 3-4 are fully free: 29 cells,
 //! numbered row-major from the top left. North decreases the row.
 
-use pomdp::util::uniform_index;
+use pomdp::util::{Preferred, uniform_index};
 use pomdp::{Pomdp, Step};
 use rand::{Rng, RngExt};
 
@@ -242,17 +242,9 @@ impl Pomdp for Tag {
         legal: &[TagAction],
         rng: &mut R,
     ) -> TagAction {
-        let mut buf = [TagAction::Tag; 5];
-        let mut len = 0;
-        self.for_each_preferred(s, |a| {
-            buf[len] = a;
-            len += 1;
-        });
-        if len == 0 {
-            legal[uniform_index(rng, legal.len())]
-        } else {
-            buf[uniform_index(rng, len)]
-        }
+        let mut p = Preferred::<_, 5>::new(TagAction::Tag);
+        self.for_each_preferred(s, |a| p.push(a));
+        p.draw_or(legal, rng)
     }
 
     /// The robot's cell is known from the observation (or, after

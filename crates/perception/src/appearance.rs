@@ -106,6 +106,11 @@ impl ColorHistogram {
         [(band * HUE_BINS + i0, 1.0 - w), (band * HUE_BINS + i1, w)]
     }
 
+    /// [`Self::from_views`], or `None` when the views hold no target pixel.
+    pub fn of_target(views: &[ReferenceView]) -> Option<Self> {
+        Some(Self::from_views(views)).filter(|h| h.count > 0)
+    }
+
     fn add(&mut self, p: [u8; 3]) {
         self.count += 1;
         for (b, w) in Self::soft_bins(p) {

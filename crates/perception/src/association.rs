@@ -54,9 +54,7 @@ impl Default for AssociationConfig {
 pub struct KnownObject {
     pub id: usize,
     pub obox: OBox,
-    /// Sum and count of the per-frame raw detection scores (the pipeline reports
-    /// the calibrated mean, `DetectorConfig::calibrate`).
-    pub score_sum: f32,
+    /// Frames the object was scored in.
     pub score_count: u32,
     /// Exponential moving average of the raw scores (what is reported).
     pub score_ema: f32,
@@ -70,15 +68,6 @@ pub struct KnownObject {
 }
 
 impl KnownObject {
-    /// Mean detection score over the frames it was scored in (0.5 before any).
-    pub fn mean_score(&self) -> f32 {
-        if self.score_count == 0 {
-            0.5
-        } else {
-            self.score_sum / self.score_count as f32
-        }
-    }
-
     /// Adds one frame's raw detection score; `alpha` is the newest score's
     /// weight in the moving average (the first score is taken as it is).
     pub fn add_score(&mut self, s: f32, alpha: f32) {
@@ -87,7 +76,6 @@ impl KnownObject {
         } else {
             (1.0 - alpha) * self.score_ema + alpha * s
         };
-        self.score_sum += s;
         self.score_count += 1;
     }
 
@@ -182,7 +170,6 @@ impl ObjectTracker {
                     self.objects.push(KnownObject {
                         id,
                         obox: boxes[i],
-                        score_sum: 0.0,
                         score_count: 0,
                         score_ema: 0.0,
                         r_move: 0.0,
@@ -264,6 +251,40 @@ mod tests {
 
     fn b(x: f32, y: f32, yaw: f32, s: f32) -> OBox {
         OBox::new(Point3::new(x, y, 0.8), yaw, Vector3::new(s, s * 0.8, 0.1))
+    }
+
+    #[test]
+    fn scores_average_and_fuller_views_decide_move_ability() {
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        t.associate(&[b(0.0, 0.0, 0.0, 0.1)], 1);
+        let o = &mut t.objects[0];
+        o.add_score(0.8, 0.5);
+        assert_eq!(o.score_ema, 0.8);
+        o.add_score(0.2, 0.5);
+        assert!((o.score_ema - 0.5).abs() < 1e-6);
+        // a 20-point sliver says 0, the 180-point whole view says 1
+        o.add_move_ability(0.0, 20);
+        o.add_move_ability(1.0, 180);
+        assert!((o.r_move - 0.9).abs() < 1e-6, "{}", o.r_move);
+    }
+
+    #[test]
+    fn a_sliver_matches_the_whole_box_that_contains_it() {
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        // a 2 cm slab at the front of a can, then the whole can 6 cm behind its centre
+        let slab = OBox::new(
+            Point3::new(0.0, -0.05, 0.8),
+            0.0,
+            Vector3::new(0.06, 0.02, 0.1),
+        );
+        let whole = OBox::new(
+            Point3::new(0.0, 0.01, 0.8),
+            0.0,
+            Vector3::new(0.07, 0.14, 0.12),
+        );
+        assert!(t.associate(&[slab], 1)[0].is_new);
+        let a = t.associate(&[whole], 2)[0];
+        assert_eq!((a.id, a.is_new), (0, false));
     }
 
     #[test]

@@ -345,10 +345,14 @@ pub struct SizeColorScorer {
 impl SizeColorScorer {
     /// `refs` may be empty: then only the size prior counts.
     pub fn new(refs: &[ReferenceView], size_sigma: f32) -> Self {
-        let h = ColorHistogram::from_views(refs);
+        Self::with_histogram(ColorHistogram::of_target(refs), size_sigma)
+    }
+
+    /// From the references' histogram (`None`: only the size prior counts).
+    pub fn with_histogram(ref_hist: Option<ColorHistogram>, size_sigma: f32) -> Self {
         Self {
             size_sigma,
-            ref_hist: (h.count > 0).then_some(h),
+            ref_hist,
         }
     }
 

@@ -253,45 +253,18 @@ impl SynthScene {
         let (w, h) = (k.width as usize, k.height as usize);
         let mut color = vec![[0u8; 3]; w * h];
         let mut depth = vec![0.0f32; w * h];
-        let origin = true_pose.translation.vector;
-        for v in 0..h {
-            for u in 0..w {
-                let dc = Vector3::new(
-                    (u as f32 + 0.5 - k.cx) / k.fx,
-                    (v as f32 + 0.5 - k.cy) / k.fy,
-                    1.0,
-                );
-                let dw = true_pose.rotation * dc;
-                let mut best: Option<(f32, usize, Point3<f32>, usize)> = None;
-                for (bi, b) in all.iter().enumerate() {
-                    if let Some((t, lp, axis)) = ray_box(b, &Point3::from(origin), &dw) {
-                        if best.is_none_or(|(bt, ..)| t < bt) {
-                            best = Some((t, bi, lp, axis));
-                        }
-                    }
-                }
-                let Some((t, bi, lp, axis)) = best else {
-                    continue;
-                };
-                if t < k.near || t > k.far {
-                    continue;
-                }
-                depth[v * w + u] = t;
-                color[v * w + u] = if bi < n_struct {
-                    let g = 120 + (axis as u8) * 30 + (bi as u8 % 4) * 8;
-                    [g, g, g.saturating_sub(10)]
-                } else {
-                    let o = &self.objects[bi - n_struct];
-                    let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
-                    let s = self.texture_density;
-                    texture_color(
-                        o.texture_seed,
-                        lp[a1] * s + 50.0 + axis as f32 * 13.0,
-                        lp[a2] * s + 50.0,
-                    )
-                };
+        cast_pixels(&k, true_pose, &all, |pix, t, bi, lp, axis| {
+            if t < k.near || t > k.far {
+                return;
             }
-        }
+            depth[pix] = t;
+            color[pix] = if bi < n_struct {
+                let g = 120 + (axis as u8) * 30 + (bi as u8 % 4) * 8;
+                [g, g, g.saturating_sub(10)]
+            } else {
+                self.object_color(&self.objects[bi - n_struct], lp, axis)
+            };
+        });
         RgbdFrame {
             intrinsics: k,
             color,
@@ -313,32 +286,22 @@ impl SynthScene {
         margin: u32,
     ) -> Option<ReferenceView> {
         let obj = self.objects.get(i)?;
-        let solo = SynthScene {
-            furniture: vec![],
-            objects: vec![obj.clone()],
-            ..self.clone()
-        };
         let pose = look_at(eye, obj.obox.center);
         let (w, h) = (k.width as usize, k.height as usize);
         let mut img = vec![[128u8; 3]; w * h];
         let mut hit = vec![false; w * h];
         let (mut u0, mut v0, mut u1, mut v1) = (w, h, 0, 0);
-        for v in 0..h {
-            for u in 0..w {
-                let dc = Vector3::new(
-                    (u as f32 + 0.5 - k.cx) / k.fx,
-                    (v as f32 + 0.5 - k.cy) / k.fy,
-                    1.0,
-                );
-                let dw = pose.rotation * dc;
-                let o = Point3::from(pose.translation.vector);
-                if let Some((_, lp, axis)) = ray_box(&obj.obox, &o, &dw) {
-                    img[v * w + u] = solo.object_color(obj, &lp, axis);
-                    hit[v * w + u] = true;
-                    (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
-                }
-            }
-        }
+        cast_pixels(
+            &k,
+            &pose,
+            std::slice::from_ref(&obj.obox),
+            |pix, _, _, lp, axis| {
+                let (u, v) = (pix % w, pix / w);
+                img[pix] = self.object_color(obj, lp, axis);
+                hit[pix] = true;
+                (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+            },
+        );
         if u1 < u0 || v1 < v0 {
             return None;
         }
@@ -374,6 +337,40 @@ impl SynthScene {
             lp[a1] * s + 50.0 + axis as f32 * 13.0,
             lp[a2] * s + 50.0,
         )
+    }
+}
+
+/// One ray per pixel from `pose` through `boxes`: `hit(pixel, t, box index,
+/// local hit point, face axis)` for each pixel's nearest hit (`t` is the
+/// optical-axis depth).
+fn cast_pixels(
+    k: &Intrinsics,
+    pose: &Isometry3<f32>,
+    boxes: &[OBox],
+    mut hit: impl FnMut(usize, f32, usize, &Point3<f32>, usize),
+) {
+    let (w, h) = (k.width as usize, k.height as usize);
+    let origin = Point3::from(pose.translation.vector);
+    for v in 0..h {
+        for u in 0..w {
+            let dc = Vector3::new(
+                (u as f32 + 0.5 - k.cx) / k.fx,
+                (v as f32 + 0.5 - k.cy) / k.fy,
+                1.0,
+            );
+            let dw = pose.rotation * dc;
+            let mut best: Option<(f32, usize, Point3<f32>, usize)> = None;
+            for (bi, b) in boxes.iter().enumerate() {
+                if let Some((t, lp, axis)) = ray_box(b, &origin, &dw) {
+                    if best.is_none_or(|(bt, ..)| t < bt) {
+                        best = Some((t, bi, lp, axis));
+                    }
+                }
+            }
+            if let Some((t, bi, lp, axis)) = best {
+                hit(v * w + u, t, bi, &lp, axis);
+            }
+        }
     }
 }
 

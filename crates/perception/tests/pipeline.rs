@@ -3,7 +3,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use perception::icp::planar_motion;
 use perception::synthetic::{SynthScene, look_at};
-use perception::{Observation, Pipeline, PipelineConfig, ReachModel};
+use perception::{Observation, Pipeline, PipelineConfig};
 use world::Intrinsics;
 
 fn intrinsics() -> Intrinsics {
@@ -15,30 +15,9 @@ fn camera(x: f32, y: f32) -> Isometry3<f32> {
     look_at(Point3::new(x, y, 1.1 + 0.19), Point3::new(2.0, 2.0, 0.8))
 }
 
+/// The demo scene's pipeline (map at 2 cm, reference view of object 0).
 fn pipeline(scene: &SynthScene) -> Pipeline {
-    let refs = vec![
-        scene
-            .reference_view(
-                0,
-                Point3::new(1.5, 0.9, 1.2),
-                Intrinsics::from_hfov(320, 240, 0.5, 0.1, 10.0),
-                4,
-            )
-            .unwrap(),
-    ];
-    Pipeline::new(
-        PipelineConfig::default(),
-        scene.map_points(0.02),
-        scene.surfaces.clone(),
-        (
-            (scene.room_min.x, scene.room_min.y),
-            (scene.room_max.x, scene.room_max.y),
-        ),
-        refs,
-        None,
-        ReachModel::default(),
-    )
-    .unwrap()
+    perception::timing::demo_pipeline(scene, PipelineConfig::default()).unwrap()
 }
 
 /// Frame from (x, y) with a believed pose off by `err` (world frame).

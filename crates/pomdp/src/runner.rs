@@ -59,6 +59,19 @@ pub struct EpisodeResult {
     pub belief: BeliefUpdate,
 }
 
+impl EpisodeResult {
+    /// Accounts one real step's reward at the running `discount` (then
+    /// multiplied by `gamma`); returns whether the step ended the episode.
+    fn record(&mut self, reward: f64, terminal: bool, discount: &mut f64, gamma: f64) -> bool {
+        self.discounted_return += *discount * reward;
+        self.undiscounted_return += reward;
+        *discount *= gamma;
+        self.steps += 1;
+        self.terminal |= terminal;
+        terminal
+    }
+}
+
 /// Why an episode could not run.
 #[derive(Clone, Debug, PartialEq)]
 pub enum EpisodeError {
@@ -113,12 +126,7 @@ pub fn run_episode<P: Pomdp>(
         out.sims += plan.sims;
         out.plan_time += plan.elapsed;
         let step = problem.step(&mut state, plan.action, &mut world_rng);
-        out.discounted_return += discount * step.reward;
-        out.undiscounted_return += step.reward;
-        discount *= gamma;
-        out.steps += 1;
-        if step.terminal {
-            out.terminal = true;
+        if out.record(step.reward, step.terminal, &mut discount, gamma) {
             break;
         }
         let survivors = planner.advance(plan.action, &step.obs).unwrap_or(&[]);
@@ -158,12 +166,7 @@ pub fn run_random_episode<P: Pomdp>(problem: &P, max_steps: usize, seed: u64) ->
         }
         let a = legal[uniform_index(&mut rng, legal.len())];
         let step = problem.step(&mut state, a, &mut rng);
-        out.discounted_return += discount * step.reward;
-        out.undiscounted_return += step.reward;
-        discount *= gamma;
-        out.steps += 1;
-        if step.terminal {
-            out.terminal = true;
+        if out.record(step.reward, step.terminal, &mut discount, gamma) {
             break;
         }
     }

@@ -14,6 +14,44 @@ pub fn uniform_index<R: Rng + ?Sized>(rng: &mut R, n: usize) -> usize {
     rng.random_range(0..n)
 }
 
+/// A rollout policy's candidate set without allocation: push the preferred
+/// actions (at most `N`), then draw uniformly among them, or among the legal
+/// actions when none was pushed (POMCP's "smart" rollouts).
+pub struct Preferred<A: Copy, const N: usize> {
+    buf: [A; N],
+    len: usize,
+}
+
+impl<A: Copy, const N: usize> Preferred<A, N> {
+    /// An empty set; `fill` only initialises the buffer.
+    #[inline]
+    pub fn new(fill: A) -> Self {
+        Self {
+            buf: [fill; N],
+            len: 0,
+        }
+    }
+
+    /// Adds a preferred action (beyond `N` they are ignored).
+    #[inline]
+    pub fn push(&mut self, a: A) {
+        if let Some(slot) = self.buf.get_mut(self.len) {
+            *slot = a;
+            self.len += 1;
+        }
+    }
+
+    /// Uniform among the pushed actions, else among `legal` (non-empty).
+    #[inline]
+    pub fn draw_or<R: Rng + ?Sized>(&self, legal: &[A], rng: &mut R) -> A {
+        if self.len == 0 {
+            legal[uniform_index(rng, legal.len())]
+        } else {
+            self.buf[uniform_index(rng, self.len)]
+        }
+    }
+}
+
 /// SplitMix64's finaliser: a bijective, well-mixing map on `u64`.
 #[inline]
 pub fn splitmix64(mut z: u64) -> u64 {
@@ -56,6 +94,23 @@ pub fn addition_rng(seed: u64, round: u32) -> Pcg64Mcg {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn preferred_draws_among_the_pushed_else_the_legal() {
+        let mut rng = tree_step_rng(3, 0);
+        let legal = [1u8, 2, 3, 4];
+        let none = Preferred::<u8, 2>::new(0);
+        let seen: std::collections::BTreeSet<u8> =
+            (0..200).map(|_| none.draw_or(&legal, &mut rng)).collect();
+        assert_eq!(seen.into_iter().collect::<Vec<_>>(), legal);
+        let mut p = Preferred::<u8, 2>::new(0);
+        for a in [7, 9, 11] {
+            p.push(a); // the third does not fit and is ignored
+        }
+        let seen: std::collections::BTreeSet<u8> =
+            (0..200).map(|_| p.draw_or(&legal, &mut rng)).collect();
+        assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![7, 9]);
+    }
 
     #[test]
     fn tree_step_rng_depends_on_seed_and_depth_only() {

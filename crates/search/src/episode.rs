@@ -130,38 +130,29 @@ impl EpisodeConfig {
                     $dst = v.into();
                 }
             };
+            ($dst:expr, $src:expr, $t:ty) => {
+                if let Some(v) = $src {
+                    $dst = v as $t;
+                }
+            };
         }
         set!(p.r_max, r.r_max);
         set!(p.r_min, r.r_min);
         set!(p.r_wrong, r.r_wrong);
         set!(p.gamma, r.gamma);
-        if let Some(v) = r.c_t {
-            p.c_t = v as f32;
-        }
-        if let Some(v) = r.c_d {
-            p.c_d = v as f32;
-        }
-        if let Some(v) = r.n_odds {
-            p.n_odds = v as usize;
-        }
-        if let Some(v) = r.max_steps {
-            p.max_steps = v as u32;
-        }
+        set!(p.c_t, r.c_t, f32);
+        set!(p.c_d, r.c_d, f32);
+        set!(p.n_odds, r.n_odds, usize);
+        set!(p.max_steps, r.max_steps, u32);
         let s = &scene.solver;
-        if let Some(v) = s.sims {
-            self.sims = v as u64;
-        }
+        set!(self.sims, s.sims, u64);
         if let Some(v) = s.time_ms {
             self.time_ms = Some(v as u64);
         }
         set!(self.exploration, s.exploration);
         set!(self.c_b, s.c_b);
-        if let Some(v) = s.particles {
-            self.particles = v as usize;
-        }
-        if let Some(v) = s.grid_resolution {
-            self.grid_resolution = v as f32;
-        }
+        set!(self.particles, s.particles, usize);
+        set!(self.grid_resolution, s.grid_resolution, f32);
         self
     }
 
@@ -599,13 +590,7 @@ impl<'s> Loop<'s> {
     fn update_grid(&mut self, camera: &nalgebra::Isometry3<f32>, seen_boxes: &[(OBox, bool)]) {
         let view = View::new(*camera, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.known.objects.iter().map(|k| k.obox).collect();
-        let active = self
-            .known
-            .objects
-            .iter()
-            .enumerate()
-            .filter(|(_, k)| !k.removed)
-            .fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
+        let active = world::active_mask(self.known.objects.iter().map(|k| !k.removed));
         world::visible_grid_cells(
             &view,
             &self.grid.grid,

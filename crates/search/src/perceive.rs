@@ -99,12 +99,7 @@ impl Perceiver for OraclePerception {
         let truth = frame.truth.as_ref().ok_or(PerceiveError::NoTruth)?;
         let view = View::new(truth.camera_pose, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.scene.objects.iter().map(|o| o.obox).collect();
-        let active = truth
-            .present
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| **p)
-            .fold(0u64, |m, (i, _)| m | (1u64 << i.min(63)));
+        let active = world::active_mask(truth.present.iter().copied());
         let mut obs = Observation {
             camera_pose: truth.camera_pose,
             objects: Vec::new(),

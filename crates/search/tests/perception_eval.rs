@@ -131,12 +131,7 @@ impl Harness {
         let truth = f.truth.as_ref().unwrap();
         let view = View::new(truth.camera_pose, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.scene.objects.iter().map(|o| o.obox).collect();
-        let active = truth
-            .present
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| **p)
-            .fold(0u64, |m, (i, _)| m | (1 << i));
+        let active = world::active_mask(truth.present.iter().copied());
         let visible = (0..boxes.len())
             .filter(|&i| {
                 truth.present[i]

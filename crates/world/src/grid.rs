@@ -143,12 +143,12 @@ pub fn visible_grid_cells(
         if !view.sphere_may_intersect(&c, r) {
             continue;
         }
-        let q = RegionQuery::new(o, c, r, occ, others, active, true);
+        let q = RegionQuery::new(o, c, r, occ, others, active);
         for i in a..b {
             let p = &grid.aims[i as usize];
             if view.in_frustum(p) {
                 let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-                if !q.blocked(&o, &d, occ, others, active, true) {
+                if !q.blocked(&o, &d, occ, others, active) {
                     out.push(i);
                 }
             }
@@ -245,14 +245,14 @@ pub fn visible_grid_cells_masked(
         if !view.sphere_may_intersect(&c, r) {
             continue;
         }
-        let q = RegionQuery::new(o, c, r, &empty, others, active, false);
+        let q = RegionQuery::new(o, c, r, &empty, others, active);
         for i in a..b {
             if !mask_bit(static_mask, i as usize) {
                 continue;
             }
             let p = &grid.aims[i as usize];
             let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
-            if !q.blocked(&o, &d, &empty, others, active, false) {
+            if !q.blocked(&o, &d, &empty, others, active) {
                 out.push(i);
             }
         }

@@ -34,4 +34,4 @@ pub use robot::{ArmSpec, CameraSpec, Config, Head, PoseError, RobotModel, Waypoi
 pub use scene::{RewardOverrides, Room, Scene, SceneError, SceneObject, SolverOverrides};
 pub use topdown::{PictureError, TopDown, class_color, save_color_png, save_depth_png};
 pub use view::View;
-pub use visibility::{ALL, Occluders, visible_cells, visible_cells_all};
+pub use visibility::{ALL, Occluders, active_mask, visible_cells, visible_cells_all};

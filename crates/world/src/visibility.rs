@@ -42,6 +42,16 @@ impl Occluders {
     }
 }
 
+/// The `active` mask of the objects whose flag is set (bit `i` for object
+/// `i`; objects from 64 on always take part, see [`is_active`]).
+pub fn active_mask(flags: impl IntoIterator<Item = bool>) -> u64 {
+    flags
+        .into_iter()
+        .take(64)
+        .enumerate()
+        .fold(0, |m, (i, f)| if f { m | (1u64 << i) } else { m })
+}
+
 /// Whether `others[i]` takes part as an occluder: bit `i` of `active` (indices >= 64 always do).
 #[inline(always)]
 fn is_active(active: u64, i: usize) -> bool {
@@ -363,7 +373,8 @@ pub(crate) use private::*;
 mod private {
     use super::*;
 
-    /// Candidate gathering for a region (used by the grid module).
+    /// Candidate gathering for a region (used by the grid module). `occ`
+    /// is the static occluders to test (empty where a static mask already did).
     pub(crate) struct RegionQuery {
         cone_cands: Candidates,
     }
@@ -376,20 +387,14 @@ mod private {
             occ: &Occluders,
             others: &[OBox],
             active: u64,
-            with_static: bool,
         ) -> Self {
             let cone = Cone::new(o, c, r);
-            let empty = Occluders::default();
-            let cone_cands = Candidates::gather(
-                &cone,
-                if with_static { occ } else { &empty },
-                others,
-                active,
-                usize::MAX,
-            );
-            RegionQuery { cone_cands }
+            RegionQuery {
+                cone_cands: Candidates::gather(&cone, occ, others, active, usize::MAX),
+            }
         }
 
+        /// Whether the segment is blocked; `occ`, `others` and `active` as given to [`Self::new`].
         #[inline(always)]
         pub(crate) fn blocked(
             &self,
@@ -398,22 +403,9 @@ mod private {
             occ: &Occluders,
             others: &[OBox],
             active: u64,
-            with_static: bool,
         ) -> bool {
-            if self.cone_cands.overflow {
-                let empty = Occluders::default();
-                return blocked_by_all(
-                    o,
-                    d,
-                    if with_static { occ } else { &empty },
-                    others,
-                    active,
-                    usize::MAX,
-                );
-            }
-            self.cone_cands.b[..self.cone_cands.n]
-                .iter()
-                .any(|b| b.segment_blocked(o, d))
+            self.cone_cands
+                .blocked(o, d, occ, others, active, usize::MAX)
         }
     }
 

@@ -213,3 +213,10 @@ fn cells_under_an_object_are_not_seen() {
     });
     assert!(any);
 }
+
+#[test]
+fn active_mask_sets_the_flagged_bits() {
+    assert_eq!(world::active_mask([true, false, true]), 0b101);
+    assert_eq!(world::active_mask(std::iter::repeat_n(true, 70)), u64::MAX);
+    assert_eq!(world::active_mask([false; 3]), 0);
+}
