@@ -133,7 +133,20 @@ impl ObjectTracker {
         let (va, vb) = (vol(a), vol(b));
         let inter = iou * (va + vb) / (1.0 + iou);
         let contained = inter / va.min(vb).max(1e-12);
-        (contained >= self.cfg.min_containment).then_some(self.cfg.min_iou * contained)
+        if contained >= self.cfg.min_containment {
+            return Some(self.cfg.min_iou * contained);
+        }
+        // Objects do not interpenetrate: a box whose centre lies inside the
+        // other (grown by the box margin, for the slabs' noise) is the same
+        // object (two perpendicular slabs of one can, seen from the side past
+        // an obstacle and from the front once it is gone: IoU 0.2, half of
+        // the smaller inside). Weakest of the rules.
+        let m = self.cfg.box_margin;
+        let inside = |x: &OBox, p: &Point3<f32>| {
+            let l = x.to_local(p);
+            l.x.abs() <= x.half.x + m && l.y.abs() <= x.half.y + m && l.z.abs() <= x.half.z + m
+        };
+        (inside(a, &b.center) || inside(b, &a.center)).then_some(0.5 * self.cfg.min_iou * contained)
     }
 
     /// Algorithm 7, line 8: ids for this frame's boxes (new objects appended),
@@ -285,6 +298,38 @@ mod tests {
         assert!(t.associate(&[slab], 1)[0].is_new);
         let a = t.associate(&[whole], 2)[0];
         assert_eq!((a.id, a.is_new), (0, false));
+    }
+
+    #[test]
+    fn perpendicular_slabs_of_one_object_share_an_id() {
+        // hidden_2's can: seen from the side past the box (4 x 11 cm), then
+        // from the front once the box is gone (8 x 4 cm)
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        let side = OBox::new(
+            Point3::new(1.72, 4.87, 0.56),
+            0.38,
+            Vector3::new(0.04, 0.11, 0.12),
+        );
+        let front = OBox::new(
+            Point3::new(1.706, 4.846, 0.56),
+            0.0,
+            Vector3::new(0.08, 0.04, 0.12),
+        );
+        assert!(t.associate(&[side], 1)[0].is_new);
+        assert_eq!(
+            t.associate(&[front], 2)[0],
+            Association {
+                id: 0,
+                is_new: false
+            }
+        );
+        // a can standing beside it (centres 6.6 cm apart) is another object
+        let next = OBox::new(
+            Point3::new(1.706, 4.912, 0.56),
+            0.0,
+            Vector3::new(0.066, 0.066, 0.12),
+        );
+        assert!(t.associate(&[next], 3)[0].is_new);
     }
 
     #[test]

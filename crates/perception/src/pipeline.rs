@@ -577,7 +577,7 @@ impl Pipeline {
                     ..self.cfg.icp.clone()
                 };
                 icp_align(&self.map, &moved, &cfg).map(|mut r| {
-                    r.correction = r.correction * c;
+                    r.correction *= c;
                     r
                 })
             }

@@ -361,10 +361,10 @@ fn cast_pixels(
             let dw = pose.rotation * dc;
             let mut best: Option<(f32, usize, Point3<f32>, usize)> = None;
             for (bi, b) in boxes.iter().enumerate() {
-                if let Some((t, lp, axis)) = ray_box(b, &origin, &dw) {
-                    if best.is_none_or(|(bt, ..)| t < bt) {
-                        best = Some((t, bi, lp, axis));
-                    }
+                if let Some((t, lp, axis)) = ray_box(b, &origin, &dw)
+                    && best.is_none_or(|(bt, ..)| t < bt)
+                {
+                    best = Some((t, bi, lp, axis));
                 }
             }
             if let Some((t, bi, lp, axis)) = best {
@@ -413,7 +413,8 @@ mod tests {
         for p in &pts {
             let l = b.to_local(p);
             let on = (0..3).any(|a| (l[a].abs() - b.half[a]).abs() < 1e-4);
-            assert!(on && b.contains(&(p + Vector3::zeros())) || on);
+            let inside = (0..3).all(|a| l[a].abs() <= b.half[a] + 1e-4);
+            assert!(on && inside, "{p:?} (local {l:?})");
         }
     }
 

@@ -147,7 +147,7 @@ impl EpisodeConfig {
         let s = &scene.solver;
         set!(self.sims, s.sims, u64);
         if let Some(v) = s.time_ms {
-            self.time_ms = Some(v as u64);
+            self.time_ms = Some(v);
         }
         set!(self.exploration, s.exploration);
         set!(self.c_b, s.c_b);

@@ -1011,8 +1011,37 @@ impl Perceiver for Recording<'_> {
         &mut self,
         frame: &SensorFrame,
     ) -> Result<Observation, search::perceive::PerceiveError> {
+        let before: Vec<OBox> = if self.verbose {
+            self.inner
+                .pipeline()
+                .tracker()
+                .objects
+                .iter()
+                .map(|o| o.obox)
+                .collect()
+        } else {
+            Vec::new()
+        };
         let obs = self.inner.perceive(frame)?;
         let d = self.inner.pipeline().debug();
+        if self.verbose && !obs.new_objects.is_empty() {
+            let after = &self.inner.pipeline().tracker().objects;
+            for (i, b) in before.iter().enumerate() {
+                let (c, h) = (b.center, b.half * 2.0);
+                let a = &after[i];
+                eprintln!(
+                    "     known #{i} before: ({:.2},{:.2},{:.2}) [{:.2}x{:.2}x{:.2}] yaw {:.2}; matched this frame: {}",
+                    c.x,
+                    c.y,
+                    c.z,
+                    h.x,
+                    h.y,
+                    h.z,
+                    b.yaw,
+                    a.last_frame == after.last().map_or(0, |l| l.last_frame)
+                );
+            }
+        }
         for (o, det) in obs.objects.iter().zip(&d.detections) {
             let (Some(sift), Some(sy)) = (det.sift, det.semantic) else {
                 continue;
