@@ -56,7 +56,7 @@ pub struct KnownObject {
     pub obox: OBox,
     /// Frames the object was scored in.
     pub score_count: u32,
-    /// Exponential moving average of the raw scores (what is reported).
+    /// Exponential moving average of the per-frame (calibrated) scores: what is reported.
     pub score_ema: f32,
     /// Move-ability: the mean of the per-frame estimates weighted by the
     /// cluster's point count (see [`KnownObject::add_move_ability`]).

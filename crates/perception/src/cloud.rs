@@ -21,19 +21,23 @@ pub struct FrameCloud {
 /// `[near, far]`; `0` is no return) through `camera_pose` into the world, taking
 /// every `stride`-th pixel in both directions. Why: the input to Algorithm 7's
 /// line 1 (ICP) and line 2 (fusion).
+///
+/// `depth` is the frame's depth image or a filtered copy of it
+/// ([`smooth_depth`]); it must have the frame's size.
 pub fn frame_points(
     frame: &RgbdFrame,
+    depth: &[f32],
     camera_pose: &Isometry3<f32>,
     stride: usize,
 ) -> Result<FrameCloud, PerceptionError> {
     let k = &frame.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
-    if frame.depth.len() != w * h || frame.color.len() != w * h {
+    if depth.len() != w * h || frame.color.len() != w * h {
         return Err(PerceptionError::MalformedFrame(format!(
             "{}x{} frame with {} depths and {} colours",
             w,
             h,
-            frame.depth.len(),
+            depth.len(),
             frame.color.len()
         )));
     }
@@ -43,7 +47,7 @@ pub fn frame_points(
     out.colors.reserve(w * h / (stride * stride));
     for v in (0..h).step_by(stride) {
         for u in (0..w).step_by(stride) {
-            let z = frame.depth[v * w + u];
+            let z = depth[v * w + u];
             if !z.is_finite() || z < k.near || z > k.far || z <= 0.0 {
                 continue;
             }
@@ -53,6 +57,101 @@ pub fn frame_points(
         }
     }
     Ok(out)
+}
+
+/// Edge-preserving smoothing of a depth image, in the spirit of KinectFusion's
+/// bilateral pre-filter: each valid pixel gets the value at its centre of a
+/// least-squares plane in inverse depth, `1/z = c + a du + b dv`, fitted to
+/// the valid pixels of its `(2 radius + 1)^2` window whose depth is within
+/// `max(tol_k z^2, min_tol)` of its own.
+///
+/// Why: the sensor's noise grows as `z^2` (sigma 1.8 cm at 3.5 m), and fused
+/// far views made object clouds 4 cm thicker than the object on each side:
+/// boxes too deep to grasp (hidden_3's book, 5 cm deep, measured 13 cm).
+/// Neighbours across a depth edge (another surface) are left out, so edges
+/// stay sharp. Inverse depth is linear in the pixel coordinates on any plane,
+/// so the fit is exact for planes seen at any angle and with a one-sided
+/// neighbourhood (next to an edge), where a plain mean of depths is biased
+/// (it moved a noise-free synthetic frame's ICP fix by 1.2 cm). A pixel whose
+/// neighbours do not span a plane (a line of pixels: a thin structure, or a
+/// surface so steep that its neighbours fall outside the tolerance) keeps its
+/// depth, as do invalid pixels (0, non-finite). `out` is reused between frames.
+pub fn smooth_depth(
+    depth: &[f32],
+    width: usize,
+    radius: usize,
+    tol_k: f32,
+    min_tol: f32,
+    out: &mut Vec<f32>,
+) {
+    out.clear();
+    out.extend_from_slice(depth);
+    if radius == 0 || width == 0 {
+        return;
+    }
+    let height = depth.len() / width;
+    let valid = |z: f32| z.is_finite() && z > 0.0;
+    let inverse: Vec<f32> = depth
+        .iter()
+        .map(|&z| if valid(z) { 1.0 / z } else { 0.0 })
+        .collect();
+    let full = ((2 * radius + 1) * (2 * radius + 1)) as f32;
+    for v in 0..height {
+        let (v0, v1) = (v.saturating_sub(radius), (v + radius + 1).min(height));
+        for u in 0..width {
+            let z = depth[v * width + u];
+            if !valid(z) {
+                continue;
+            }
+            let tol = (tol_k * z * z).max(min_tol);
+            let (u0, u1) = (u.saturating_sub(radius), (u + radius + 1).min(width));
+            // sums of the plane fit's normal equations, offsets relative to (u, v)
+            let (mut n, mut su, mut sv, mut suu, mut svv, mut suv) =
+                (0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let (mut r0, mut ru, mut rv) = (0.0f32, 0.0, 0.0);
+            for vv in v0..v1 {
+                let dv = vv as f32 - v as f32;
+                let row = vv * width;
+                for uu in u0..u1 {
+                    let zn = depth[row + uu];
+                    if valid(zn) && (zn - z).abs() <= tol {
+                        let (du, w) = (uu as f32 - u as f32, inverse[row + uu]);
+                        n += 1.0;
+                        su += du;
+                        sv += dv;
+                        suu += du * du;
+                        svv += dv * dv;
+                        suv += du * dv;
+                        r0 += w;
+                        ru += w * du;
+                        rv += w * dv;
+                    }
+                }
+            }
+            let inv = if n == full {
+                // a whole window is symmetric: the fit's centre value is the mean
+                r0 / n
+            } else {
+                // the neighbours' offsets span a plane when their covariance
+                // is not degenerate (3 pixels in an L: determinant 0.037)
+                let (mu, mv) = (su / n, sv / n);
+                let cov_det =
+                    (suu / n - mu * mu) * (svv / n - mv * mv) - (suv / n - mu * mv).powi(2);
+                if cov_det <= 0.01 {
+                    continue;
+                }
+                // Cramer's rule for the intercept of [n su sv; su suu suv; sv suv svv] x = r
+                let det = n * (suu * svv - suv * suv) - su * (su * svv - suv * sv)
+                    + sv * (su * suv - suu * sv);
+                let num = r0 * (suu * svv - suv * suv) - su * (ru * svv - suv * rv)
+                    + sv * (ru * suv - suu * rv);
+                num / det
+            };
+            if inv > 0.0 && inv.is_finite() {
+                out[v * width + u] = 1.0 / inv;
+            }
+        }
+    }
 }
 
 /// Integer voxel coordinates of `p` for voxel size `voxel`.
@@ -169,6 +268,68 @@ mod tests {
             assert!(n.z.abs() > 0.999, "{n:?}");
         }
         assert!(ns.iter().filter(|n| n.is_some()).count() == 400);
+    }
+
+    /// Two fronto-parallel planes 10 cm apart with sigma 1.8 cm noise:
+    /// smoothing cuts the noise at least threefold and keeps the step.
+    #[test]
+    fn smoothing_reduces_depth_noise_and_keeps_edges() {
+        use rand::SeedableRng;
+        let (w, h) = (60usize, 40usize);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let truth = |u: usize| if u < w / 2 { 3.4 } else { 3.5 };
+        let mut depth = Vec::with_capacity(w * h);
+        for _v in 0..h {
+            for u in 0..w {
+                let g = world::render::std_normal(&mut rng);
+                depth.push(truth(u) + 0.018 * g);
+            }
+        }
+        depth[5 * w + 5] = 0.0; // no return stays no return
+        let mut out = Vec::new();
+        smooth_depth(&depth, w, 2, 0.0045, 0.01, &mut out);
+        assert_eq!(out[5 * w + 5], 0.0);
+        let rms = |d: &[f32]| {
+            let (mut s, mut n) = (0.0f32, 0);
+            for v in 0..h {
+                for u in 0..w {
+                    if d[v * w + u] > 0.0 {
+                        s += (d[v * w + u] - truth(u)).powi(2);
+                        n += 1;
+                    }
+                }
+            }
+            (s / n as f32).sqrt()
+        };
+        let (before, after) = (rms(&depth), rms(&out));
+        assert!(
+            before > 0.016 && after < before / 3.0,
+            "{before} -> {after}"
+        );
+        // the pixels next to the step keep their side's depth
+        let mean_col = |u: usize| (0..h).map(|v| out[v * w + u]).sum::<f32>() / h as f32;
+        assert!((mean_col(w / 2 - 1) - 3.4).abs() < 0.01);
+        assert!((mean_col(w / 2) - 3.5).abs() < 0.01);
+    }
+
+    /// A noise-free slanted plane (inverse depth linear in the pixel) beside
+    /// a nearer one: the fit returns the depths unchanged, next to the edge too.
+    #[test]
+    fn smoothing_keeps_slanted_planes_exact() {
+        let (w, h) = (40usize, 30usize);
+        let z = |u: usize, v: usize| {
+            if u < 25 {
+                1.0 / (0.25 + 0.004 * u as f32 + 0.006 * v as f32)
+            } else {
+                1.5
+            }
+        };
+        let depth: Vec<f32> = (0..w * h).map(|i| z(i % w, i / w)).collect();
+        let mut out = Vec::new();
+        smooth_depth(&depth, w, 2, 0.0045, 0.01, &mut out);
+        for (i, (a, b)) in depth.iter().zip(&out).enumerate() {
+            assert!((a - b).abs() < 2e-4 * a, "pixel {i}: {a} -> {b}");
+        }
     }
 
     #[test]

@@ -85,25 +85,47 @@ pub struct DetectorConfig {
     pub min_iou: f32,
     /// Semantic score of a cluster no proposal associates with.
     pub unmatched_semantic: f32,
-    /// Calibration of the combined score `c = (s^d + s^y) / 2` into the
-    /// reported probability `sigmoid(calib_slope (c - calib_center))`, clamped
-    /// to `[score_min, 1 - score_min]`: measured on rendered frames of the
-    /// built-in scenes, the raw combination of the target lies at 0.25-0.33
-    /// (10-90 %) and that of other objects at 0.01-0.25 (median 0.07), so the
-    /// raw value is never above 0.5 and the belief's logit would count every
-    /// sighting of the target as evidence against it. See docs/results.md (section 4).
-    pub calib_center: f32,
-    pub calib_slope: f32,
+    /// Calibration of the combined score `c = (s^d + s^y) / 2` (a sub-image
+    /// with SIFT features) into the reported probability, clamped to
+    /// `[score_min, 1 - score_min]`: the raw combination of the target lies at
+    /// 0.26-0.51 and that of other objects below 0.14 (objects_2..10 tours,
+    /// 3 episodes each), so the raw value is rarely above 0.5 and the
+    /// belief's logit would count every sighting of the target as evidence
+    /// against it. See docs/results.md (section 4).
+    pub calib_combined: Calibration,
+    /// Calibration of `s^y` alone (a sub-image with fewer than `min_features`
+    /// features): there the target's `s^y` lies at 0.62-0.90 and the others'
+    /// below 0.21, on another scale than the combination. Class-balanced
+    /// logistic fits on the objects_* episodes, checked on hidden_*.
+    pub calib_semantic: Calibration,
     pub score_min: f32,
     /// Width of the size prior's log-ratio Gaussian ([`size_prior`]).
     pub size_sigma: f32,
 }
 
+/// A logistic calibration `sigmoid(slope (c - center))` of a raw score.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Calibration {
+    pub slope: f32,
+    pub center: f32,
+}
+
+impl Calibration {
+    pub fn apply(&self, c: f32) -> f32 {
+        1.0 / (1.0 + (-self.slope * (c - self.center)).exp())
+    }
+}
+
 impl DetectorConfig {
-    /// The calibrated probability of a combined score.
-    pub fn calibrate(&self, c: f32) -> f32 {
-        let p = 1.0 / (1.0 + (-self.calib_slope * (c - self.calib_center)).exp());
-        p.clamp(self.score_min, 1.0 - self.score_min)
+    /// The calibrated probability of a raw score: `(s^d + s^y) / 2` when SIFT
+    /// was `informative`, else `s^y` alone.
+    pub fn calibrate(&self, c: f32, informative: bool) -> f32 {
+        let cal = if informative {
+            self.calib_combined
+        } else {
+            self.calib_semantic
+        };
+        cal.apply(c).clamp(self.score_min, 1.0 - self.score_min)
     }
 }
 
@@ -120,8 +142,14 @@ impl Default for DetectorConfig {
             no_feature_score: 0.1,
             min_iou: 0.3,
             unmatched_semantic: 0.0,
-            calib_center: 0.22,
-            calib_slope: 23.0,
+            calib_combined: Calibration {
+                slope: 23.0,
+                center: 0.22,
+            },
+            calib_semantic: Calibration {
+                slope: 16.0,
+                center: 0.46,
+            },
             score_min: 0.05,
             size_sigma: 0.3,
         }

@@ -190,7 +190,7 @@ pub fn estimate_move_ability<R: Rng + ?Sized>(
         .map(|g| {
             poses
                 .iter()
-                .any(|p| grasp_feasible(g, p, own, obstacles, reach, cfg))
+                .any(|p| grasp_feasible(g, &obox.center, p, own, obstacles, reach, cfg))
         })
         .collect();
     let r_move = feasible.iter().filter(|&&f| f).count() as f32 / reps.len() as f32;
@@ -336,9 +336,14 @@ pub fn kmeans_representatives<R: Rng + ?Sized>(
         .collect()
 }
 
-/// Reach and a free approach from base configuration `pose`.
+/// Reach and a free approach from base configuration `pose`. Reach is that
+/// of the object's box centre `target`, as the robot model's `can_grasp`
+/// (and so the planner's reach mask and the simulator) judge it: testing
+/// each grasp's own centre made a book at the edge of the reach sphere 40 %
+/// movable to the planner, which had already checked its reach (hidden_3).
 fn grasp_feasible(
     g: &Grasp,
+    target: &Point3<f32>,
     pose: &BasePose,
     own: usize,
     obs: &Obstacles<'_>,
@@ -346,7 +351,7 @@ fn grasp_feasible(
     cfg: &GraspConfig,
 ) -> bool {
     let s = pose.shoulder(reach);
-    if (g.center - s).norm() > reach.reach {
+    if (target - s).norm() > reach.reach {
         return false;
     }
     let perp = |v: Vector3<f32>| {

@@ -15,7 +15,7 @@ use world::RgbdFrame;
 use crate::appearance::{ColorHistogram, ReferenceView};
 use crate::association::{AssociationConfig, ObjectTracker, seen_cells};
 use crate::backproject::{BackprojectionConfig, TargetModel, split_target};
-use crate::cloud::{FrameCloud, frame_points};
+use crate::cloud::{FrameCloud, frame_points, smooth_depth};
 use crate::detector::{
     Candidate, DetectorConfig, PixelRect, RgbView, SemanticScorer, SiftMatcher, SizeColorScorer,
     TargetClass, associate_proposals, crop_gray, project_cluster,
@@ -40,6 +40,10 @@ pub struct PipelineConfig {
     pub map_normal_radius: f32,
     /// Use every `pixel_stride`-th pixel of the frame in both directions.
     pub pixel_stride: usize,
+    /// Half-width of the edge-preserving depth smoothing window (pixels; 0:
+    /// off). Neighbours count when within `map_noise_k z^2` (3 sigma), at
+    /// least 1 cm, of the pixel's depth ([`crate::cloud::smooth_depth`]).
+    pub depth_smoothing_radius: usize,
     /// Fusion voxel (m), 1 cm for objects.
     pub fusion_voxel: f32,
     /// Points within this of the tangent plane of a map point no farther than
@@ -84,7 +88,7 @@ pub struct PipelineConfig {
     /// Objects scored in this many frames keep their score and are not
     /// scored again (0: always score).
     pub settle_frames: u32,
-    /// Weight of the newest frame in the moving average of an object's raw
+    /// Weight of the newest frame in the moving average of an object's per-frame
     /// score. The colour prior is computed on the fused cloud, which already
     /// holds every view, and an object first seen as a sliver (a box's
     /// target-coloured face) looks more like the target than it does once
@@ -100,6 +104,7 @@ impl Default for PipelineConfig {
             icp: IcpConfig::default(),
             map_normal_radius: 0.05,
             pixel_stride: 1,
+            depth_smoothing_radius: 2,
             fusion_voxel: 0.01,
             map_distance: 0.02,
             map_radius: 0.04,
@@ -184,6 +189,8 @@ pub struct Pipeline {
     timings: StageTimings,
     debug: FrameDebug,
     gray: GrayImage,
+    /// The smoothed depth image (reused between frames).
+    depth: Vec<f32>,
     idx: Vec<usize>,
     detections: Vec<DetectionDebug>,
     /// Base configurations move-ability is judged from besides the visited ones.
@@ -253,6 +260,7 @@ impl Pipeline {
             timings: StageTimings::default(),
             debug: FrameDebug::default(),
             gray: GrayImage::default(),
+            depth: Vec::new(),
             idx: Vec::new(),
             detections: Vec::new(),
             grasp_poses: Vec::new(),
@@ -327,7 +335,20 @@ impl Pipeline {
         self.frame_index += 1;
 
         let t = Instant::now();
-        let mut cloud = frame_points(frame, &frame.camera_pose, self.cfg.pixel_stride)?;
+        smooth_depth(
+            &frame.depth,
+            frame.intrinsics.width as usize,
+            self.cfg.depth_smoothing_radius,
+            self.cfg.map_noise_k,
+            0.01,
+            &mut self.depth,
+        );
+        let mut cloud = frame_points(
+            frame,
+            &self.depth,
+            &frame.camera_pose,
+            self.cfg.pixel_stride,
+        )?;
         tm.backproject_ms = ms(t);
 
         // line 1: localization correction
@@ -513,13 +534,11 @@ impl Pipeline {
             }
             o.add_move_ability(r_moves[k], views[c].points.len());
             let mask = seen_cells(&o.obox, &views[c].frame_points, &self.cfg.association);
-            // the reported score is the calibrated moving average of the
-            // object's raw scores (see `PipelineConfig::score_ema`)
-            let score = match (o.score_count, self.semantic.is_some()) {
-                (0, _) => 0.5,
-                (_, true) => self.cfg.detector.calibrate(o.score_ema),
-                (_, false) => o.score_ema,
-            };
+            // the reported score is the moving average of the object's
+            // per-frame scores (see `PipelineConfig::score_ema`); each frame's
+            // is calibrated in its own regime (SIFT features or not), so
+            // frames of both regimes average on one scale
+            let score = if o.score_count == 0 { 0.5 } else { o.score_ema };
             objects.push(ObjectReport {
                 id: a.id,
                 obox: o.obox,
@@ -692,7 +711,8 @@ impl Pipeline {
     }
 
     /// Line 6 / appendix C on the reported clusters: `Some(score)` where the
-    /// cluster has a visible sub-image this frame.
+    /// cluster has a visible sub-image this frame: the calibrated probability
+    /// with a semantic scorer, the SIFT ratio without one.
     fn detect(
         &mut self,
         frame: &RgbdFrame,
@@ -771,7 +791,8 @@ impl Pipeline {
             let informative = self.detections[i]
                 .sift
                 .is_some_and(|d| d.features >= self.cfg.detector.min_features);
-            sd[i] = sd[i].map(|d| if informative { 0.5 * (d + sy) } else { sy });
+            let raw = |d: f32| if informative { 0.5 * (d + sy) } else { sy };
+            sd[i] = sd[i].map(|d| self.cfg.detector.calibrate(raw(d), informative));
         }
         Ok(sd)
     }

@@ -4,7 +4,7 @@
 //! the object's true move-ability.
 
 use nalgebra::Isometry3;
-use rand::{Rng, RngExt, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use world::robot::{Config, PoseError};
 use world::{OBox, Scene};
@@ -217,9 +217,4 @@ impl Robot for SimRobot {
     }
 }
 
-/// Draws a standard normal from any rng (Box-Muller).
-pub fn std_normal<R: Rng + ?Sized>(rng: &mut R) -> f32 {
-    let u1: f32 = rng.random::<f32>().max(1e-7);
-    let u2: f32 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
-}
+pub use world::render::std_normal;

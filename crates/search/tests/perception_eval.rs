@@ -50,6 +50,12 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     if let Ok(r) = std::env::var("CLUSTER_R") {
         cfg.cluster.radius = r.parse().unwrap();
     }
+    if let Ok(v) = std::env::var("SUPPORT_TOL") {
+        cfg.obb.support_tolerance = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("DEPTH_SMOOTH") {
+        cfg.depth_smoothing_radius = v.parse().unwrap();
+    }
     if let Ok(v) = std::env::var("SIZE_SIGMA") {
         cfg.detector.size_sigma = v.parse().unwrap();
     }
@@ -793,7 +799,81 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
             seed ^ 2,
         ))
     };
-    run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |_| {}).unwrap()
+    let mut last: Option<search::belief::Known> = None;
+    let log = run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |v| {
+        last = Some(v.known.clone())
+    })
+    .unwrap();
+    if std::env::var("EVAL_WHY").is_ok() && !log.success {
+        eprintln!(
+            "  why {scene_name} {} seed {seed}: {}",
+            if pointcloud { "pointcloud" } else { "oracle" },
+            why_failed(&scene, last.as_ref(), &log),
+            scene_name = scene.name
+        );
+    }
+    log
+}
+
+/// One line on why an episode failed: the ids that cover the true target, their
+/// state, failed grasps, how the episode ended.
+fn why_failed(
+    scene: &Scene,
+    known: Option<&search::belief::Known>,
+    log: &search::episode::EpisodeLog,
+) -> String {
+    let Some(known) = known else {
+        return "no step".into();
+    };
+    let truth = &scene.objects[scene.target].obox;
+    let covers = |b: &OBox| {
+        let l = truth.to_local(&b.center);
+        iou(b, truth) > 0.2
+            || (l.x.abs() <= truth.half.x + 0.03
+                && l.y.abs() <= truth.half.y + 0.03
+                && l.z.abs() <= truth.half.z + 0.03)
+    };
+    let tgt: Vec<String> = known
+        .objects
+        .iter()
+        .enumerate()
+        .filter(|(_, k)| covers(&k.obox))
+        .map(|(i, k)| {
+            let mut lo = k.log_odds;
+            lo.sort_by(f32::total_cmp);
+            format!(
+                "k{i}{} lo[min {:.1} 2nd {:.1} max {:.1}] n{}",
+                if k.obstacle { "O" } else { "" },
+                lo[0],
+                lo[1],
+                lo[7],
+                k.reports
+            )
+        })
+        .collect();
+    let failed_grasps: Vec<String> = known
+        .objects
+        .iter()
+        .enumerate()
+        .filter(|(_, k)| k.movable == Some(false))
+        .map(|(i, k)| {
+            let name = scene
+                .objects
+                .iter()
+                .max_by(|a, b| iou(&a.obox, &k.obox).total_cmp(&iou(&b.obox, &k.obox)))
+                .map_or("?", |o| o.name.as_str());
+            format!("k{i}={name}")
+        })
+        .collect();
+    let removes = log
+        .steps
+        .iter()
+        .filter(|s| s.action.starts_with("remove"))
+        .count();
+    format!(
+        "target ids {tgt:?}; failed grasps {failed_grasps:?}; {removes} removes; declared {:?}; steps {}; objects {}",
+        log.declared, log.n_steps, log.objects_detected
+    )
 }
 
 /// gpomcp_m with the point-cloud perception next to the oracle:
@@ -1072,6 +1152,43 @@ impl Perceiver for Recording<'_> {
                     *comp.entry(owner).or_default() += 1;
                 }
                 eprintln!("       points {comp:?}");
+                if std::env::var("EP_LOCAL").is_ok() {
+                    // where the points lie in the frame of the true object that owns most of them
+                    if let Some(t) = self.scene.objects.iter().max_by_key(|t| {
+                        d.fused
+                            .points
+                            .iter()
+                            .filter(|p| inside(&o.obox, p, 0.0) && inside(&t.obox, p, 0.01))
+                            .count()
+                    }) {
+                        let mut lo = [f32::MAX; 3];
+                        let mut hi = [f32::MIN; 3];
+                        let mut out = [0usize; 3];
+                        for p in d.fused.points.iter().filter(|p| inside(&o.obox, p, 0.0)) {
+                            let l = t.obox.to_local(p);
+                            for a in 0..3 {
+                                lo[a] = lo[a].min(l[a]);
+                                hi[a] = hi[a].max(l[a]);
+                                if l[a].abs() > t.obox.half[a] + 0.01 {
+                                    out[a] += 1;
+                                }
+                            }
+                        }
+                        eprintln!(
+                            "       in {} frame: x {:.3}..{:.3} y {:.3}..{:.3} z {:.3}..{:.3} (half {:.3} {:.3} {:.3}); outside per axis {out:?}",
+                            t.name,
+                            lo[0],
+                            hi[0],
+                            lo[1],
+                            hi[1],
+                            lo[2],
+                            hi[2],
+                            t.obox.half.x,
+                            t.obox.half.y,
+                            t.obox.half.z
+                        );
+                    }
+                }
                 let (c, h) = (o.obox.center, o.obox.half * 2.0);
                 eprintln!(
                     "     #{} ({:.2},{:.2},{:.2}) [{:.2}x{:.2}x{:.2}] target {:?} sift {}/{} s^y {sy:.2} -> {:.2}",
@@ -1089,6 +1206,40 @@ impl Perceiver for Recording<'_> {
     fn name(&self) -> &'static str {
         "pointcloud"
     }
+}
+
+/// Class-balanced logistic regression of the label on one score (Newton's
+/// method with a weak ridge so that separable data stay finite): slope,
+/// centre, and the two class counts.
+fn balanced_logistic_fit(raw: &[(f64, bool)]) -> (f64, f64, usize, usize) {
+    let (np, nn) = (
+        raw.iter().filter(|r| r.1).count(),
+        raw.iter().filter(|r| !r.1).count(),
+    );
+    let (wp, wn) = (0.5 / np.max(1) as f64, 0.5 / nn.max(1) as f64);
+    let (mut a, mut b) = (1.0f64, 0.0f64);
+    for _ in 0..50 {
+        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(x, y) in raw {
+            let w = if y { wp } else { wn };
+            let p = 1.0 / (1.0 + (-(a * x + b)).exp());
+            let e = p - if y { 1.0 } else { 0.0 };
+            ga += w * e * x;
+            gb += w * e;
+            let v = w * p * (1.0 - p);
+            haa += v * x * x;
+            hab += v * x;
+            hbb += v;
+        }
+        haa += 1e-4;
+        hbb += 1e-4;
+        ga += 1e-4 * a;
+        gb += 1e-4 * b;
+        let det = haa * hbb - hab * hab;
+        a -= (hbb * ga - hab * gb) / det;
+        b -= (haa * gb - hab * ga) / det;
+    }
+    (a, -b / a, np, nn)
 }
 
 /// Raw detector parts over gpomcp_m episodes (what calibration is fitted on):
@@ -1178,45 +1329,28 @@ fn diag_scores() {
             q(&mut c_o)
         );
     }
-    // balanced logistic regression of the target label on the raw combination
-    let raw: Vec<(f64, bool)> = all
-        .iter()
-        .map(|r| {
-            let c = if r.1 >= min_f { 0.5 * (r.2 + r.3) } else { r.3 };
-            (c as f64, r.0)
-        })
-        .collect();
-    let (np, nn) = (
-        raw.iter().filter(|r| r.1).count().max(1) as f64,
-        raw.iter().filter(|r| !r.1).count().max(1) as f64,
-    );
-    let (mut a, mut b) = (1.0f64, 0.0f64);
-    for _ in 0..50 {
-        let (mut ga, mut gb, mut haa, mut hab, mut hbb) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for &(x, y) in &raw {
-            let w = if y { 0.5 / np } else { 0.5 / nn };
-            let p = 1.0 / (1.0 + (-(a * x + b)).exp());
-            let e = p - if y { 1.0 } else { 0.0 };
-            ga += w * e * x;
-            gb += w * e;
-            let v = w * p * (1.0 - p);
-            haa += v * x * x;
-            hab += v * x;
-            hbb += v;
-        }
-        // a weak ridge keeps separable data finite
-        haa += 1e-4;
-        hbb += 1e-4;
-        ga += 1e-4 * a;
-        gb += 1e-4 * b;
-        let det = haa * hbb - hab * hab;
-        a -= (hbb * ga - hab * gb) / det;
-        b -= (haa * gb - hab * ga) / det;
+    // balanced logistic regression of the target label on the raw combination,
+    // over both regimes and per regime
+    let raw = |informative: Option<bool>| -> Vec<(f64, bool)> {
+        all.iter()
+            .filter(|r| informative.is_none_or(|i| (r.1 >= min_f) == i))
+            .map(|r| {
+                let c = if r.1 >= min_f { 0.5 * (r.2 + r.3) } else { r.3 };
+                (c as f64, r.0)
+            })
+            .collect()
+    };
+    for (label, regime) in [
+        ("the raw score", None),
+        ("SIFT informative", Some(true)),
+        ("too few features (s^y alone)", Some(false)),
+    ] {
+        let r = raw(regime);
+        let (a, c, np, nn) = balanced_logistic_fit(&r);
+        eprintln!(
+            "balanced logistic fit of {label}: slope {a:.1}, centre {c:.3} (n target {np}, others {nn})"
+        );
     }
-    eprintln!(
-        "balanced logistic fit of the raw score: slope {a:.1}, centre {:.3} (n target {np}, others {nn})",
-        -b / a
-    );
     let mut fin_t: Vec<f32> = all.iter().filter(|r| r.0).map(|r| r.4).collect();
     let mut fin_o: Vec<f32> = all.iter().filter(|r| !r.0).map(|r| r.4).collect();
     let right =

@@ -335,7 +335,7 @@ impl Renderer {
                 if t >= intr.near && t <= intr.far {
                     let mut z = t;
                     if noise.depth_k > 0.0 {
-                        z += gaussian(rng) * noise.depth_k * z * z;
+                        z += std_normal(rng) * noise.depth_k * z * z;
                     }
                     frame.depth[pix] = z.max(0.0);
                 }
@@ -343,7 +343,7 @@ impl Renderer {
                 let mut c = self.shade(k, face, &p, &light);
                 if noise.color_sigma > 0.0 {
                     for ch in c.iter_mut() {
-                        *ch = (*ch as f32 + gaussian(rng) * noise.color_sigma).clamp(0.0, 255.0)
+                        *ch = (*ch as f32 + std_normal(rng) * noise.color_sigma).clamp(0.0, 255.0)
                             as u8;
                     }
                 }
@@ -397,8 +397,9 @@ fn splitmix64(seed: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// A standard normal draw (Box-Muller) from the caller's rng.
-fn gaussian<R: Rng + ?Sized>(rng: &mut R) -> f32 {
+/// A standard normal draw (Box-Muller) from the caller's rng; the one normal
+/// sampler of the workspace (sensor noise, localization noise, the oracle's noise).
+pub fn std_normal<R: Rng + ?Sized>(rng: &mut R) -> f32 {
     let u1: f32 = rng.random::<f32>().max(1e-7);
     let u2: f32 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
