@@ -29,7 +29,13 @@ pub struct AssociationConfig {
     pub max_center_distance: f32,
     /// Points within this of a box face lie on its face patches (m; capped at the half extent).
     pub face_tolerance: f32,
-    /// Points needed on an octant's patches for it to count as seen.
+    /// Points needed on an octant's patches for it to count as seen. One:
+    /// the planner predicts a cell seen when any of a few sample points of its
+    /// patches is visible (`world::visibility::visible_cells`), and a patch
+    /// seen at a grazing angle or past an occluder gives only a point or two.
+    /// With 3, a fifth of the cells the planner predicted seen were not
+    /// reported on hidden_2/hidden_3 episodes, and the planner repeated views
+    /// (lift up, lift down) that it expected to complete a target's cells.
     pub min_cell_points: usize,
     /// Margin by which boxes are grown when collecting their frame points (m).
     pub box_margin: f32,
@@ -43,7 +49,7 @@ impl Default for AssociationConfig {
             tiny_volume: 0.06 * 0.06 * 0.06,
             max_center_distance: 0.05,
             face_tolerance: 0.02,
-            min_cell_points: 3,
+            min_cell_points: 1,
             box_margin: 0.015,
         }
     }

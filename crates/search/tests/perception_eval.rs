@@ -50,6 +50,12 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     if let Ok(r) = std::env::var("CLUSTER_R") {
         cfg.cluster.radius = r.parse().unwrap();
     }
+    if let Ok(v) = std::env::var("CELL_POINTS") {
+        cfg.association.min_cell_points = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("FACE_TOL") {
+        cfg.association.face_tolerance = v.parse().unwrap();
+    }
     if let Ok(v) = std::env::var("SUPPORT_TOL") {
         cfg.obb.support_tolerance = v.parse().unwrap();
     }
@@ -800,10 +806,44 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
         ))
     };
     let mut last: Option<search::belief::Known> = None;
+    // reported vs predicted cells (EVAL_CELLS): [target, others] x
+    // [both, predicted only, reported only]
+    let mut cells = [[0usize; 3]; 2];
+    let mut missed_by_cell = [0usize; 8];
+    let occ = world::visibility::Occluders::from_scene(&scene);
+    let intr = scene.robot.intrinsics();
+    let truth = scene.objects[scene.target].obox;
     let log = run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |v| {
-        last = Some(v.known.clone())
+        last = Some(v.known.clone());
+        if std::env::var("EVAL_CELLS").is_err() || !pointcloud {
+            return;
+        }
+        let view = world::View::new(v.observation.camera_pose, &intr);
+        let boxes: Vec<OBox> = v.known.objects.iter().map(|k| k.obox).collect();
+        let active = world::active_mask(v.known.objects.iter().map(|k| !k.removed));
+        for o in &v.observation.objects {
+            let predicted =
+                world::visibility::visible_cells(&view, &o.obox, &occ, &boxes, active, o.id);
+            let row = if containment(&o.obox, &truth) > 0.5 || iou(&o.obox, &truth) > 0.2 {
+                0
+            } else {
+                1
+            };
+            cells[row][0] += (predicted & o.seen_cells).count_ones() as usize;
+            cells[row][1] += (predicted & !o.seen_cells).count_ones() as usize;
+            cells[row][2] += (!predicted & o.seen_cells).count_ones() as usize;
+            for (c, m) in missed_by_cell.iter_mut().enumerate() {
+                *m += ((predicted & !o.seen_cells) >> c & 1) as usize;
+            }
+        }
     })
     .unwrap();
+    if std::env::var("EVAL_CELLS").is_ok() && pointcloud {
+        eprintln!(
+            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}",
+            scene.name, cells[0], cells[1]
+        );
+    }
     if std::env::var("EVAL_WHY").is_ok() && !log.success {
         eprintln!(
             "  why {scene_name} {} seed {seed}: {}",
