@@ -40,6 +40,8 @@ pub struct BackprojectionConfig {
     /// two objects side by side do not interpenetrate, while a target-coloured
     /// patch of one object's texture lies inside that object's box.
     pub max_overlap: f32,
+    /// Points of the rest within this of the candidate's box join the candidate (m).
+    pub absorb_margin: f32,
 }
 
 impl Default for BackprojectionConfig {
@@ -52,6 +54,7 @@ impl Default for BackprojectionConfig {
             min_similarity: 0.6,
             min_contrast: 0.3,
             max_overlap: 0.25,
+            absorb_margin: 0.01,
         }
     }
 }
@@ -141,11 +144,21 @@ pub fn split_target(
     {
         return Ok(None);
     }
-    let rest: Vec<usize> = members
+    // the candidate's other colours (a cup's less target-like patches and
+    // shading) lie inside its box: objects do not interpenetrate, so they are
+    // the candidate's, and left in the rest they would stretch the rest's
+    // box over the candidate (hidden_4: 98 % overlap, no split)
+    let grown = cand_box.half + Vector3::repeat(cfg.absorb_margin);
+    let (inside, rest): (Vec<usize>, Vec<usize>) = members
         .iter()
         .copied()
         .filter(|i| candidate.binary_search(i).is_err())
-        .collect();
+        .partition(|&i| {
+            let l = cand_box.to_local(&points[i]);
+            l.x.abs() <= grown.x && l.y.abs() <= grown.y && l.z.abs() <= grown.z
+        });
+    candidate.extend(inside);
+    candidate.sort_unstable();
     if rest.len() >= cluster.min_size {
         let rest_box = fit_obox(points, &rest, ws, obb)?;
         let rest_sim =
