@@ -280,6 +280,56 @@ mod tests {
         assert!(run(&tp, &tc, &model).is_none());
     }
 
+    /// A target with a band of the bottle's colour (shading, a label): the
+    /// band's points fall below the ratio, but they lie inside the
+    /// candidate's box and go with it, so the rest's box does not reach over
+    /// the target and the split holds.
+    #[test]
+    fn the_targets_off_colour_points_go_with_it() {
+        let (mut pts, mut cols) = (Vec::new(), Vec::new());
+        let band = |p: &Point3<f32>| (0.03..0.04).contains(&p.z);
+        box_cloud(
+            Point3::new(0.0, 0.0, 0.05),
+            [0.08, 0.08, 0.1],
+            |p| {
+                if band(p) {
+                    [220, 120, 30]
+                } else {
+                    target_colors(p)
+                }
+            },
+            &mut pts,
+            &mut cols,
+        );
+        let n_target = pts.len();
+        let n_band = pts.iter().filter(|p| band(p)).count();
+        box_cloud(
+            Point3::new(0.0, -0.085, 0.11),
+            [0.07, 0.07, 0.22],
+            |_| [220, 120, 30],
+            &mut pts,
+            &mut cols,
+        );
+        let (_, tc, _) = setup(false);
+        let model = ColorHistogram::from_colors(&tc);
+        let s = run(&pts, &cols, &model).expect("split");
+        let band_in = s
+            .candidate
+            .iter()
+            .filter(|&&i| i < n_target && band(&pts[i]))
+            .count();
+        assert!(
+            band_in as f32 >= 0.8 * n_band as f32,
+            "{band_in} of {n_band} band points"
+        );
+        assert!(s.candidate.len() as f32 >= 0.9 * n_target as f32);
+        let wrong = s.candidate.iter().filter(|&&i| i >= n_target).count();
+        assert!(
+            wrong as f32 <= 0.1 * s.candidate.len() as f32,
+            "{wrong} bottle points"
+        );
+    }
+
     #[test]
     fn a_target_coloured_patch_of_another_object_is_not_split_off() {
         // a bottle whose middle band has the target's colours
