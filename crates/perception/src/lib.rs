@@ -12,7 +12,7 @@
 //! | 5 | minimal oriented bounding boxes | [`obb`] |
 //! | 6 | SIFT (+ semantic) detector, appendix C | [`detector`] |
 //! | 7 | move-ability from grasp candidates, appendix D | [`grasp`] |
-//! | 8 | data association, seen cells, the observation | [`association`] |
+//! | 8 | data association, seen cells, the observation | [`association`], [`freespace`] |
 //!
 //! [`Pipeline`] ties them together: `process(frame, base_pose, lift)` turns one
 //! [`world::RgbdFrame`] into the planner's [`Observation`]. [`synthetic`] holds
@@ -25,6 +25,7 @@ pub mod cloud;
 pub mod detector;
 pub mod error;
 pub mod filter;
+pub mod freespace;
 pub mod fusion;
 pub mod grasp;
 pub mod icp;

@@ -21,6 +21,7 @@ use crate::detector::{
     TargetClass, associate_proposals, crop_gray, project_cluster,
 };
 use crate::filter::{crop_to_workspace, remove_map_explained_planes};
+use crate::freespace::seen_through;
 use crate::fusion::VoxelCloud;
 use crate::grasp::{BasePose, GraspConfig, Obstacles, ReachModel, estimate_move_ability};
 use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
@@ -95,6 +96,13 @@ pub struct PipelineConfig {
     /// seen whole: a running mean (1/n) kept such early scores for the whole
     /// episode, and the planner declared them (hidden_2).
     pub score_ema: f32,
+    /// A known object unseen in a frame that sees through at least this many
+    /// of its octant centres (and onto none) is reported absent
+    /// ([`Pipeline::report_absent`]); 9 turns the check off.
+    pub absent_min_cells: u32,
+    /// Least depth margin (m) between an octant centre and the surface seen
+    /// behind it for the centre to count as free (3 sigma of the noise when larger).
+    pub absent_tolerance: f32,
 }
 
 impl Default for PipelineConfig {
@@ -127,6 +135,8 @@ impl Default for PipelineConfig {
             icp_warm_dist_start: 0.08,
             settle_frames: 0,
             score_ema: 0.5,
+            absent_min_cells: 4,
+            absent_tolerance: 0.02,
         }
     }
 }
@@ -550,6 +560,7 @@ impl Pipeline {
                 new_objects.push(a.id);
             }
         }
+        self.report_absent(frame, &camera_pose, &mut objects);
         tm.association_ms += ms(t);
 
         tm.total_ms = ms(t_all);
@@ -707,6 +718,47 @@ impl Pipeline {
             .any(|v| (v.x - pose.x).hypot(v.y - pose.y) < d && (v.lift - lift).abs() < 1e-3);
         if !known && pose.x.is_finite() && pose.y.is_finite() {
             self.visited.push(pose);
+        }
+    }
+
+    /// Free-space evidence: a known object that this frame did not report,
+    /// whose box the camera sees through (the depth behind its octant
+    /// centres, with none of them on a surface), is not there. It is
+    /// reported with the lowest score on the cells seen empty, so that the
+    /// planner's belief marks it not the target, and its fused points are
+    /// dropped so that it is not clustered again. Why: the `Observation` has
+    /// no "gone" report, and a phantom (hidden_2: a sliver of box_front's top
+    /// face, scored 0.73 once, left behind when the box was removed) kept a
+    /// third of the belief for the rest of the episode.
+    fn report_absent(
+        &mut self,
+        frame: &RgbdFrame,
+        camera_pose: &Isometry3<f32>,
+        objects: &mut Vec<ObjectReport>,
+    ) {
+        let world_to_cam = camera_pose.inverse();
+        for o in &self.tracker.objects {
+            if objects.iter().any(|r| r.id == o.id) {
+                continue;
+            }
+            let s = seen_through(
+                &o.obox,
+                &self.depth,
+                &frame.intrinsics,
+                &world_to_cam,
+                self.cfg.map_noise_k,
+                self.cfg.absent_tolerance,
+            );
+            if s.absent(self.cfg.absent_min_cells) {
+                objects.push(ObjectReport {
+                    id: o.id,
+                    obox: o.obox,
+                    score: self.cfg.detector.score_min,
+                    r_move: o.r_move,
+                    seen_cells: s.free,
+                });
+                self.fused.clear_box(&o.obox, self.cfg.fusion_voxel * 2.0);
+            }
         }
     }
 

@@ -181,3 +181,33 @@ fn same_seed_same_observation() {
     assert_eq!(a, b);
     assert!(!a.objects.is_empty());
 }
+
+/// An object taken away between two frames from the same pose is reported
+/// with the lowest score on the cells seen through, under its old id; one
+/// still there is not.
+#[test]
+fn an_object_taken_away_is_reported_absent() {
+    let scene = SynthScene::demo();
+    let mut p = pipeline(&scene);
+    let (obs, _) = observe(&mut p, &scene, 2.0, 1.0, Isometry3::identity());
+    let gone = 1;
+    let id = obs
+        .objects
+        .iter()
+        .find(|o| true_object(&scene, &o.obox.center).0 == gone)
+        .map(|o| o.id)
+        .unwrap();
+    let mut without = scene.clone();
+    without.objects.remove(gone);
+    let (obs2, _) = observe(&mut p, &without, 2.0, 1.0, Isometry3::identity());
+    let r = obs2.objects.iter().find(|o| o.id == id).expect("absent report");
+    let floor = PipelineConfig::default().detector.score_min;
+    assert_eq!(r.score, floor);
+    assert!(r.seen_cells.count_ones() >= 4, "{:08b}", r.seen_cells);
+    assert!(obs2.new_objects.is_empty());
+    // the others are reported once each, from their points
+    for o in obs2.objects.iter().filter(|o| o.id != id) {
+        assert_eq!(obs2.objects.iter().filter(|x| x.id == o.id).count(), 1);
+        assert!(true_object(&scene, &o.obox.center).1 < 0.05);
+    }
+}

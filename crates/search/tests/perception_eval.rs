@@ -50,6 +50,9 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     if let Ok(r) = std::env::var("CLUSTER_R") {
         cfg.cluster.radius = r.parse().unwrap();
     }
+    if let Ok(v) = std::env::var("ABSENT_CELLS") {
+        cfg.absent_min_cells = v.parse().unwrap();
+    }
     if let Ok(v) = std::env::var("CELL_POINTS") {
         cfg.association.min_cell_points = v.parse().unwrap();
     }
@@ -1039,14 +1042,32 @@ fn diag_episode() {
         ..Default::default()
     }
     .with_scene_overrides(&scene);
-    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed ^ 1);
-    let mut perc = Recording {
-        inner: PointCloudPerception::with_config(&scene, pipeline_config(seed ^ 2)).unwrap(),
-        scene: &scene,
-        rows: Vec::new(),
-        verbose: std::env::var("EP_DETAIL").is_ok(),
+    let oracle = std::env::var("EP_ORACLE").is_ok();
+    let mut robot = SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        !oracle,
+        seed ^ 1,
+    );
+    let mut recording;
+    let mut oracle_perc;
+    let perc: &mut dyn Perceiver = if oracle {
+        oracle_perc = search::perceive::OraclePerception::new(
+            scene.clone(),
+            search::perceive::OracleNoise::default(),
+            seed ^ 2,
+        );
+        &mut oracle_perc
+    } else {
+        recording = Recording {
+            inner: PointCloudPerception::with_config(&scene, pipeline_config(seed ^ 2)).unwrap(),
+            scene: &scene,
+            rows: Vec::new(),
+            verbose: std::env::var("EP_DETAIL").is_ok(),
+        };
+        &mut recording
     };
-    let log = run_episode(&scene, &cfg, &mut robot, &mut perc, &mut |v| {
+    let log = run_episode(&scene, &cfg, &mut robot, perc, &mut |v| {
         let reps: Vec<String> = v
             .observation
             .objects
