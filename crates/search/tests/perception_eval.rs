@@ -913,8 +913,30 @@ fn why_failed(
         .iter()
         .filter(|s| s.action.starts_with("remove"))
         .count();
+    let all: Vec<String> = known
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, k)| {
+            let name = scene
+                .objects
+                .iter()
+                .max_by(|a, b| iou(&a.obox, &k.obox).total_cmp(&iou(&b.obox, &k.obox)))
+                .map_or("?", |o| o.name.as_str());
+            let s = k.obox.half * 2.0;
+            format!(
+                "k{i}={name}[{:.2}x{:.2}x{:.2}] g{:x} m{:.1}{}",
+                s.x,
+                s.y,
+                s.z,
+                k.grasp_from,
+                k.r_move,
+                if k.removed { "R" } else { "" }
+            )
+        })
+        .collect();
     format!(
-        "target ids {tgt:?}; failed grasps {failed_grasps:?}; {removes} removes; declared {:?}; steps {}; objects {}",
+        "target ids {tgt:?}; failed grasps {failed_grasps:?}; {removes} removes; declared {:?}; steps {}; objects {}; known {all:?}",
         log.declared, log.n_steps, log.objects_detected
     )
 }
