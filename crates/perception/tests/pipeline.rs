@@ -200,7 +200,11 @@ fn an_object_taken_away_is_reported_absent() {
     let mut without = scene.clone();
     without.objects.remove(gone);
     let (obs2, _) = observe(&mut p, &without, 2.0, 1.0, Isometry3::identity());
-    let r = obs2.objects.iter().find(|o| o.id == id).expect("absent report");
+    let r = obs2
+        .objects
+        .iter()
+        .find(|o| o.id == id)
+        .expect("absent report");
     let floor = PipelineConfig::default().detector.score_min;
     assert_eq!(r.score, floor);
     assert!(r.seen_cells.count_ones() >= 4, "{:08b}", r.seen_cells);

@@ -50,6 +50,12 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     if let Ok(r) = std::env::var("CLUSTER_R") {
         cfg.cluster.radius = r.parse().unwrap();
     }
+    if let Ok(v) = std::env::var("MIN_FRAME_POINTS") {
+        cfg.min_frame_points = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("MIN_CLUSTER") {
+        cfg.cluster.min_size = v.parse().unwrap();
+    }
     if let Ok(v) = std::env::var("ABSENT_CELLS") {
         cfg.absent_min_cells = v.parse().unwrap();
     }
