@@ -567,6 +567,13 @@ impl<'s> Loop<'s> {
                 }
             };
             let k = &mut self.known.objects[idx];
+            if k.removed {
+                // MODEL.md section 4: observations cover the non-removed
+                // objects. Perception may still report a removed object (seen
+                // absent where it stood); its evidence would only break the
+                // match of the real observation with the tree's branches.
+                continue;
+            }
             let was_obstacle = k.obstacle;
             k.obox = r.obox;
             k.r_move = r.r_move;

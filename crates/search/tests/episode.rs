@@ -225,3 +225,95 @@ fn oracle_perception_needs_simulator_truth() {
     let err = perc.perceive(&frame).unwrap_err().to_string();
     assert!(err.contains("ground truth"), "{err}");
 }
+
+/// The oracle, plus an "absent" report (lowest score, all cells) for every
+/// object it reported before that is no longer in the room, as the point-cloud
+/// perception's free-space check gives.
+struct ReportsTheRemoved {
+    inner: OraclePerception,
+    scene: Scene,
+    /// Perception id and box of each true object once reported.
+    seen: Vec<Option<(usize, world::OBox)>>,
+}
+
+impl search::perceive::Perceiver for ReportsTheRemoved {
+    fn perceive(
+        &mut self,
+        frame: &search::robot::SensorFrame,
+    ) -> Result<perception::Observation, search::perceive::PerceiveError> {
+        let mut obs = self.inner.perceive(frame)?;
+        let truth = frame.truth.as_ref().unwrap();
+        let scene = &self.scene;
+        for o in &obs.objects {
+            // the true object nearest the (noisy) reported box
+            let i = (0..scene.objects.len())
+                .min_by(|&a, &b| {
+                    let d = |k: usize| (scene.objects[k].obox.center - o.obox.center).norm();
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            self.seen[i] = Some((o.id, o.obox));
+        }
+        for (i, s) in self.seen.iter().enumerate() {
+            if let (Some((id, obox)), false) = (s, truth.present[i]) {
+                obs.objects.push(perception::ObjectReport {
+                    id: *id,
+                    obox: *obox,
+                    score: 0.05,
+                    r_move: 1.0,
+                    seen_cells: 0xFF,
+                });
+            }
+        }
+        Ok(obs)
+    }
+
+    fn name(&self) -> &'static str {
+        "oracle+absent"
+    }
+}
+
+/// MODEL.md section 4: observations cover the non-removed objects. A report
+/// about an object the robot took away changes nothing in the known state.
+#[test]
+fn reports_on_removed_objects_are_ignored() {
+    let scene = Scene::builtin("hidden_2").unwrap();
+    let mut removals = 0;
+    for seed in 1..=6u64 {
+        let cfg = EpisodeConfig {
+            planner: PlannerKind::GpomcpM,
+            sims: 300,
+            particles: 300,
+            seed,
+            ..Default::default()
+        }
+        .with_scene_overrides(&scene);
+        let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), false, seed);
+        let mut perc = ReportsTheRemoved {
+            inner: OraclePerception::new(scene.clone(), OracleNoise::default(), seed ^ 2),
+            scene: scene.clone(),
+            seen: vec![None; scene.objects.len()],
+        };
+        let mut at_removal: Vec<Option<([f32; 8], u32)>> = Vec::new();
+        run_episode(&scene, &cfg, &mut robot, &mut perc, &mut |v| {
+            at_removal.resize(v.known.objects.len(), None);
+            for (i, k) in v.known.objects.iter().enumerate() {
+                match at_removal[i] {
+                    None if k.removed => at_removal[i] = Some((k.log_odds, k.reports)),
+                    Some(before) => assert_eq!(
+                        before,
+                        (k.log_odds, k.reports),
+                        "object {i} took reports after its removal"
+                    ),
+                    None => {}
+                }
+            }
+        })
+        .unwrap();
+        removals += at_removal.iter().flatten().count();
+    }
+    assert!(
+        removals > 0,
+        "no episode removed an object: the test checked nothing"
+    );
+}
