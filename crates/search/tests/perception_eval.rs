@@ -1263,6 +1263,23 @@ impl Perceiver for Recording<'_> {
                                 }
                             }
                         }
+                        let outside: Vec<(nalgebra::Point3<f32>, [u8; 3])> = d
+                            .fused
+                            .points
+                            .iter()
+                            .zip(&d.fused.colors)
+                            .filter(|(p, _)| inside(&o.obox, p, 0.0) && !inside(&t.obox, p, 0.01))
+                            .map(|(p, c)| (*p, *c))
+                            .collect();
+                        if let Some((p, c)) = outside.first() {
+                            eprintln!(
+                                "       e.g. outside point ({:.3},{:.3},{:.3}) rgb {c:?} of {}",
+                                p.x,
+                                p.y,
+                                p.z,
+                                outside.len()
+                            );
+                        }
                         eprintln!(
                             "       in {} frame: x {:.3}..{:.3} y {:.3}..{:.3} z {:.3}..{:.3} (half {:.3} {:.3} {:.3}); outside per axis {out:?}",
                             t.name,
