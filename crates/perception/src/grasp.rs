@@ -90,6 +90,8 @@ pub struct GraspConfig {
     /// as wide as the opening (hidden_2's 0.10 m box_front, 0.10 m gripper) got
     /// no antipodal pair at all and r_move 0.
     pub opening_tolerance: f32,
+    /// Also try a level approach across the closing axis (off: measured no gain).
+    pub level_approach: bool,
 }
 
 impl Default for GraspConfig {
@@ -106,6 +108,7 @@ impl Default for GraspConfig {
             max_obstacle_points: 3,
             mirror_completion: true,
             opening_tolerance: 0.015,
+            level_approach: false,
         }
     }
 }
@@ -358,9 +361,18 @@ fn grasp_feasible(
         let p = v - g.axis * v.dot(&g.axis);
         (p.norm() > 1e-3).then(|| p.normalize())
     };
-    let side = perp(g.center - s);
+    let to_object = g.center - s;
+    let side = perp(to_object);
     let top = perp(-Vector3::z());
-    [side, top]
+    // level, across the closing axis, from the robot's side of the object
+    let level = cfg.level_approach.then(|| {
+        let h = g.axis.cross(&Vector3::z());
+        (h.norm() > 1e-3).then(|| {
+            let h = h.normalize();
+            if h.dot(&to_object) < 0.0 { -h } else { h }
+        })
+    });
+    [side, top, level.flatten()]
         .into_iter()
         .flatten()
         .any(|dir| approach_free(g, &dir, own, obs, cfg))

@@ -50,6 +50,9 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     if let Ok(r) = std::env::var("CLUSTER_R") {
         cfg.cluster.radius = r.parse().unwrap();
     }
+    if std::env::var("LEVEL").is_ok() {
+        cfg.grasp.level_approach = true;
+    }
     if let Ok(v) = std::env::var("MIN_FRAME_POINTS") {
         cfg.min_frame_points = v.parse().unwrap();
     }
