@@ -31,6 +31,10 @@ use crate::{
     GrayImage, ObjectReport, Observation, PerceptionError, PointIndex, Surface, Workspace,
 };
 
+/// The smallest depth difference (m) within which a neighbour joins a pixel's
+/// smoothing window, where 3 sigma of the noise is less (near range).
+const SMOOTHING_MIN_TOLERANCE: f32 = 0.01;
+
 /// Every stage's parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PipelineConfig {
@@ -350,7 +354,7 @@ impl Pipeline {
             frame.intrinsics.width as usize,
             self.cfg.depth_smoothing_radius,
             self.cfg.map_noise_k,
-            0.01,
+            SMOOTHING_MIN_TOLERANCE,
             &mut self.depth,
         );
         let mut cloud = frame_points(

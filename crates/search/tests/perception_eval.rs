@@ -40,58 +40,40 @@ fn containment(a: &OBox, b: &OBox) -> f32 {
     i * (v(a) + v(b)) / (1.0 + i) / v(a).min(v(b)).max(1e-12)
 }
 
+/// Sets `target` from the environment variable `name` when it is set.
+fn knob<T: std::str::FromStr>(name: &str, target: &mut T)
+where
+    T::Err: std::fmt::Debug,
+{
+    if let Ok(v) = std::env::var(name) {
+        *target = v.parse().unwrap_or_else(|e| panic!("{name}={v}: {e:?}"));
+    }
+}
+
 /// The default pipeline configuration with the tuning knobs of the
-/// environment (CLUSTER_R, SETTLE_FRAMES, ICP_WARM_START, ATTACH_R).
+/// environment (see docs/results.md, section 4, for the list).
 fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     let mut cfg = perception::PipelineConfig {
         seed,
         ..Default::default()
     };
-    if let Ok(r) = std::env::var("CLUSTER_R") {
-        cfg.cluster.radius = r.parse().unwrap();
-    }
-    if std::env::var("LEVEL").is_ok() {
-        cfg.grasp.level_approach = true;
-    }
-    if let Ok(v) = std::env::var("MIN_FRAME_POINTS") {
-        cfg.min_frame_points = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("MIN_CLUSTER") {
-        cfg.cluster.min_size = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("ABSENT_CELLS") {
-        cfg.absent_min_cells = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("CELL_POINTS") {
-        cfg.association.min_cell_points = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("FACE_TOL") {
-        cfg.association.face_tolerance = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("SUPPORT_TOL") {
-        cfg.obb.support_tolerance = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("DEPTH_SMOOTH") {
-        cfg.depth_smoothing_radius = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("SIZE_SIGMA") {
-        cfg.detector.size_sigma = v.parse().unwrap();
-    }
+    knob("CLUSTER_R", &mut cfg.cluster.radius);
+    cfg.grasp.level_approach |= std::env::var("LEVEL").is_ok();
+    knob("MIN_FRAME_POINTS", &mut cfg.min_frame_points);
+    knob("MIN_CLUSTER", &mut cfg.cluster.min_size);
+    knob("ABSENT_CELLS", &mut cfg.absent_min_cells);
+    knob("CELL_POINTS", &mut cfg.association.min_cell_points);
+    knob("FACE_TOL", &mut cfg.association.face_tolerance);
+    knob("SUPPORT_TOL", &mut cfg.obb.support_tolerance);
+    knob("DEPTH_SMOOTH", &mut cfg.depth_smoothing_radius);
+    knob("SIZE_SIGMA", &mut cfg.detector.size_sigma);
     if let Ok(v) = std::env::var("NO_SPLIT") {
         cfg.backprojection.enabled = v != "1";
     }
-    if let Ok(v) = std::env::var("SCORE_EMA") {
-        cfg.score_ema = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("SETTLE_FRAMES") {
-        cfg.settle_frames = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("ICP_WARM_START") {
-        cfg.icp_warm_dist_start = v.parse().unwrap();
-    }
-    if let Ok(r) = std::env::var("ATTACH_R") {
-        cfg.cluster.attach_radius = r.parse().unwrap();
-    }
+    knob("SCORE_EMA", &mut cfg.score_ema);
+    knob("SETTLE_FRAMES", &mut cfg.settle_frames);
+    knob("ICP_WARM_START", &mut cfg.icp_warm_dist_start);
+    knob("ATTACH_R", &mut cfg.cluster.attach_radius);
     cfg
 }
 

@@ -227,6 +227,17 @@ fn for_each_facing_patch(
     }
 }
 
+/// The world point of sample `s` (in units of the patch half size) on the
+/// patch centred at `centre` (box frame) of the face normal to axis `a`.
+#[inline(always)]
+fn patch_sample(tb: &RayBox, centre: [f32; 3], a: usize, s: &[f32; 2]) -> [f32; 3] {
+    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+    let mut p = centre;
+    p[b] += s[0] * 0.5 * tb.h[b];
+    p[c] += s[1] * 0.5 * tb.h[c];
+    local_to_world(tb, &p)
+}
+
 /// A box-frame offset to a world point.
 #[inline(always)]
 fn local_to_world(tb: &RayBox, p: &[f32; 3]) -> [f32; 3] {
@@ -261,12 +272,8 @@ pub fn visible_cells(
         if mask & (1 << oct) != 0 {
             return false;
         }
-        let (b, c) = ((a + 1) % 3, (a + 2) % 3);
         for s in PATCH_SAMPLES {
-            let mut p = centre;
-            p[b] += s[0] * 0.5 * tb.h[b];
-            p[c] += s[1] * 0.5 * tb.h[c];
-            let w = local_to_world(&tb, &p);
+            let w = patch_sample(&tb, centre, a, &s);
             if !view.in_frustum(&w) {
                 continue;
             }
@@ -335,12 +342,8 @@ fn cells_by_samples(
     let o = view.origin;
     let mut mask = 0u8;
     for_each_facing_patch(&tb, &tb.to_local(&o), |oct, a, centre| {
-        let (b, c) = ((a + 1) % 3, (a + 2) % 3);
         for s in samples {
-            let mut p = centre;
-            p[b] += s[0] * 0.5 * tb.h[b];
-            p[c] += s[1] * 0.5 * tb.h[c];
-            let w = local_to_world(&tb, &p);
+            let w = patch_sample(&tb, centre, a, s);
             let d = [w[0] - o[0], w[1] - o[1], w[2] - o[2]];
             if view.in_frustum(&w) && !blocked_by_all(&o, &d, occ, others, active, skip) {
                 mask |= 1 << oct;
