@@ -123,18 +123,23 @@ pub fn remove_map_explained_planes(
     idx.retain(|&i| {
         let p = &points[i];
         // depth noise grows as z^2: 3 sigma of a Kinect-class sensor at 3 m is 4 cm
-        let d = d.max(noise_k * (p - camera).norm_squared());
-        let radius = radius.max(2.0 * d);
+        let ray = p - camera;
+        let r2 = ray.norm_squared();
+        let noise = noise_k * r2;
+        let radius = radius.max(2.0 * d.max(noise));
         match map.nearest_within(p, radius) {
             None => true,
             Some((j, d2)) => {
                 let n = normals[j];
-                let dist = if n == nalgebra::Vector3::zeros() {
-                    d2.sqrt()
+                if n == nalgebra::Vector3::zeros() {
+                    d2.sqrt() > d.max(noise)
                 } else {
-                    (p - map_points[j]).dot(&n).abs()
-                };
-                dist > d
+                    // the noise runs along the ray: off a plane it moves a point by
+                    // its share along the normal, small for a board seen at a grazing
+                    // angle (a whole 4 cm at 3 m cut the lower 40 % off hidden_3's cup)
+                    let along_normal = noise * (ray.dot(&n).abs() / r2.sqrt().max(1e-6));
+                    (p - map_points[j]).dot(&n).abs() > d.max(along_normal)
+                }
             }
         }
     });

@@ -43,35 +43,76 @@ pub fn seen_through(
     noise_k: f32,
     min_tol: f32,
 ) -> SeenThrough {
-    let (w, h) = (k.width as usize, k.height as usize);
     let mut out = SeenThrough::default();
-    if depth.len() != w * h {
+    if depth.len() != k.width as usize * k.height as usize {
         return out;
     }
     for cell in 0..8u8 {
         let sign = |bit: u8| if cell & bit != 0 { 0.5 } else { -0.5 };
         let local = Point3::new(sign(1) * b.half.x, sign(2) * b.half.y, sign(4) * b.half.z);
-        let pc = world_to_cam * b.to_world(&local);
-        if pc.z < k.near || pc.z > k.far {
+        let Some((z, d)) = return_at(depth, k, world_to_cam, &b.to_world(&local)) else {
             continue;
-        }
-        let Some(px) = k.project(&pc) else { continue };
-        let (u, v) = (px.x.floor(), px.y.floor());
-        if u < 0.0 || v < 0.0 || u >= w as f32 || v >= h as f32 {
-            continue;
-        }
-        let d = depth[v as usize * w + u as usize];
-        if !(d.is_finite() && d > 0.0) {
-            continue;
-        }
-        let tol = (noise_k * pc.z * pc.z).max(min_tol);
-        if d > pc.z + tol {
+        };
+        let tol = (noise_k * z * z).max(min_tol);
+        if d > z + tol {
             out.free |= 1 << cell;
-        } else if d >= pc.z - tol {
+        } else if d >= z - tol {
             out.surface = true;
         }
     }
     out
+}
+
+/// The cells of `b` the frame sees, by the planner's rule
+/// ([`world::visibility::visible_cells_with`]: a facing quarter-face patch
+/// with a sample in the frustum) with the depth image as the occlusion test:
+/// a sample is seen unless the return at its pixel is nearer than it by more
+/// than `max(noise_k z^2, min_tol)`. A sample without a return counts as
+/// seen (nothing was in front of it).
+///
+/// Why not the points alone: the planner predicts a cell seen from a box
+/// model, so a round object (hidden_2's can, hidden_3's cup), whose surface
+/// leaves the corners of its box empty, sent few points near the back half
+/// of its side faces, the planner's predicted cells went unreported, and it
+/// repeated the views it expected to complete them.
+pub fn depth_seen_cells(
+    b: &OBox,
+    view: &world::View,
+    depth: &[f32],
+    world_to_cam: &Isometry3<f32>,
+    noise_k: f32,
+    min_tol: f32,
+) -> u8 {
+    let k = &view.intrinsics;
+    if depth.len() != k.width as usize * k.height as usize {
+        return 0;
+    }
+    world::visibility::visible_cells_with(view, b, |w| {
+        return_at(depth, k, world_to_cam, &Point3::new(w[0], w[1], w[2]))
+            .is_none_or(|(z, d)| d >= z - (noise_k * z * z).max(min_tol))
+    })
+}
+
+/// The depth `z` of world point `p` in the camera and the return `d` at its
+/// pixel, or `None` outside the image or depth range, or without a return.
+fn return_at(
+    depth: &[f32],
+    k: &Intrinsics,
+    world_to_cam: &Isometry3<f32>,
+    p: &Point3<f32>,
+) -> Option<(f32, f32)> {
+    let (w, h) = (k.width as usize, k.height as usize);
+    let pc = world_to_cam * p;
+    if pc.z < k.near || pc.z > k.far {
+        return None;
+    }
+    let px = k.project(&pc)?;
+    let (u, v) = (px.x.floor(), px.y.floor());
+    if u < 0.0 || v < 0.0 || u >= w as f32 || v >= h as f32 {
+        return None;
+    }
+    let d = depth[v as usize * w + u as usize];
+    (d.is_finite() && d > 0.0).then_some((pc.z, d))
 }
 
 #[cfg(test)]

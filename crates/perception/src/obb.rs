@@ -189,6 +189,46 @@ pub fn fit_obox(
     })
 }
 
+/// The box an object of full size `nominal` (x, y any order; z its height)
+/// would fill, given the box `b` of its visible part seen from `camera`.
+/// Each horizontal extent short of the nominal one (larger matched with
+/// larger) grows away from the camera, into the side it cannot see; a height
+/// short of the nominal one grows downwards (what hides a standing object's
+/// lower part is in front of it, its top is what shows over an occluder), to
+/// the support height `floor` at most. Extents at or above nominal are kept,
+/// so a whole object's box is unchanged.
+pub fn complete_to_size(
+    b: &OBox,
+    nominal: &Vector3<f32>,
+    camera: &Point3<f32>,
+    floor: Option<f32>,
+) -> OBox {
+    let (n_hi, n_lo) = (nominal.x.max(nominal.y), nominal.x.min(nominal.y));
+    let want = if b.half.x >= b.half.y {
+        [n_hi, n_lo]
+    } else {
+        [n_lo, n_hi]
+    };
+    let (s, c) = b.yaw.sin_cos();
+    let axes = [Vector2::new(c, s), Vector2::new(-s, c)];
+    let away = Vector2::new(b.center.x - camera.x, b.center.y - camera.y);
+    let mut out = *b;
+    for (a, u) in axes.iter().enumerate() {
+        let grow = (want[a] / 2.0 - b.half[a]).max(0.0);
+        let side = if u.dot(&away) < 0.0 { -1.0 } else { 1.0 };
+        out.center.x += u.x * side * grow;
+        out.center.y += u.y * side * grow;
+        out.half[a] += grow;
+    }
+    let (lo, hi) = (b.center.z - b.half.z, b.center.z + b.half.z);
+    let want_lo = floor.map_or(hi - nominal.z, |f| (hi - nominal.z).max(f));
+    if want_lo < lo {
+        out.center.z = (hi + want_lo) / 2.0;
+        out.half.z = (hi - want_lo) / 2.0;
+    }
+    out
+}
+
 /// Corners of a yaw box's footprint, counter-clockwise.
 pub fn footprint(b: &OBox) -> [Point2<f32>; 4] {
     let (s, c) = b.yaw.sin_cos();
@@ -254,8 +294,58 @@ pub fn box_iou(a: &OBox, b: &OBox) -> f32 {
 mod tests {
     use super::*;
     use crate::synthetic::{add_noise, sample_box_surface};
+    use approx::assert_relative_eq;
     use rand::SeedableRng;
     use std::f32::consts::FRAC_PI_2;
+
+    #[test]
+    fn a_top_sliver_is_completed_behind_and_below() {
+        // the top 3 cm of a cup's front half, seen from the -y side over an occluder
+        let nominal = Vector3::new(0.08, 0.08, 0.1);
+        let sliver = OBox::new(
+            Point3::new(1.0, 2.02, 0.185),
+            0.0,
+            Vector3::new(0.08, 0.04, 0.03),
+        );
+        let cam = Point3::new(1.0, 1.0, 1.2);
+        let c = complete_to_size(&sliver, &nominal, &cam, Some(0.1));
+        assert_relative_eq!(c.size(), Vector3::new(0.08, 0.08, 0.1), epsilon = 1e-5);
+        // grown away from the camera (+y) and down to the board
+        assert_relative_eq!(c.center, Point3::new(1.0, 2.04, 0.15), epsilon = 1e-5);
+        // a board higher than the nominal bottom stops the height
+        let c = complete_to_size(&sliver, &nominal, &cam, Some(0.14));
+        assert_relative_eq!(c.z_range().0, 0.14, epsilon = 1e-5);
+        // from the other side the box grows the other way; a rotated box matches
+        // its long side with the long nominal extent
+        let c = complete_to_size(&sliver, &nominal, &Point3::new(1.0, 3.0, 1.2), None);
+        assert_relative_eq!(c.center.y, 2.0, epsilon = 1e-5);
+        let book = Vector3::new(0.2, 0.05, 0.25);
+        let side = OBox::new(
+            Point3::new(0.0, 0.0, 0.2),
+            FRAC_PI_2,
+            Vector3::new(0.02, 0.2, 0.25),
+        );
+        let c = complete_to_size(&side, &book, &Point3::new(0.0, -1.0, 1.0), None);
+        assert_relative_eq!(c.size(), Vector3::new(0.05, 0.2, 0.25), epsilon = 1e-5);
+        // the box's thin x axis is world +y here: it grows away from the camera at -y
+        assert_relative_eq!(c.center, Point3::new(0.0, 0.015, 0.2), epsilon = 1e-5);
+    }
+
+    #[test]
+    fn a_whole_object_is_not_completed() {
+        let b = OBox::new(
+            Point3::new(0.3, 0.2, 0.6),
+            0.4,
+            Vector3::new(0.1, 0.09, 0.12),
+        );
+        let c = complete_to_size(
+            &b,
+            &Vector3::new(0.08, 0.08, 0.1),
+            &Point3::origin(),
+            Some(0.5),
+        );
+        assert_eq!(c, b);
+    }
 
     #[test]
     fn hull_of_a_square_with_inner_points() {

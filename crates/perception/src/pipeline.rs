@@ -21,11 +21,11 @@ use crate::detector::{
     TargetClass, associate_proposals, crop_gray, project_cluster,
 };
 use crate::filter::{crop_to_workspace, remove_map_explained_planes};
-use crate::freespace::seen_through;
+use crate::freespace::{depth_seen_cells, seen_through};
 use crate::fusion::VoxelCloud;
 use crate::grasp::{BasePose, GraspConfig, Obstacles, ReachModel, estimate_move_ability};
 use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
-use crate::obb::{ObbConfig, fit_obox};
+use crate::obb::{ObbConfig, complete_to_size, fit_obox};
 use crate::segment::{ClusterConfig, euclidean_clusters};
 use crate::{
     GrayImage, ObjectReport, Observation, PerceptionError, PointIndex, Surface, Workspace,
@@ -107,6 +107,16 @@ pub struct PipelineConfig {
     /// Least depth margin (m) between an octant centre and the surface seen
     /// behind it for the centre to count as free (3 sigma of the noise when larger).
     pub absent_tolerance: f32,
+    /// An object scored above this (as the target) is reported with its box
+    /// completed to the target's nominal size ([`crate::obb::complete_to_size`]):
+    /// a target seen only in part (its top over the object in front) had a
+    /// sliver for a box, whose 8 cells the planner then tried to see in
+    /// views that saw the object, not the sliver. Above 1: off.
+    pub complete_target_above: f32,
+    /// Seen cells by the planner's patch rule with the depth image as the
+    /// occlusion test ([`crate::freespace::depth_seen_cells`]); off: by the
+    /// frame points on each octant's faces ([`crate::association::seen_cells`]).
+    pub cells_from_depth: bool,
 }
 
 impl Default for PipelineConfig {
@@ -141,6 +151,8 @@ impl Default for PipelineConfig {
             score_ema: 0.5,
             absent_min_cells: 4,
             absent_tolerance: 0.02,
+            complete_target_above: 0.5,
+            cells_from_depth: true,
         }
     }
 }
@@ -540,6 +552,8 @@ impl Pipeline {
         let t = Instant::now();
         let mut objects = Vec::with_capacity(reported.len());
         let mut new_objects = Vec::new();
+        let view = world::View::new(camera_pose, &frame.intrinsics);
+        let world_to_cam = camera_pose.inverse();
         for (k, &c) in reported.iter().enumerate() {
             let a = assoc[c];
             let o = &mut self.tracker.objects[a.id];
@@ -547,15 +561,37 @@ impl Pipeline {
                 o.add_score(s, self.cfg.score_ema);
             }
             o.add_move_ability(r_moves[k], views[c].points.len());
-            let mask = seen_cells(&o.obox, &views[c].frame_points, &self.cfg.association);
             // the reported score is the moving average of the object's
             // per-frame scores (see `PipelineConfig::score_ema`); each frame's
             // is calibrated in its own regime (SIFT features or not), so
             // frames of both regimes average on one scale
             let score = if o.score_count == 0 { 0.5 } else { o.score_ema };
+            let obox = match &self.target_class {
+                Some(t) if o.score_count > 0 && score > self.cfg.complete_target_above => {
+                    let bottom = Point3::new(o.obox.center.x, o.obox.center.y, o.obox.z_range().0);
+                    let floor = self
+                        .ws
+                        .support_below(&bottom, self.cfg.obb.support_margin, 0.0)
+                        .map(|s| s.z);
+                    complete_to_size(&o.obox, &t.nominal_size, &cam, floor)
+                }
+                _ => o.obox,
+            };
+            let mask = if self.cfg.cells_from_depth {
+                depth_seen_cells(
+                    &obox,
+                    &view,
+                    &self.depth,
+                    &world_to_cam,
+                    self.cfg.map_noise_k,
+                    self.cfg.absent_tolerance,
+                )
+            } else {
+                seen_cells(&obox, &views[c].frame_points, &self.cfg.association)
+            };
             objects.push(ObjectReport {
                 id: a.id,
-                obox: o.obox,
+                obox,
                 score,
                 r_move: o.r_move,
                 seen_cells: mask,

@@ -74,6 +74,8 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     knob("SETTLE_FRAMES", &mut cfg.settle_frames);
     knob("ICP_WARM_START", &mut cfg.icp_warm_dist_start);
     knob("ATTACH_R", &mut cfg.cluster.attach_radius);
+    knob("COMPLETE", &mut cfg.complete_target_above);
+    knob("CELLS_DEPTH", &mut cfg.cells_from_depth);
     cfg
 }
 

@@ -288,6 +288,32 @@ pub fn visible_cells(
     mask
 }
 
+/// [`visible_cells`]' rule with the occlusion test left to `unblocked`
+/// (a sample's world point, in the frustum -> whether the camera sees it):
+/// a real depth image can answer it where no model of the occluders exists.
+/// Same patches and samples as the planner's model, so the two agree on
+/// which cells a view can show.
+pub fn visible_cells_with(
+    view: &View,
+    target: &OBox,
+    mut unblocked: impl FnMut(&[f32; 3]) -> bool,
+) -> u8 {
+    let tb = RayBox::from_obox(target);
+    let mut mask = 0u8;
+    for_each_facing_patch(&tb, &tb.to_local(&view.origin), |oct, a, centre| {
+        if mask & (1 << oct) == 0
+            && PATCH_SAMPLES.iter().any(|s| {
+                let w = patch_sample(&tb, centre, a, s);
+                view.in_frustum(&w) && unblocked(&w)
+            })
+        {
+            mask |= 1 << oct;
+        }
+        mask == 0xFF
+    });
+    mask
+}
+
 /// Slow reference for tests: an `n x n` grid of samples over `[-0.7, 0.7]^2` of
 /// every facing patch, every ray tested against every box. With `n = 15` its
 /// samples include [`PATCH_SAMPLES`], so [`visible_cells`] is always a subset.

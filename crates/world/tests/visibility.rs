@@ -2,7 +2,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use world::grid::*;
-use world::visibility::{visible_cells_exact, visible_cells_reference};
+use world::visibility::{visible_cells_exact, visible_cells_reference, visible_cells_with};
 use world::*;
 
 fn look(from: Point3<f32>, dir: Vector3<f32>) -> View {
@@ -123,6 +123,27 @@ fn visible_cells_match_brute_force() {
         let fast = visible_cells(&v, &t, &occ, &others, active, skip);
         let exact = visible_cells_exact(&v, &t, &occ, &others, active, skip);
         let dense = visible_cells_reference(&v, &t, &occ, &others, active, skip, 15);
+        // the same rule with the occlusion test passed in (as a depth image would answer it)
+        let rays = RayBox::from_obox;
+        let blockers: Vec<RayBox> = statics
+            .iter()
+            .chain(
+                others
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i != skip && active & (1 << i) != 0)
+                    .map(|(_, b)| b),
+            )
+            .map(rays)
+            .collect();
+        let with = visible_cells_with(&v, &t, |w| {
+            let d = [w[0] - v.origin[0], w[1] - v.origin[1], w[2] - v.origin[2]];
+            !blockers.iter().any(|b| b.segment_blocked(&v.origin, &d))
+        });
+        assert_eq!(
+            with, exact,
+            "visible_cells_with with the ray test is the model"
+        );
         assert_eq!(
             fast & !dense,
             0,
