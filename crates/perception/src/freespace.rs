@@ -88,9 +88,32 @@ pub fn depth_seen_cells(
         return 0;
     }
     world::visibility::visible_cells_with(view, b, |w| {
-        return_at(depth, k, world_to_cam, &Point3::new(w[0], w[1], w[2]))
-            .is_none_or(|(z, d)| d >= z - (noise_k * z * z).max(min_tol))
+        depth_sees(
+            depth,
+            k,
+            world_to_cam,
+            &Point3::new(w[0], w[1], w[2]),
+            noise_k,
+            min_tol,
+        )
     })
+}
+
+/// Whether `depth` shows nothing in front of world point `p`: the return at
+/// its pixel is not nearer than `p` by more than `max(noise_k z^2, min_tol)`.
+/// Outside the image or depth range, or without a return, it says nothing
+/// against (true): callers ask it of points a geometric model already
+/// predicts seen.
+pub fn depth_sees(
+    depth: &[f32],
+    k: &Intrinsics,
+    world_to_cam: &Isometry3<f32>,
+    p: &Point3<f32>,
+    noise_k: f32,
+    min_tol: f32,
+) -> bool {
+    return_at(depth, k, world_to_cam, p)
+        .is_none_or(|(z, d)| d >= z - (noise_k * z * z).max(min_tol))
 }
 
 /// The depth `z` of world point `p` in the camera and the return `d` at its

@@ -943,19 +943,22 @@ fn eval_episodes() {
     let scenes =
         std::env::var("EVAL_SCENES").unwrap_or("hidden_1,hidden_2,hidden_3,hidden_4".into());
     let seeds = env_usize("EVAL_SEEDS", 3) as u64;
+    let seed0 = env_usize("EVAL_SEED0", 1) as u64;
     let sims = env_usize("EVAL_SIMS", 1000) as u64;
     let jobs: Vec<(String, bool, u64)> = scenes
         .split(',')
         .flat_map(|s| {
             let kinds: &[bool] = if std::env::var("EVAL_NO_ORACLE").is_ok() {
                 &[true]
+            } else if std::env::var("EVAL_ONLY_ORACLE").is_ok() {
+                &[false]
             } else {
                 &[false, true]
             };
             kinds
                 .iter()
                 .copied()
-                .flat_map(move |pc| (0..seeds).map(move |k| (s.to_string(), pc, 1 + k)))
+                .flat_map(move |pc| (0..seeds).map(move |k| (s.to_string(), pc, seed0 + k)))
         })
         .collect();
     let logs: Vec<_> = jobs
@@ -994,6 +997,46 @@ fn eval_episodes() {
                 v.iter().map(|l| l.discounted_return).sum::<f64>() / n,
                 v.iter().map(|l| l.objects_detected as f64).sum::<f64>() / n,
             );
+            // where the steps go (EVAL_ACTIONS): mean actions of each kind per episode
+            if std::env::var("EVAL_ACTIONS").is_ok() {
+                let count = |f: &dyn Fn(&search::episode::StepLog) -> bool| {
+                    v.iter()
+                        .map(|l| l.steps.iter().filter(|s| f(s)).count())
+                        .sum::<usize>() as f64
+                        / n
+                };
+                eprintln!(
+                    "  actions {s} {}: base {:.1} lift {:.1} head {:.1} remove {:.1} (failed {:.1}) declare {:.1} (refused {:.1})",
+                    if pc { "pointcloud" } else { "oracle" },
+                    count(&|s| s.action.starts_with("move_base")),
+                    count(&|s| s.action.starts_with("move_lift")),
+                    count(&|s| s.action.starts_with("move_head")),
+                    count(&|s| s.action.starts_with("remove")),
+                    count(&|s| s.action.starts_with("remove") && s.removed == Some(false)),
+                    count(&|s| s.action.starts_with("declare")),
+                    count(&|s| s.action.starts_with("declare")
+                        && s.reward < 0.0
+                        && s.reward > -1000.0),
+                );
+                // first step with a target-like report (score > 0.5)
+                let first: Vec<u32> = v
+                    .iter()
+                    .filter_map(|l| {
+                        l.steps
+                            .iter()
+                            .find(|s| s.seen.iter().any(|o| o.score > 0.5))
+                            .map(|s| s.step)
+                    })
+                    .collect();
+                let mut sorted = first.clone();
+                sorted.sort_unstable();
+                eprintln!(
+                    "  first target-like report: {} of {} episodes, median step {:?}",
+                    first.len(),
+                    v.len(),
+                    sorted.get(sorted.len() / 2)
+                );
+            }
         }
     }
 }
