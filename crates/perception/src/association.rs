@@ -71,6 +71,11 @@ pub struct KnownObject {
     pub r_move_weight: f32,
     pub first_frame: u32,
     pub last_frame: u32,
+    /// The box last reported when it differs from `obox` (a target-like
+    /// object completed to the nominal size): new clusters match it too, so
+    /// another part of the same object seen later (the top over an occluder
+    /// after the side from across the room) keeps the object's id.
+    pub completed: Option<OBox>,
 }
 
 impl KnownObject {
@@ -161,7 +166,9 @@ impl ObjectTracker {
         let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
         for (i, b) in boxes.iter().enumerate() {
             for (j, o) in self.objects.iter().enumerate() {
-                if let Some(a) = self.affinity(b, &o.obox) {
+                let completed = o.completed.and_then(|c| self.affinity(b, &c));
+                let measured = self.affinity(b, &o.obox);
+                if let Some(a) = measured.into_iter().chain(completed).reduce(f32::max) {
                     pairs.push((a, i, j));
                 }
             }
@@ -195,6 +202,7 @@ impl ObjectTracker {
                         r_move_weight: 0.0,
                         first_frame: frame,
                         last_frame: frame,
+                        completed: None,
                     });
                     Association { id, is_new: true }
                 })
@@ -303,6 +311,38 @@ mod tests {
         );
         assert!(t.associate(&[slab], 1)[0].is_new);
         let a = t.associate(&[whole], 2)[0];
+        assert_eq!((a.id, a.is_new), (0, false));
+    }
+
+    #[test]
+    fn another_part_matches_the_completed_box() {
+        // hidden_3's cup: its east side seen from across the room (3 x 10 x 10 cm),
+        // then its top over the book from the front (8 x 5 x 4 cm, 2.5 x 2.5 cm of overlap)
+        let side = OBox::new(
+            Point3::new(1.73, 4.86, 0.15),
+            0.0,
+            Vector3::new(0.03, 0.10, 0.10),
+        );
+        let top = OBox::new(
+            Point3::new(1.69, 4.91, 0.18),
+            0.0,
+            Vector3::new(0.08, 0.05, 0.04),
+        );
+        let completed = OBox::new(
+            Point3::new(1.705, 4.86, 0.15),
+            0.0,
+            Vector3::new(0.08, 0.10, 0.10),
+        );
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        t.associate(&[side], 1);
+        assert!(
+            t.associate(&[top], 2)[0].is_new,
+            "the measured side alone does not match the top"
+        );
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        t.associate(&[side], 1);
+        t.objects[0].completed = Some(completed);
+        let a = t.associate(&[top], 2)[0];
         assert_eq!((a.id, a.is_new), (0, false));
     }
 

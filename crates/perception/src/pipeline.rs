@@ -117,6 +117,9 @@ pub struct PipelineConfig {
     /// occlusion test ([`crate::freespace::depth_seen_cells`]); off: by the
     /// frame points on each octant's faces ([`crate::association::seen_cells`]).
     pub cells_from_depth: bool,
+    /// New clusters also match a known object's completed box
+    /// ([`crate::association::KnownObject::completed`]).
+    pub match_completed: bool,
 }
 
 impl Default for PipelineConfig {
@@ -153,6 +156,7 @@ impl Default for PipelineConfig {
             absent_tolerance: 0.02,
             complete_target_above: 0.5,
             cells_from_depth: true,
+            match_completed: true,
         }
     }
 }
@@ -577,6 +581,7 @@ impl Pipeline {
                 }
                 _ => o.obox,
             };
+            o.completed = (obox != o.obox && self.cfg.match_completed).then_some(obox);
             let mask = if self.cfg.cells_from_depth {
                 depth_seen_cells(
                     &obox,

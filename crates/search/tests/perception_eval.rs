@@ -76,6 +76,8 @@ fn pipeline_config(seed: u64) -> perception::PipelineConfig {
     knob("ATTACH_R", &mut cfg.cluster.attach_radius);
     knob("COMPLETE", &mut cfg.complete_target_above);
     knob("CELLS_DEPTH", &mut cfg.cells_from_depth);
+    knob("RANGE_RATIO", &mut cfg.range_ratio);
+    knob("MATCH_COMPLETED", &mut cfg.match_completed);
     cfg
 }
 
@@ -806,6 +808,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
     // [both, predicted only, reported only]
     let mut cells = [[0usize; 3]; 2];
     let mut missed_by_cell = [0usize; 8];
+    let mut unreported = [0usize; 2];
     let occ = world::visibility::Occluders::from_scene(&scene);
     let intr = scene.robot.intrinsics();
     let truth = scene.objects[scene.target].obox;
@@ -832,11 +835,25 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
                 *m += ((predicted & !o.seen_cells) >> c & 1) as usize;
             }
         }
+        // known objects the model expects in view that perception did not report
+        for (i, k) in v.known.objects.iter().enumerate() {
+            if k.removed || v.observation.objects.iter().any(|o| o.id == i) {
+                continue;
+            }
+            let predicted =
+                world::visibility::visible_cells(&view, &k.obox, &occ, &boxes, active, i);
+            if predicted != 0 {
+                let row = usize::from(
+                    !(containment(&k.obox, &truth) > 0.5 || iou(&k.obox, &truth) > 0.2),
+                );
+                unreported[row] += 1;
+            }
+        }
     })
     .unwrap();
     if std::env::var("EVAL_CELLS").is_ok() && pointcloud {
         eprintln!(
-            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}",
+            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}; unreported in view (target, others) {unreported:?}",
             scene.name, cells[0], cells[1]
         );
     }
