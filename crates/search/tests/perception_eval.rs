@@ -809,6 +809,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
     let mut cells = [[0usize; 3]; 2];
     let mut missed_by_cell = [0usize; 8];
     let mut unreported = [0usize; 2];
+    let mut in_view = [0usize; 2];
     let occ = world::visibility::Occluders::from_scene(&scene);
     let intr = scene.robot.intrinsics();
     let truth = scene.objects[scene.target].obox;
@@ -835,6 +836,38 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
                 *m += ((predicted & !o.seen_cells) >> c & 1) as usize;
             }
         }
+        // frames in which the true target shows (true boxes, removed ones left out)
+        // and whether perception reported it
+        {
+            let removed: Vec<&OBox> = v
+                .known
+                .objects
+                .iter()
+                .filter(|k| k.removed)
+                .map(|k| &k.obox)
+                .collect();
+            let others: Vec<OBox> = scene
+                .objects
+                .iter()
+                .map(|o| o.obox)
+                .filter(|b| !removed.iter().any(|r| (r.center - b.center).norm() < 0.1))
+                .collect();
+            let t = others
+                .iter()
+                .position(|b| (b.center - truth.center).norm() < 1e-4)
+                .unwrap_or(usize::MAX);
+            let shown =
+                world::visibility::visible_cells(&view, &truth, &occ, &others, world::ALL, t);
+            if shown.count_ones() >= 2 {
+                in_view[0] += 1;
+                let reported = v
+                    .observation
+                    .objects
+                    .iter()
+                    .any(|o| containment(&o.obox, &truth) > 0.5 || iou(&o.obox, &truth) > 0.2);
+                in_view[1] += usize::from(reported);
+            }
+        }
         // known objects the model expects in view that perception did not report
         for (i, k) in v.known.objects.iter().enumerate() {
             if k.removed || v.observation.objects.iter().any(|o| o.id == i) {
@@ -853,7 +886,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
     .unwrap();
     if std::env::var("EVAL_CELLS").is_ok() && pointcloud {
         eprintln!(
-            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}; unreported in view (target, others) {unreported:?}",
+            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}; unreported in view (target, others) {unreported:?}; true target in view (2+ cells) / reported {in_view:?}",
             scene.name, cells[0], cells[1]
         );
     }
