@@ -105,7 +105,9 @@ pub struct PipelineConfig {
     /// ([`Pipeline::report_absent`]); 9 turns the check off.
     pub absent_min_cells: u32,
     /// Least depth margin (m) between an octant centre and the surface seen
-    /// behind it for the centre to count as free (3 sigma of the noise when larger).
+    /// behind it for the centre to count as free (3 sigma of the noise when
+    /// larger); also the least margin by which a nearer return blocks a patch
+    /// sample in the seen-cell test (`cells_from_depth`).
     pub absent_tolerance: f32,
     /// An object scored above this (as the target) is reported with its box
     /// completed to the target's nominal size ([`crate::obb::complete_to_size`]):

@@ -40,6 +40,12 @@ fn containment(a: &OBox, b: &OBox) -> f32 {
     i * (v(a) + v(b)) / (1.0 + i) / v(a).min(v(b)).max(1e-12)
 }
 
+/// Whether a reported box stands for the true target `truth` (most of it
+/// inside, or overlapping enough).
+fn on_target(b: &OBox, truth: &OBox) -> bool {
+    containment(b, truth) > 0.5 || iou(b, truth) > 0.2
+}
+
 /// Sets `target` from the environment variable `name` when it is set.
 fn knob<T: std::str::FromStr>(name: &str, target: &mut T)
 where
@@ -824,11 +830,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
         for o in &v.observation.objects {
             let predicted =
                 world::visibility::visible_cells(&view, &o.obox, &occ, &boxes, active, o.id);
-            let row = if containment(&o.obox, &truth) > 0.5 || iou(&o.obox, &truth) > 0.2 {
-                0
-            } else {
-                1
-            };
+            let row = if on_target(&o.obox, &truth) { 0 } else { 1 };
             cells[row][0] += (predicted & o.seen_cells).count_ones() as usize;
             cells[row][1] += (predicted & !o.seen_cells).count_ones() as usize;
             cells[row][2] += (!predicted & o.seen_cells).count_ones() as usize;
@@ -864,7 +866,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
                     .observation
                     .objects
                     .iter()
-                    .any(|o| containment(&o.obox, &truth) > 0.5 || iou(&o.obox, &truth) > 0.2);
+                    .any(|o| on_target(&o.obox, &truth));
                 in_view[1] += usize::from(reported);
             }
         }
@@ -876,9 +878,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
             let predicted =
                 world::visibility::visible_cells(&view, &k.obox, &occ, &boxes, active, i);
             if predicted != 0 {
-                let row = usize::from(
-                    !(containment(&k.obox, &truth) > 0.5 || iou(&k.obox, &truth) > 0.2),
-                );
+                let row = usize::from(!on_target(&k.obox, &truth));
                 unreported[row] += 1;
             }
         }
@@ -937,17 +937,21 @@ fn why_failed(
             )
         })
         .collect();
+    // the scene object a known box overlaps most
+    let nearest_name = |b: &OBox| {
+        scene
+            .objects
+            .iter()
+            .max_by(|x, y| iou(&x.obox, b).total_cmp(&iou(&y.obox, b)))
+            .map_or("?", |o| o.name.as_str())
+    };
     let failed_grasps: Vec<String> = known
         .objects
         .iter()
         .enumerate()
         .filter(|(_, k)| k.movable == Some(false))
         .map(|(i, k)| {
-            let name = scene
-                .objects
-                .iter()
-                .max_by(|a, b| iou(&a.obox, &k.obox).total_cmp(&iou(&b.obox, &k.obox)))
-                .map_or("?", |o| o.name.as_str());
+            let name = nearest_name(&k.obox);
             format!("k{i}={name}")
         })
         .collect();
@@ -961,11 +965,7 @@ fn why_failed(
         .iter()
         .enumerate()
         .map(|(i, k)| {
-            let name = scene
-                .objects
-                .iter()
-                .max_by(|a, b| iou(&a.obox, &k.obox).total_cmp(&iou(&b.obox, &k.obox)))
-                .map_or("?", |o| o.name.as_str());
+            let name = nearest_name(&k.obox);
             let s = k.obox.half * 2.0;
             format!(
                 "k{i}={name}[{:.2}x{:.2}x{:.2}] g{:x} m{:.1}{}",
@@ -1069,7 +1069,7 @@ fn eval_episodes() {
                         && s.reward > -1000.0),
                 );
                 // first step with a target-like report (score > 0.5)
-                let first: Vec<u32> = v
+                let mut first: Vec<u32> = v
                     .iter()
                     .filter_map(|l| {
                         l.steps
@@ -1078,13 +1078,12 @@ fn eval_episodes() {
                             .map(|s| s.step)
                     })
                     .collect();
-                let mut sorted = first.clone();
-                sorted.sort_unstable();
+                first.sort_unstable();
                 eprintln!(
                     "  first target-like report: {} of {} episodes, median step {:?}",
                     first.len(),
                     v.len(),
-                    sorted.get(sorted.len() / 2)
+                    first.get(first.len() / 2)
                 );
             }
         }

@@ -296,13 +296,24 @@ pub fn visible_cells(
 pub fn visible_cells_with(
     view: &View,
     target: &OBox,
+    unblocked: impl FnMut(&[f32; 3]) -> bool,
+) -> u8 {
+    cells_where(view, target, &PATCH_SAMPLES, unblocked)
+}
+
+/// The cells with a facing patch one of whose `samples` (in units of the
+/// patch half size) is in the frustum and `unblocked`; no culling.
+fn cells_where(
+    view: &View,
+    target: &OBox,
+    samples: &[[f32; 2]],
     mut unblocked: impl FnMut(&[f32; 3]) -> bool,
 ) -> u8 {
     let tb = RayBox::from_obox(target);
     let mut mask = 0u8;
     for_each_facing_patch(&tb, &tb.to_local(&view.origin), |oct, a, centre| {
         if mask & (1 << oct) == 0
-            && PATCH_SAMPLES.iter().any(|s| {
+            && samples.iter().any(|s| {
                 let w = patch_sample(&tb, centre, a, s);
                 view.in_frustum(&w) && unblocked(&w)
             })
@@ -364,20 +375,11 @@ fn cells_by_samples(
     skip: usize,
     samples: &[[f32; 2]],
 ) -> u8 {
-    let tb = RayBox::from_obox(target);
     let o = view.origin;
-    let mut mask = 0u8;
-    for_each_facing_patch(&tb, &tb.to_local(&o), |oct, a, centre| {
-        for s in samples {
-            let w = patch_sample(&tb, centre, a, s);
-            let d = [w[0] - o[0], w[1] - o[1], w[2] - o[2]];
-            if view.in_frustum(&w) && !blocked_by_all(&o, &d, occ, others, active, skip) {
-                mask |= 1 << oct;
-            }
-        }
-        false
-    });
-    mask
+    cells_where(view, target, samples, |w| {
+        let d = [w[0] - o[0], w[1] - o[1], w[2] - o[2]];
+        !blocked_by_all(&o, &d, occ, others, active, skip)
+    })
 }
 
 /// Cells of every box in `boxes` at once (`out[i]` for `boxes[i]`, each box
