@@ -58,6 +58,11 @@ pub struct SolverArgs {
     /// Guess-grid resolution in metres (default 0.02).
     #[arg(long = "grid-resolution")]
     pub grid_resolution: Option<f32>,
+    /// Fewest of an object's 8 cells a view must show for the planner to
+    /// count it as seen (default 1 with the oracle, 3 with `pointcloud`,
+    /// which cannot detect slivers).
+    #[arg(long = "min-cells-seen")]
+    pub min_cells_seen: Option<u32>,
 }
 
 /// The episode configuration: defaults, then the scene's overrides, then the flags.
@@ -102,6 +107,17 @@ pub fn episode_config(
         );
         cfg.grid_resolution = r;
     }
+    cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception) {
+        (Some(k), _) => {
+            anyhow::ensure!(
+                (1..=8).contains(&k),
+                "--min-cells-seen must be in 1..=8 (an object has 8 cells), got {k}"
+            );
+            k
+        }
+        (None, PerceptionKind::Pointcloud) => search::pointcloud::MIN_CELLS_SEEN,
+        (None, PerceptionKind::Oracle) => cfg.params.min_cells_seen,
+    };
     cfg.params
         .validate()
         .map_err(|e| anyhow::anyhow!("invalid search parameters for scene {}: {e}", scene.name))?;

@@ -40,7 +40,9 @@ pub trait Pomdp: Sync {
     fn discount(&self) -> f64;
 
     /// Appends the legal actions of `s` to `out` (the caller clears it).
-    /// The order must be deterministic.
+    /// The order must be deterministic, and the list may depend only on
+    /// what every particle of one belief shares (the solver lists a real
+    /// root's actions from any one of its particles).
     fn actions(&self, s: &Self::State, out: &mut Vec<Self::Action>);
 
     /// The generative step: advances `s` in place to `s'`.

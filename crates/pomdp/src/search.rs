@@ -166,6 +166,7 @@ impl<P: Pomdp> SearchTree<P> {
         budget: Budget,
         rng: &mut Pcg64Mcg,
     ) -> u64 {
+        self.refresh_root_actions(p, cfg, &belief[0]);
         let mut sims = 0u64;
         match budget {
             Budget::Sims(n) => {
@@ -273,6 +274,28 @@ impl<P: Pomdp> SearchTree<P> {
             cfg.prior_count,
             cfg.prior_value,
         );
+    }
+
+    /// A reused root listed its actions for whichever simulated state first
+    /// reached it, but legality may hang on parts the real history has since
+    /// fixed (in the object search: which objects are removed, which log-odds
+    /// allow a declare). The root's actions become those of the real belief
+    /// (`s`, one of its particles: [`Pomdp::actions`] depends only on what
+    /// they share), keeping the statistics of every action still legal.
+    fn refresh_root_actions(&mut self, p: &P, cfg: &PlannerConfig, s: &P::State) {
+        if !self.tree.obs_nodes[ROOT as usize].is_expanded() {
+            return;
+        }
+        self.legal.clear();
+        p.actions(s, &mut self.legal);
+        let current = self.tree.actions_of(ROOT);
+        let unchanged = current.len() == self.legal.len()
+            && current
+                .zip(&self.legal)
+                .all(|(ha, a)| self.tree.action_nodes[ha as usize].action == *a);
+        if !unchanged {
+            self.expand(p, cfg, ROOT, s);
+        }
     }
 
     /// UCB1 (+ belief difference) over the action nodes of `h`; an action

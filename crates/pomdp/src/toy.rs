@@ -263,6 +263,51 @@ mod tests {
     }
 
     #[test]
+    fn a_reused_root_lists_the_real_beliefs_actions_and_keeps_their_statistics() {
+        let mut planner = Planner::new(Arc::new(LampsProblem), reuse_cfg()).unwrap();
+        planner
+            .plan(&belief(200, 7), Budget::Sims(400), &mut rng_from_seed(8))
+            .unwrap();
+        let root = |p: &Planner<LampsProblem>| -> Vec<(LampAction, u32)> {
+            let t = &p.trees[0].tree;
+            t.actions_of(ROOT)
+                .map(|ha| {
+                    (
+                        t.action_nodes[ha as usize].action,
+                        t.action_nodes[ha as usize].visits,
+                    )
+                })
+                .collect()
+        };
+        let before = root(&planner);
+        assert_eq!(before.len(), 4, "two lamps: look and declare each");
+        // The real belief now allows lamp 0 only (as a real removal or a
+        // failed declaring rule would in the object search).
+        let one: Vec<Lamps> = belief(50, 9)
+            .into_iter()
+            .map(|s| Lamps {
+                n: 1,
+                on: s.on & 1,
+                blocker: 0,
+                added: 0,
+            })
+            .collect();
+        planner
+            .plan(&one, Budget::Sims(1), &mut rng_from_seed(10))
+            .unwrap();
+        let after = root(&planner);
+        let actions: Vec<LampAction> = after.iter().map(|x| x.0).collect();
+        assert_eq!(actions, [LampAction::Look(0), LampAction::Declare(0)]);
+        for (a, n) in &after {
+            let old = before.iter().find(|x| x.0 == *a).unwrap().1;
+            assert!(
+                *n >= old && *n <= old + 1,
+                "{a:?}: {old} visits before, {n} after one simulation"
+            );
+        }
+    }
+
+    #[test]
     fn replay_without_addition_reproduces_the_tree() {
         let mut planner = Planner::new(Arc::new(LampsProblem), reuse_cfg()).unwrap();
         let b = belief(200, 1);

@@ -192,6 +192,11 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
 
     /// Creates the action nodes of `h` (Algorithm 4 lines 2-4): one per
     /// legal action, preferred ones with the smart-initialisation prior.
+    ///
+    /// On a node that has actions already, the list becomes `legal`: an
+    /// action in both keeps its statistics and subtree, the others are
+    /// dropped (their nodes stay in the arena, unreachable, until the next
+    /// re-root compacts it) and new ones start fresh.
     pub fn expand(
         &mut self,
         h: u32,
@@ -202,15 +207,21 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     ) {
         let first = self.action_nodes.len() as u32;
         for &a in legal {
-            let p = preferred.contains(&a);
-            self.action_nodes.push(ActionNode {
-                action: a,
-                visits: if p { prior_count } else { 0 },
-                value: if p { prior_value } else { 0.0 },
-                prior_visits: if p { prior_count } else { 0 },
-                n_replay_differs: 0,
-                first_child: NONE,
-            });
+            let node = match self.find_action(h, a) {
+                Some(old) => self.action_nodes[old as usize].clone(),
+                None => {
+                    let p = preferred.contains(&a);
+                    ActionNode {
+                        action: a,
+                        visits: if p { prior_count } else { 0 },
+                        value: if p { prior_value } else { 0.0 },
+                        prior_visits: if p { prior_count } else { 0 },
+                        n_replay_differs: 0,
+                        first_child: NONE,
+                    }
+                }
+            };
+            self.action_nodes.push(node);
         }
         let node = &mut self.obs_nodes[h as usize];
         node.first_action = first;

@@ -26,6 +26,16 @@ pub struct SearchParams {
     pub p_detect: f32,
     /// Clamp of every cell log-odds, `[-L_max, L_max]`.
     pub l_max: f32,
+    /// The planner's sensor model: a view sees an object only when it shows
+    /// at least this many of its 8 cells. 1 for the oracle, which reports any
+    /// sliver; the point-cloud pipeline needs more of an object to cluster
+    /// and score it ([`crate::pointcloud::MIN_CELLS_SEEN`]).
+    #[serde(default = "one")]
+    pub min_cells_seen: u32,
+}
+
+fn one() -> u32 {
+    1
 }
 
 impl Default for SearchParams {
@@ -41,6 +51,7 @@ impl Default for SearchParams {
             max_steps: 50,
             p_detect: 0.8,
             l_max: 10.0,
+            min_cells_seen: 1,
         }
     }
 }
@@ -74,6 +85,12 @@ impl SearchParams {
         }
         if self.max_steps == 0 {
             return Err("max_steps must be positive".into());
+        }
+        if !(1..=8).contains(&self.min_cells_seen) {
+            return Err(format!(
+                "min_cells_seen must be in 1..=8 (an object has 8 cells), got {}",
+                self.min_cells_seen
+            ));
         }
         Ok(())
     }

@@ -15,6 +15,12 @@ use crate::robot::SensorFrame;
 
 /// Spacing of the prior-map cloud (m).
 pub const MAP_SPACING: f32 = 0.02;
+/// [`crate::SearchParams::min_cells_seen`] when planning with this
+/// perception: on the built-in tours (`eval_tables`) views showing 1-2 of an
+/// object's cells found it 26 % of the time, views showing 3 or more 97 %.
+/// Over 160 hidden_3 episodes per setting, 3 beat both 1 (the oracle's
+/// model) and 4 (docs/results.md section 4, fifth session).
+pub const MIN_CELLS_SEEN: u32 = 3;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
 /// Their size: at 160x120 (40 deg hfov, 0.6 m) the target covers about 30 px

@@ -54,11 +54,16 @@ pub struct Discovery {
 pub struct Sight {
     pub views: Vec<world::View>,
     pub occluders: world::visibility::Occluders,
+    /// Fewest cells a view must show for the object to count as seen
+    /// ([`SearchParams::min_cells_seen`]).
+    pub min_cells: u32,
 }
 
 impl Sight {
     /// The 8-cell seen mask of `target` from configuration `cfg`, occluded by
-    /// furniture and by the boxes of `others` whose bit is set in `active`.
+    /// furniture and by the boxes of `others` whose bit is set in `active`;
+    /// empty when fewer than `min_cells` cells show (the sensor would not
+    /// detect so small a part).
     #[inline]
     pub fn cells(
         &self,
@@ -70,7 +75,19 @@ impl Sight {
     ) -> u8 {
         match self.views.get(cfg) {
             Some(v) => {
-                world::visibility::visible_cells(v, target, &self.occluders, others, active, skip)
+                let m = world::visibility::visible_cells(
+                    v,
+                    target,
+                    &self.occluders,
+                    others,
+                    active,
+                    skip,
+                );
+                if m.count_ones() < self.min_cells {
+                    0
+                } else {
+                    m
+                }
             }
             None => 0,
         }
@@ -302,14 +319,16 @@ impl ObjectSearch {
                 .filter(|&k| k != c.lift)
                 .map(Action::MoveLift),
         );
-        out.extend(
-            (0..self.n_heads)
-                .filter(|&j| j != c.head)
-                .map(Action::MoveHead),
-        );
+        // The current head preset stays on the list: "look again", the one
+        // action that re-senses without moving (detections are noisy, so a
+        // second look from the same pose is evidence too).
+        out.extend((0..self.n_heads).map(Action::MoveHead));
+        // An object already put away is not there to grasp: offering its
+        // remove again only spends steps (and a failed real grasp of it
+        // would mark it immovable).
         let base = 1u64 << self.base_index(c);
         for (i, o) in s.objects().iter().enumerate() {
-            if o.grasp_from & base != 0 {
+            if !o.removed && o.grasp_from & base != 0 {
                 out.push(Action::RemoveObject(i as u8));
             }
         }
@@ -578,6 +597,7 @@ impl ObjectSearch {
         let sight = Sight {
             views: r.all_views(),
             occluders: world::visibility::Occluders::from_scene(scene),
+            min_cells: params.min_cells_seen,
         };
         let t = scene.target_size;
         let prior = SearchState {
@@ -805,6 +825,9 @@ mod tests {
         let mut out = Vec::new();
         p.actions(&s, &mut out);
         assert!(out.contains(&Action::RemoveObject(1)) && !out.contains(&Action::RemoveObject(0)));
+        out.clear();
+        p.actions(&t, &mut out);
+        assert!(!out.contains(&Action::RemoveObject(1)), "already removed");
         if let Some(far) = far {
             let mut t = s;
             t.conf.waypoint = far;
@@ -843,6 +866,43 @@ mod tests {
             p.detect(&mut o, 0xff, false, &mut rng);
             assert!(o.obstacle || o.log_odds[0] > -2.0);
         }
+    }
+
+    #[test]
+    fn views_showing_too_few_cells_do_not_count_with_min_cells_seen() {
+        let (scene, p1) = setup();
+        let params = SearchParams {
+            min_cells_seen: 3,
+            ..Default::default()
+        };
+        let p3 = ObjectSearch::new(&scene, params, RolloutPolicy::Random, true).unwrap();
+        let boxes: Vec<OBox> = scene.objects.iter().map(|o| o.obox).collect();
+        let (mut few, mut many) = (0, 0);
+        for cfg in 0..p1.sight.views.len() {
+            for i in 0..boxes.len() {
+                let m1 = p1
+                    .sight
+                    .cells(cfg, &boxes[i], &boxes, world::visibility::ALL, i);
+                let m3 = p3
+                    .sight
+                    .cells(cfg, &boxes[i], &boxes, world::visibility::ALL, i);
+                match m1.count_ones() {
+                    0 => assert_eq!(m3, 0),
+                    1 | 2 => {
+                        few += 1;
+                        assert_eq!(m3, 0, "config {cfg}, object {i}: {m1:08b}");
+                    }
+                    _ => {
+                        many += 1;
+                        assert_eq!(m3, m1);
+                    }
+                }
+            }
+        }
+        assert!(
+            few > 0 && many > 0,
+            "{few} views with 1-2 cells, {many} with more"
+        );
     }
 
     /// A configuration where the big box hides part of the cup.

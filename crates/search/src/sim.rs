@@ -63,14 +63,17 @@ impl SimRobot {
         }
     }
 
-    /// The scene object an estimated box refers to: the present one whose
-    /// centre is nearest, within 15 cm.
+    /// The scene object an estimated box refers to: among the present ones
+    /// whose box overlaps it, the one whose centre is nearest, within 15 cm.
+    /// Overlap is required so that a grasp or declare aimed at an empty spot
+    /// (an object already put away, a box beside the target) does not land
+    /// on a neighbour.
     pub fn match_object(&self, b: &OBox) -> Option<usize> {
         self.scene
             .objects
             .iter()
             .enumerate()
-            .filter(|(i, _)| self.present[*i])
+            .filter(|(i, o)| self.present[*i] && o.obox.overlaps(b, 0.0))
             .map(|(i, o)| (i, (o.obox.center - b.center).norm()))
             .filter(|(_, d)| *d < 0.15)
             .min_by(|a, b| a.1.total_cmp(&b.1))
@@ -218,3 +221,33 @@ impl Robot for SimRobot {
 }
 
 pub use world::render::std_normal;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn a_box_beside_an_object_is_not_that_object() {
+        let scene = Scene::builtin("hidden_2").unwrap();
+        let can = scene
+            .objects
+            .iter()
+            .position(|o| o.name == "can_t")
+            .unwrap();
+        let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), false, 1);
+        let b = scene.objects[can].obox;
+        assert_eq!(robot.match_object(&b), Some(can));
+        let shifted = OBox {
+            center: b.center + Vector3::new(0.02, 0.02, 0.0),
+            ..b
+        };
+        assert_eq!(robot.match_object(&shifted), Some(can), "a few cm off");
+        // 10 cm to the side: within 15 cm of the can's centre, but empty
+        let beside = OBox {
+            center: b.center + Vector3::new(0.0, 0.1, 0.0),
+            ..b
+        };
+        assert_eq!(robot.match_object(&beside), None);
+    }
+}

@@ -94,6 +94,8 @@ pub struct FrameEval {
     pub icp_after: (f32, f32),
     /// True objects the camera sees (visible cells != 0), by scene index.
     pub visible: Vec<usize>,
+    /// Per visible object: its apparent size in pixels and how many cells show.
+    pub apparent: Vec<(f32, u32)>,
     /// Per report: (id, best true object, IoU, score, r_move).
     pub reports: Vec<(usize, Option<usize>, f32, f32, f32)>,
     pub boxes: Vec<OBox>,
@@ -148,11 +150,19 @@ impl Harness {
         let view = View::new(truth.camera_pose, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.scene.objects.iter().map(|o| o.obox).collect();
         let active = world::active_mask(truth.present.iter().copied());
-        let visible = (0..boxes.len())
-            .filter(|&i| {
-                truth.present[i]
-                    && visible_cells(&view, &boxes[i], &self.occ, &boxes, active, i) != 0
+        let cells: Vec<u8> = (0..boxes.len())
+            .map(|i| {
+                if truth.present[i] {
+                    visible_cells(&view, &boxes[i], &self.occ, &boxes, active, i)
+                } else {
+                    0
+                }
             })
+            .collect();
+        let visible: Vec<usize> = (0..boxes.len()).filter(|&i| cells[i] != 0).collect();
+        let apparent = visible
+            .iter()
+            .map(|&i| (view.apparent_pixels(&boxes[i]), cells[i].count_ones()))
             .collect();
         let reports = obs
             .objects
@@ -172,6 +182,7 @@ impl Harness {
             icp_before: pose_error(&f.believed_camera, &truth.camera_pose),
             icp_after: pose_error(&obs.camera_pose, &truth.camera_pose),
             visible,
+            apparent,
             reports,
             boxes: obs.objects.iter().map(|r| r.obox).collect(),
             det: self.perc.pipeline().debug().detections.clone(),
@@ -562,6 +573,8 @@ struct Acc {
     duplicates: usize,
     swaps: usize,
     stage: Vec<[f64; 10]>,
+    /// Per visible object per frame: (apparent pixels, cells shown, found).
+    detect: Vec<(f32, u32, bool)>,
 }
 
 fn run_tour(h: &mut Harness, acc: &mut Acc) {
@@ -583,15 +596,14 @@ fn run_tour(h: &mut Harness, acc: &mut Acc) {
         acc.icp_a.1.push(e.icp_after.1);
         acc.visible += e.visible.len();
         acc.reported += e.reports.len();
-        for &i in &e.visible {
+        for (&i, &(px, nc)) in e.visible.iter().zip(&e.apparent) {
             let t = &sc.objects[i].obox;
-            if !e
+            let found = e
                 .boxes
                 .iter()
-                .any(|b| iou(b, t) > 0.1 || (containment(b, t) > 0.6 && iou(b, t) > 0.0))
-            {
-                acc.missed += 1;
-            }
+                .any(|b| iou(b, t) > 0.1 || (containment(b, t) > 0.6 && iou(b, t) > 0.0));
+            acc.missed += usize::from(!found);
+            acc.detect.push((px, nc, found));
         }
         for ((id, t, v, s, r), b) in e.reports.iter().zip(&e.boxes) {
             let Some(t) = t.filter(|_| *v >= 0.1) else {
@@ -718,8 +730,10 @@ fn eval_tables() {
         a.duplicates += acc.duplicates;
         a.swaps += acc.swaps;
         a.stage.extend(acc.stage);
+        a.detect.extend(acc.detect);
     }
     print_acc("**all**", &all);
+    print_detection_by_size(&all.detect);
     // move-ability: estimate vs truth by true class
     for lo in [0.0f32, 0.2, 0.5, 0.9] {
         let v: Vec<f32> = all
@@ -737,6 +751,39 @@ fn eval_tables() {
         );
     }
     print_stages("320x240 (tour frames, all scenes)", &mut all.stage);
+}
+
+/// Share of visible objects found, by apparent size (pixels) and cells shown:
+/// what a resolution limit in the planner's visibility model must match.
+fn print_detection_by_size(d: &[(f32, u32, bool)]) {
+    let edges = [
+        0.0f32,
+        50.0,
+        100.0,
+        150.0,
+        200.0,
+        300.0,
+        500.0,
+        1000.0,
+        f32::INFINITY,
+    ];
+    eprintln!("| apparent pixels | 1-2 cells shown: found / visible | 3+ cells |\n|---|---|---|");
+    for w in edges.windows(2) {
+        let cnt = |few: bool| {
+            let v: Vec<bool> = d
+                .iter()
+                .filter(|(p, c, _)| *p >= w[0] && *p < w[1] && (*c <= 2) == few)
+                .map(|x| x.2)
+                .collect();
+            let f = v.iter().filter(|x| **x).count();
+            format!(
+                "{f}/{} ({:.0} %)",
+                v.len(),
+                100.0 * f as f32 / v.len().max(1) as f32
+            )
+        };
+        eprintln!("| {}-{} | {} | {} |", w[0], w[1], cnt(true), cnt(false));
+    }
 }
 
 fn print_stages(label: &str, st: &mut [[f64; 10]]) {
@@ -794,6 +841,11 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
         ..Default::default()
     }
     .with_scene_overrides(&scene);
+    let mut cfg = cfg;
+    if pointcloud {
+        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
+    }
+    knob("MIN_CELLS_SEEN", &mut cfg.params.min_cells_seen);
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
@@ -860,14 +912,23 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
                 .unwrap_or(usize::MAX);
             let shown =
                 world::visibility::visible_cells(&view, &truth, &occ, &others, world::ALL, t);
+            let reported = v
+                .observation
+                .objects
+                .iter()
+                .any(|o| on_target(&o.obox, &truth));
             if shown.count_ones() >= 2 {
                 in_view[0] += 1;
-                let reported = v
-                    .observation
-                    .objects
-                    .iter()
-                    .any(|o| on_target(&o.obox, &truth));
                 in_view[1] += usize::from(reported);
+            }
+            if shown != 0 && std::env::var("EVAL_TARGET_FRAMES").is_ok() {
+                eprintln!(
+                    "  tgtview {} seed {seed} px {:.0} cells {} reported {}",
+                    scene.name,
+                    view.apparent_pixels(&truth),
+                    shown.count_ones(),
+                    u8::from(reported)
+                );
             }
         }
         // known objects the model expects in view that perception did not report
@@ -1150,6 +1211,11 @@ fn diag_episode() {
     }
     .with_scene_overrides(&scene);
     let oracle = std::env::var("EP_ORACLE").is_ok();
+    let mut cfg = cfg;
+    if !oracle {
+        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
+    }
+    knob("MIN_CELLS_SEEN", &mut cfg.params.min_cells_seen);
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),

@@ -107,6 +107,31 @@ impl View {
             .all(|n| n[0] * c[0] + n[1] * c[1] + n[2] * c[2] <= radius)
     }
 
+    /// About how many image pixels `b` covers when nothing occludes it: its
+    /// silhouette area seen along the ray to its centre (exact for a parallel
+    /// projection of a box) times the pixels per square metre at its range.
+    /// A detector needs some number of points on an object, so this is the
+    /// resolution limit the planner's visibility model can apply.
+    pub fn apparent_pixels(&self, b: &crate::geometry::OBox) -> f32 {
+        let c = [b.center.x, b.center.y, b.center.z];
+        let d = [
+            c[0] - self.origin[0],
+            c[1] - self.origin[1],
+            c[2] - self.origin[2],
+        ];
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if r2 <= 1e-12 {
+            return f32::INFINITY;
+        }
+        let (s, co) = b.yaw.sin_cos();
+        // the ray direction in the box frame (yaw only), unnormalised
+        let u = [co * d[0] + s * d[1], -s * d[0] + co * d[1], d[2]];
+        let h = &b.half;
+        let area = 4.0 * (u[0].abs() * h.y * h.z + u[1].abs() * h.x * h.z + u[2].abs() * h.x * h.y);
+        // area / |d| is the silhouette, / r2 again for the range
+        self.intrinsics.fx * self.intrinsics.fy * area / (r2 * r2.sqrt())
+    }
+
     /// The four far-plane corners in the world (for drawing the frustum).
     pub fn far_corners(&self) -> [Point3<f32>; 4] {
         let z = self.far;
@@ -154,6 +179,31 @@ mod tests {
             (c[2] - 2.0).abs() < 1e-5 && c[0] < 0.0 && c[1] > 0.0,
             "{c:?}: left is -x, below is +y"
         );
+    }
+
+    #[test]
+    fn apparent_pixels_of_a_facing_square() {
+        let v = view_along_x();
+        let f = v.intrinsics.fx;
+        // a 0.1 x 0.2 (y x z) face 2 m ahead: (f / 2)^2 * 0.02 pixels, depth irrelevant
+        let b = crate::geometry::OBox::new(
+            Point3::new(2.0, 0.0, 1.0),
+            0.0,
+            Vector3::new(0.3, 0.1, 0.2),
+        );
+        let want = (f / 2.0).powi(2) * 0.02;
+        assert!((v.apparent_pixels(&b) - want).abs() < 1e-3 * want);
+        // twice as far: a quarter; yawed 90 deg: the 0.3 side faces the camera
+        let far = crate::geometry::OBox {
+            center: Point3::new(4.0, 0.0, 1.0),
+            ..b
+        };
+        assert!((v.apparent_pixels(&far) - want / 4.0).abs() < 1e-3 * want);
+        let turned = crate::geometry::OBox {
+            yaw: std::f32::consts::FRAC_PI_2,
+            ..b
+        };
+        assert!((v.apparent_pixels(&turned) - 3.0 * want).abs() < 1e-2 * want);
     }
 
     #[test]
