@@ -80,6 +80,10 @@ pub struct TrialRow {
     pub grid_resolution: f32,
     #[serde(default)]
     pub perception: String,
+    /// The planner's sensor model (`SearchParams::min_cells_seen`); 1 in rows
+    /// written before it existed.
+    #[serde(default = "one")]
+    pub min_cells_seen: u32,
     pub discounted_return: f64,
     pub steps: u32,
     pub success: bool,
@@ -459,6 +463,7 @@ fn run_trial(arg: &str, scene: &Scene, job: &Job, perception: PerceptionKind) ->
         n_odds: cfg.params.n_odds,
         grid_resolution: cfg.grid_resolution,
         perception: perception.name().into(),
+        min_cells_seen: cfg.params.min_cells_seen,
         discounted_return: 0.0,
         steps: 0,
         success: false,
@@ -575,4 +580,8 @@ mod tests {
         assert_ne!(h(&a), h(&c));
         assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0));
     }
+}
+
+fn one() -> u32 {
+    1
 }

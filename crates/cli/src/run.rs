@@ -259,7 +259,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         None => format!("{} sims per step", cfg.sims),
     };
     println!(
-        "scene {} | planner {} | {} | {} particles | n_odds {} | grid {:.3} m | perception {} | seed {} | report {}",
+        "scene {} | planner {} | {} | {} particles | n_odds {} | grid {:.3} m | perception {} (min cells seen {}) | seed {} | report {}",
         scene.name,
         cfg.planner.name(),
         budget,
@@ -267,6 +267,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         cfg.params.n_odds,
         cfg.grid_resolution,
         args.solver.perception.name(),
+        cfg.params.min_cells_seen,
         cfg.seed,
         dir.display()
     );

@@ -106,8 +106,8 @@ impl Tables {
                 None => format!("{} sims per step", r.sims),
             };
             let b = format!(
-                "{b}, {} particles, n_odds {}, grid {} m, {} perception",
-                r.particles, r.n_odds, r.grid_resolution, r.perception
+                "{b}, {} particles, n_odds {}, grid {} m, {} perception (min cells seen {})",
+                r.particles, r.n_odds, r.grid_resolution, r.perception, r.min_cells_seen
             );
             if !budgets.contains(&b) {
                 budgets.push(b);

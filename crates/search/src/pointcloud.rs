@@ -18,8 +18,9 @@ pub const MAP_SPACING: f32 = 0.02;
 /// [`crate::SearchParams::min_cells_seen`] when planning with this
 /// perception: on the built-in tours (`eval_tables`) views showing 1-2 of an
 /// object's cells found it 26 % of the time, views showing 3 or more 97 %.
-/// Over 160 hidden_3 episodes per setting, 3 beat both 1 (the oracle's
-/// model) and 4 (docs/results.md section 4, fifth session).
+/// Over 160 hidden_3 episodes per setting: 95 successes with 1 (the
+/// oracle's model), 93 with 2, 103 with 3, 92 with 4 (docs/results.md
+/// section 4, fifth session).
 pub const MIN_CELLS_SEEN: u32 = 3;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
