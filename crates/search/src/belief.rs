@@ -19,8 +19,12 @@ pub struct KnownObject {
     /// The real 8-cell log-odds (each report adds `logit(s)` to its seen cells).
     pub log_odds: [f32; 8],
     pub removed: bool,
-    /// Learned from a real removal attempt.
+    /// `Some(true)` once a real removal succeeded; a failure is evidence,
+    /// not proof (see [`Self::movable_probability`]).
     pub movable: Option<bool>,
+    /// Real removal attempts that failed.
+    #[serde(default)]
+    pub failed_grasps: u32,
     pub obstacle: bool,
     /// Graspable-from mask over base configurations.
     pub grasp_from: u64,
@@ -29,7 +33,29 @@ pub struct KnownObject {
     pub reports: u32,
 }
 
+/// Chance that a grasp of a movable object fails anyway: the arm's reach is
+/// checked from the waypoint, but the base lands with localization error
+/// (hidden_3's book sits 2.6 cm inside reach: about 15 % of its grasps fail
+/// on reach alone), so one failure must not make an object immovable for
+/// good.
+pub const GRASP_FAILS_IF_MOVABLE: f32 = 0.25;
+
 impl KnownObject {
+    /// The probability that the object is movable: 1 after a successful
+    /// removal, else perception's `r_move` updated by Bayes' rule for each
+    /// failed attempt (a failure has likelihood [`GRASP_FAILS_IF_MOVABLE`]
+    /// if the object is movable, 1 if not).
+    pub fn movable_probability(&self) -> f32 {
+        match self.movable {
+            Some(m) => f32::from(u8::from(m)),
+            None => {
+                let e = GRASP_FAILS_IF_MOVABLE.powi(self.failed_grasps as i32);
+                let r = self.r_move.clamp(0.0, 1.0);
+                r * e / (r * e + 1.0 - r).max(f32::MIN_POSITIVE)
+            }
+        }
+    }
+
     /// Adds one perception report: `logit(score)` on each seen cell, clamped.
     ///
     /// One report moves a cell by at most the planner's own detection step
@@ -63,9 +89,7 @@ impl KnownObject {
     pub fn as_new_object(&self) -> NewObject {
         NewObject {
             obox: self.obox,
-            r_move: self
-                .movable
-                .map_or(self.r_move, |m| if m { 1.0 } else { 0.0 }),
+            r_move: self.movable_probability(),
             target_weight: self.target_weight(),
             grasp_from: self.grasp_from,
             log_odds: self.log_odds,
@@ -243,7 +267,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     s.n = n as u8;
     s.n_old = s.n;
     for (i, k) in known.objects.iter().take(n).enumerate() {
-        let r = k.movable.map_or(k.r_move, |m| if m { 1.0 } else { 0.0 });
+        let r = k.movable_probability();
         s.objects[i] = ObjState::fresh(k.grasp_from, rng.random::<f32>() < r);
     }
     overwrite_known(&mut s, known, n);
@@ -299,6 +323,26 @@ mod tests {
         (scene, p, g, ts)
     }
 
+    #[test]
+    fn a_failed_grasp_lowers_the_movable_probability_without_zeroing_it() {
+        let scene = Scene::builtin("hidden_1").unwrap();
+        let mut k = known_object(&scene, 0, 0.0);
+        k.r_move = 0.9;
+        assert!((k.movable_probability() - 0.9).abs() < 1e-6);
+        k.failed_grasps = 1;
+        // 0.9 * 0.25 / (0.9 * 0.25 + 0.1)
+        let one = k.movable_probability();
+        assert!((one - 0.225 / 0.325).abs() < 1e-5, "{one}");
+        k.failed_grasps = 3;
+        let three = k.movable_probability();
+        assert!(three < one && three > 0.0, "{three}");
+        k.movable = Some(true);
+        assert_eq!(k.movable_probability(), 1.0);
+        k.movable = None;
+        k.r_move = 0.0;
+        assert_eq!(k.movable_probability(), 0.0, "too large to grasp stays 0");
+    }
+
     fn known_object(scene: &Scene, i: usize, lo: f32) -> KnownObject {
         KnownObject {
             obox: scene.objects[i].obox,
@@ -306,6 +350,7 @@ mod tests {
             log_odds: [lo; 8],
             removed: false,
             movable: None,
+            failed_grasps: 0,
             obstacle: false,
             grasp_from: 0,
             mean_score: 0.5,

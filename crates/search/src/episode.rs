@@ -438,8 +438,12 @@ impl<'s> Loop<'s> {
         self.known.step += 1;
         if let (Action::RemoveObject(i), Some(ok)) = (a, frame.removed) {
             let k = &mut self.known.objects[i as usize];
-            k.movable = Some(ok);
-            k.removed |= ok;
+            if ok {
+                k.movable = Some(true);
+                k.removed = true;
+            } else {
+                k.failed_grasps += 1;
+            }
         }
         let obs = perceiver.perceive(&frame)?;
         let n_before = self.known.objects.len();
@@ -549,6 +553,7 @@ impl<'s> Loop<'s> {
                         log_odds: [0.0; 8],
                         removed: false,
                         movable: None,
+                        failed_grasps: 0,
                         obstacle: false,
                         grasp_from,
                         mean_score: 0.0,

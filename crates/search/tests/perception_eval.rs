@@ -1010,7 +1010,7 @@ fn why_failed(
         .objects
         .iter()
         .enumerate()
-        .filter(|(_, k)| k.movable == Some(false))
+        .filter(|(_, k)| k.failed_grasps > 0)
         .map(|(i, k)| {
             let name = nearest_name(&k.obox);
             format!("k{i}={name}")
