@@ -206,8 +206,15 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         prior_value: f64,
     ) {
         let first = self.action_nodes.len() as u32;
+        // Fresh nodes (every expansion inside a simulation) skip the lookup.
+        let re_expanding = self.obs_nodes[h as usize].is_expanded();
         for &a in legal {
-            let node = match self.find_action(h, a) {
+            let old = if re_expanding {
+                self.find_action(h, a)
+            } else {
+                None
+            };
+            let node = match old {
                 Some(old) => self.action_nodes[old as usize].clone(),
                 None => {
                     let p = preferred.contains(&a);
