@@ -82,7 +82,7 @@ pub struct TrialRow {
     pub perception: String,
     /// The planner's sensor model (`SearchParams::min_cells_seen`); 1 in rows
     /// written before it existed.
-    #[serde(default = "one")]
+    #[serde(default = "search::params::default_min_cells_seen")]
     pub min_cells_seen: u32,
     pub discounted_return: f64,
     pub steps: u32,
@@ -580,8 +580,4 @@ mod tests {
         assert_ne!(h(&a), h(&c));
         assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0));
     }
-}
-
-fn one() -> u32 {
-    1
 }

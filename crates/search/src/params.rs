@@ -30,11 +30,13 @@ pub struct SearchParams {
     /// at least this many of its 8 cells. 1 for the oracle, which reports any
     /// sliver; the point-cloud pipeline needs more of an object to cluster
     /// and score it ([`crate::pointcloud::MIN_CELLS_SEEN`]).
-    #[serde(default = "one")]
+    #[serde(default = "default_min_cells_seen")]
     pub min_cells_seen: u32,
 }
 
-fn one() -> u32 {
+/// [`SearchParams::min_cells_seen`] by default (the oracle's sensor) and in
+/// files written before the field existed.
+pub fn default_min_cells_seen() -> u32 {
     1
 }
 
@@ -51,7 +53,7 @@ impl Default for SearchParams {
             max_steps: 50,
             p_detect: 0.8,
             l_max: 10.0,
-            min_cells_seen: 1,
+            min_cells_seen: default_min_cells_seen(),
         }
     }
 }

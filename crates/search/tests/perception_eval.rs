@@ -829,6 +829,19 @@ fn eval_timing() {
 
 // ------------------------------------------------------------ episodes
 
+/// The planner's sensor model for the perception in use, as `gpomcp` sets
+/// it (knob `MIN_CELLS_SEEN` overrides).
+fn with_sensor_model(
+    mut cfg: search::episode::EpisodeConfig,
+    pointcloud: bool,
+) -> search::episode::EpisodeConfig {
+    if pointcloud {
+        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
+    }
+    knob("MIN_CELLS_SEEN", &mut cfg.params.min_cells_seen);
+    cfg
+}
+
 fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episode::EpisodeLog {
     use search::episode::{EpisodeConfig, PlannerKind, run_episode};
     use search::perceive::{OracleNoise, OraclePerception};
@@ -841,11 +854,7 @@ fn run_one(scene: &str, pointcloud: bool, sims: u64, seed: u64) -> search::episo
         ..Default::default()
     }
     .with_scene_overrides(&scene);
-    let mut cfg = cfg;
-    if pointcloud {
-        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
-    }
-    knob("MIN_CELLS_SEEN", &mut cfg.params.min_cells_seen);
+    let cfg = with_sensor_model(cfg, pointcloud);
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
@@ -1211,11 +1220,7 @@ fn diag_episode() {
     }
     .with_scene_overrides(&scene);
     let oracle = std::env::var("EP_ORACLE").is_ok();
-    let mut cfg = cfg;
-    if !oracle {
-        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
-    }
-    knob("MIN_CELLS_SEEN", &mut cfg.params.min_cells_seen);
+    let cfg = with_sensor_model(cfg, !oracle);
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
@@ -1277,13 +1282,9 @@ fn diag_episode() {
                 format!(
                     "k{i}{}{}{} m{:.1} g{:x}",
                     if k.removed { "R" } else { "" },
-                    match k.movable {
-                        Some(true) => "+",
-                        Some(false) => "x",
-                        None => "",
-                    },
+                    "x".repeat(k.failed_grasps as usize),
                     if k.obstacle { "O" } else { "" },
-                    k.r_move,
+                    k.movable_probability(),
                     k.grasp_from
                 )
             })
