@@ -102,6 +102,9 @@ impl KnownObject {
 pub struct Known {
     pub conf: RobotConf,
     pub step: u32,
+    /// Objects whose last real grasp failed since the base last moved
+    /// (see [`SearchState::grasp_failed_here`]).
+    pub grasp_failed_here: u64,
     pub objects: Vec<KnownObject>,
 }
 
@@ -197,6 +200,18 @@ impl Belief {
         }
     }
 
+    /// Redraws every particle's movable flag of object `i` from its posterior
+    /// `p_movable` after a failed real grasp: the survivors of the tree node
+    /// all predicted success (a movable particle's grasp succeeds in the
+    /// model), so keeping their flags would ignore the failure's evidence.
+    pub fn redraw_movable<R: Rng + ?Sized>(&mut self, i: usize, p_movable: f32, rng: &mut R) {
+        for s in &mut self.particles {
+            if i < s.n as usize {
+                s.objects[i].movable = rng.random::<f32>() < p_movable;
+            }
+        }
+    }
+
     /// Share of particles whose target is detected object `i`.
     pub fn target_share(&self, t: Target) -> f32 {
         let hits = self.particles.iter().filter(|s| s.target == t).count();
@@ -209,6 +224,7 @@ fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
     s.conf = known.conf;
     s.step = known.step;
     s.depth = 0;
+    s.grasp_failed_here = known.grasp_failed_here;
     for (i, k) in known.objects.iter().take(n.min(MAX_OBJECTS)).enumerate() {
         let o = &mut s.objects[i];
         o.log_odds = k.log_odds;

@@ -368,6 +368,7 @@ impl<'s> Loop<'s> {
         let known = Known {
             conf: problem.prior.conf,
             step: 0,
+            grasp_failed_here: 0,
             objects: Vec::new(),
         };
         let rng = Pcg64Mcg::seed_from_u64(pomdp::util::mix_seed(cfg.seed, 0x9e37));
@@ -436,15 +437,7 @@ impl<'s> Loop<'s> {
         };
         self.known.conf = frame.conf;
         self.known.step += 1;
-        if let (Action::RemoveObject(i), Some(ok)) = (a, frame.removed) {
-            let k = &mut self.known.objects[i as usize];
-            if ok {
-                k.movable = Some(true);
-                k.removed = true;
-            } else {
-                k.failed_grasps += 1;
-            }
-        }
+        let failed_grasp = self.record_grasp(a, frame.removed);
         let obs = perceiver.perceive(&frame)?;
         let n_before = self.known.objects.len();
         let real_key = self.integrate(&obs, Some(n_before));
@@ -468,6 +461,10 @@ impl<'s> Loop<'s> {
             self.target_size,
             &mut self.rng,
         );
+        if let Some(i) = failed_grasp {
+            self.belief
+                .redraw_movable(i, self.known.objects[i].movable_probability(), &mut self.rng);
+        }
         let grow: Option<GrowStats> = (self.known.objects.len() > n_before && !done).then(|| {
             let discovery = Discovery {
                 objects: self.known.objects[n_before..]
@@ -518,6 +515,27 @@ impl<'s> Loop<'s> {
         });
         log.steps.push(step_log);
         Ok((reward, done))
+    }
+
+    /// Folds the outcome of a real grasp into the known state; returns the
+    /// object whose grasp failed, if one did.
+    fn record_grasp(&mut self, a: Action, removed: Option<bool>) -> Option<usize> {
+        if matches!(a, Action::MoveBase(_)) {
+            self.known.grasp_failed_here = 0;
+        }
+        let (Action::RemoveObject(i), Some(ok)) = (a, removed) else {
+            return None;
+        };
+        let k = &mut self.known.objects[i as usize];
+        if ok {
+            k.movable = Some(true);
+            k.removed = true;
+            None
+        } else {
+            k.failed_grasps += 1;
+            self.known.grasp_failed_here |= 1 << i;
+            Some(i as usize)
+        }
     }
 
     fn command(&self, a: Action) -> Command {

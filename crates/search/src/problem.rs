@@ -137,7 +137,10 @@ impl ObjectSearch {
     fn act(&self, s: &mut SearchState, a: Action) -> (f64, bool) {
         let p = &self.params;
         match a {
-            Action::MoveBase(i) => s.conf.waypoint = i,
+            Action::MoveBase(i) => {
+                s.conf.waypoint = i;
+                s.grasp_failed_here = 0;
+            }
             Action::MoveLift(k) => s.conf.lift = k,
             Action::MoveHead(j) => s.conf.head = j,
             Action::RemoveObject(i) => {
@@ -149,8 +152,11 @@ impl ObjectSearch {
                 }
             }
             Action::DeclareObject(i) => {
+                // A removed object is out of the room: the robot cannot point
+                // at it, and the simulator matches declares against present
+                // objects only (MODEL.md section 3).
                 if let Some(o) = s.objects().get(i as usize) {
-                    if self.declarable(o) {
+                    if !o.removed && self.declarable(o) {
                         let hit = s.target == Target::Object(i);
                         return (if hit { p.r_max } else { p.r_wrong }, true);
                     }
@@ -326,9 +332,11 @@ impl ObjectSearch {
         // An object already put away is not there to grasp: offering its
         // remove again only spends steps (and a failed real grasp of it
         // would mark it immovable).
+        // Nor is a grasp that just failed from this very base pose retried
+        // before the base moves (`SearchState::grasp_failed_here`).
         let base = 1u64 << self.base_index(c);
         for (i, o) in s.objects().iter().enumerate() {
-            if !o.removed && o.grasp_from & base != 0 {
+            if !o.removed && o.grasp_from & base != 0 && s.grasp_failed_here & (1 << i) == 0 {
                 out.push(Action::RemoveObject(i as u8));
             }
         }
@@ -337,7 +345,7 @@ impl ObjectSearch {
         // are known at the root and shared by a node's particles below it),
         // which keeps the branching factor down where nothing is declarable.
         for (i, o) in s.objects().iter().enumerate() {
-            if self.declarable(o) {
+            if !o.removed && self.declarable(o) {
                 out.push(Action::DeclareObject(i as u8));
             }
         }
@@ -414,7 +422,7 @@ impl ObjectSearch {
         }
         s.objects()
             .iter()
-            .position(|o| self.declarable(o))
+            .position(|o| !o.removed && self.declarable(o))
             .map(|i| Action::DeclareObject(i as u8))
     }
 
@@ -516,28 +524,10 @@ impl Pomdp for ObjectSearch {
                 }
                 self.random_move(legal, rng)
             }
-            RolloutPolicy::DeclareOrMove => {
-                if s.has_guess && s.depth > 0 && self.declarable(&s.guess) {
-                    return Action::DeclareGuess;
-                }
-                if let Some(i) = s.objects().iter().position(|o| self.declarable(o)) {
-                    return Action::DeclareObject(i as u8);
-                }
-                // Declares that cannot succeed are skipped: they only burn R_min.
-                let moves = legal
-                    .iter()
-                    .filter(|a| !matches!(a, Action::DeclareObject(_) | Action::DeclareGuess))
-                    .count();
-                if moves == 0 {
-                    return legal[rng.random_range(0..legal.len())];
-                }
-                let k = rng.random_range(0..moves);
-                *legal
-                    .iter()
-                    .filter(|a| !matches!(a, Action::DeclareObject(_) | Action::DeclareGuess))
-                    .nth(k)
-                    .unwrap_or(&legal[0])
-            }
+            // Declares that cannot succeed are skipped: they only burn R_min.
+            RolloutPolicy::DeclareOrMove => self
+                .declare_if_possible(s)
+                .unwrap_or_else(|| self.random_move(legal, rng)),
         }
     }
 }
@@ -621,6 +611,7 @@ impl ObjectSearch {
             },
             step: 0,
             depth: 0,
+            grasp_failed_here: 0,
         };
         Ok(Self {
             params,
@@ -833,6 +824,60 @@ mod tests {
             t.conf.waypoint = far;
             p.step(&mut t, Action::RemoveObject(1), &mut rng);
             assert!(!t.objects[1].removed, "out of reach from waypoint {far}");
+        }
+    }
+
+    /// The model bug of issue 12: the planner removed the object it believed
+    /// was the target, then declared it and scored R_wrong, because the model
+    /// still paid a declare of a removed object. The simulator only matches
+    /// objects still in the room, so the model must not offer or pay it.
+    #[test]
+    fn a_removed_target_can_be_neither_declared_nor_offered() {
+        let (scene, name) = Scene::builtin_names()
+            .into_iter()
+            .map(|n| Scene::builtin(n).unwrap())
+            .find_map(|sc| {
+                let o = sc
+                    .objects
+                    .iter()
+                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?;
+                let name = o.name.clone();
+                Some((sc, name))
+            })
+            .expect("some built-in scene has a graspable object");
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::DeclareOrMove, true)
+            .unwrap();
+        let obj = new_object(&scene, &name);
+        let w = (0..64).find(|w| obj.grasp_from & (1 << w) != 0).unwrap() as u8;
+        let mut s = with_objects(&p, &[obj]);
+        s.conf.waypoint = w;
+        s.depth = 1;
+        s.target = Target::Object(0);
+        s.objects[0].movable = true;
+        s.objects[0].log_odds = [3.0; 8];
+        let mut out = Vec::new();
+        p.actions(&s, &mut out);
+        assert!(out.contains(&Action::DeclareObject(0)), "declarable while present");
+        let mut rng = Pcg64Mcg::seed_from_u64(9);
+        let mut t = s;
+        p.step(&mut t, Action::RemoveObject(0), &mut rng);
+        assert!(t.objects[0].removed);
+        out.clear();
+        p.actions(&t, &mut out);
+        assert!(
+            !out.contains(&Action::DeclareObject(0)),
+            "a removed object is not offered for declaring: {out:?}"
+        );
+        let st = p.step(&mut t, Action::DeclareObject(0), &mut rng);
+        assert_eq!(
+            (st.reward, st.terminal),
+            (-20.0, false),
+            "declaring a removed target pays nothing"
+        );
+        let legal: Vec<Action> = out.clone();
+        for _ in 0..50 {
+            let a = p.rollout_action(&t, &legal, &mut rng);
+            assert_ne!(a, Action::DeclareObject(0), "nor does the rollout declare it");
         }
     }
 
