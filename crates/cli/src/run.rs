@@ -63,6 +63,28 @@ pub struct SolverArgs {
     /// which cannot detect slivers).
     #[arg(long = "min-cells-seen")]
     pub min_cells_seen: Option<u32>,
+    /// Rollout policy beyond the tree: `random` (Algorithm 6),
+    /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
+    /// of the particle's target that sees the most cells still needed).
+    #[arg(long, value_parser = parse_rollout)]
+    pub rollout: Option<search::RolloutPolicy>,
+    /// Model choices: `default` (ours) or `paper` (the appendix's: per-object
+    /// detection probability in the tree, its obstacle rule, uniform
+    /// rollouts). Flags such as `--rollout` override the profile.
+    #[arg(long, value_parser = search::episode::Profile::from_name, default_value = "default")]
+    pub profile: search::episode::Profile,
+    /// UCB1 exploration constant (default 50000, or the scene's `[solver] exploration`).
+    #[arg(long)]
+    pub exploration: Option<f64>,
+    /// Belief-difference weight `C_b` of gpomcp_m (default 50000, or the scene's `[solver] c_b`).
+    #[arg(long = "c-b")]
+    pub c_b: Option<f64>,
+}
+
+fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking or seek")
+    })
 }
 
 /// The episode configuration: defaults, then the scene's overrides, then the flags.
@@ -106,6 +128,24 @@ pub fn episode_config(
             "--grid-resolution must be in [0.005, 1] m, got {r}"
         );
         cfg.grid_resolution = r;
+    }
+    s.profile.apply(&mut cfg);
+    if let Some(r) = s.rollout {
+        cfg.rollout = r;
+    }
+    if let Some(c) = s.exploration {
+        anyhow::ensure!(
+            c.is_finite() && c >= 0.0,
+            "--exploration must be finite and >= 0, got {c}"
+        );
+        cfg.exploration = c;
+    }
+    if let Some(c) = s.c_b {
+        anyhow::ensure!(
+            c.is_finite() && c >= 0.0,
+            "--c-b must be finite and >= 0, got {c}"
+        );
+        cfg.c_b = c;
     }
     cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception) {
         (Some(k), _) => {

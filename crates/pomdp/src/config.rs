@@ -60,7 +60,8 @@ pub struct PlannerConfig {
     pub prior_value: f64,
     /// Whether histories replayed by `grow` count toward the next `plan`'s
     /// budget (`Sims`: fewer fresh simulations; `Time`: the grow time is
-    /// subtracted). Default off: replayed simulations are a free bonus.
+    /// subtracted). Default on, so that planners that reuse their tree and
+    /// planners that rebuild it spend the same budget per decision.
     pub count_replayed: bool,
     /// Master seed for callers that build their rng from the config (the
     /// planner itself draws from the rng passed to `plan`).
@@ -80,7 +81,7 @@ impl Default for PlannerConfig {
             knowledge: Knowledge::Legal,
             prior_count: 10,
             prior_value: 1.0,
-            count_replayed: false,
+            count_replayed: true,
             seed: 0,
         }
     }

@@ -468,7 +468,13 @@ mod tests {
 
     #[test]
     fn growth_can_repeat_and_keeps_fresh_histories() {
-        let mut planner = Planner::new(Arc::new(LampsProblem), reuse_cfg()).unwrap();
+        // Replays not counted, so the second plan runs all its 200 fresh
+        // simulations and the second grow replays 300 + 200.
+        let cfg = PlannerConfig {
+            count_replayed: false,
+            ..reuse_cfg()
+        };
+        let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
         let b = belief(100, 12);
         planner
             .plan(&b, Budget::Sims(300), &mut rng_from_seed(13))
@@ -509,8 +515,16 @@ mod tests {
             .plan(&grown, Budget::Sims(500), &mut rng_from_seed(2))
             .unwrap();
         assert_eq!((out.sims, out.replayed), (100, 400));
-        // Default: replayed simulations are extra.
-        let mut planner = Planner::new(Arc::new(LampsProblem), reuse_cfg()).unwrap();
+        assert!(
+            PlannerConfig::default().count_replayed,
+            "fair budgets by default"
+        );
+        // Switched off, replayed simulations are extra.
+        let cfg = PlannerConfig {
+            count_replayed: false,
+            ..reuse_cfg()
+        };
+        let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
         planner
             .plan(&belief(100, 1), Budget::Sims(400), &mut rng_from_seed(1))
             .unwrap();

@@ -30,6 +30,10 @@ pub struct KnownObject {
     pub grasp_from: u64,
     /// Mean of the detection scores reported so far.
     pub mean_score: f32,
+    /// Mean of `max(s, 1 - s)` over the reports: how decisive the detector
+    /// is on this object ([`Self::detection_probability`]).
+    #[serde(default)]
+    pub decisiveness: f32,
     pub reports: u32,
 }
 
@@ -74,7 +78,20 @@ impl KnownObject {
                 *lo = (*lo + d).clamp(-p.l_max, p.l_max);
             }
         }
-        self.obstacle = mean_extreme(&self.log_odds, p.n_odds, false) < p.c_d;
+        self.decisiveness += (score.max(1.0 - score) - self.decisiveness) / self.reports as f32;
+        self.obstacle = p.is_obstacle(&self.log_odds);
+    }
+
+    /// The object's own detection probability for the tree
+    /// ([`SearchParams::per_object_detection`]): how decisive its reports
+    /// have been, kept within [0.55, 0.95] so that one report neither
+    /// silences the object nor makes it proof.
+    pub fn detection_probability(&self) -> f32 {
+        if self.reports == 0 {
+            0.0
+        } else {
+            self.decisiveness.clamp(0.55, 0.95)
+        }
     }
 
     /// Its weight as the target when particles are drawn afresh.
@@ -93,6 +110,7 @@ impl KnownObject {
             target_weight: self.target_weight(),
             grasp_from: self.grasp_from,
             log_odds: self.log_odds,
+            p_detect: self.detection_probability(),
         }
     }
 }
@@ -231,6 +249,7 @@ fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
         o.removed = k.removed;
         o.obstacle = k.obstacle;
         o.grasp_from = k.grasp_from;
+        o.p_detect = k.detection_probability();
         if let Some(m) = k.movable {
             o.movable = m;
         }
@@ -370,6 +389,7 @@ mod tests {
             obstacle: false,
             grasp_from: 0,
             mean_score: 0.5,
+            decisiveness: 0.5,
             reports: 1,
         }
     }

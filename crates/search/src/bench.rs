@@ -107,6 +107,7 @@ pub fn reuse_cost(scene: &Scene, sims: u64, added: usize, seed: u64) -> ReuseCos
                 target_weight: 0.5,
                 grasp_from,
                 log_odds: [0.0; 8],
+                p_detect: 0.0,
             }
         })
         .collect();

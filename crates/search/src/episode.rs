@@ -70,6 +70,47 @@ impl PlannerKind {
     }
 }
 
+/// A set of model choices: ours, or the appendix's where they differ
+/// (MODEL.md sections 3 and 6; measured in docs/results.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// Our defaults: one global `p_d` in the tree, the obstacle rule on the
+    /// `n_odds` largest log-odds, declare-or-move rollouts.
+    #[default]
+    Default,
+    /// The appendix's choices: each object's own detection probability in
+    /// the tree, the obstacle rule on the `n_odds` smallest log-odds
+    /// (compared with `C_d` as with `C_t`), uniform rollouts (Algorithm 6).
+    Paper,
+}
+
+impl Profile {
+    pub fn from_name(s: &str) -> Result<Self, String> {
+        match s {
+            "default" => Ok(Self::Default),
+            "paper" => Ok(Self::Paper),
+            _ => Err(format!("unknown profile '{s}': expected default or paper")),
+        }
+    }
+
+    /// Applies the profile's choices to a configuration.
+    pub fn apply(self, cfg: &mut EpisodeConfig) {
+        let paper = self == Self::Paper;
+        cfg.params.per_object_detection = paper;
+        cfg.params.obstacle_rule = if paper {
+            crate::params::ObstacleRule::Smallest
+        } else {
+            crate::params::ObstacleRule::Largest
+        };
+        cfg.rollout = if paper {
+            RolloutPolicy::Random
+        } else {
+            EpisodeConfig::default().rollout
+        };
+    }
+}
+
 /// Everything that fixes an episode (with the scene and the seed).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeConfig {
@@ -185,7 +226,9 @@ impl EpisodeConfig {
             },
             prior_count: 0,
             prior_value: 0.0,
-            count_replayed: false,
+            // Fair budgets (issue 12): replayed histories and grow time count
+            // against the budget of the next plan, for every planner.
+            count_replayed: true,
             seed: self.seed,
         }
     }
@@ -462,8 +505,11 @@ impl<'s> Loop<'s> {
             &mut self.rng,
         );
         if let Some(i) = failed_grasp {
-            self.belief
-                .redraw_movable(i, self.known.objects[i].movable_probability(), &mut self.rng);
+            self.belief.redraw_movable(
+                i,
+                self.known.objects[i].movable_probability(),
+                &mut self.rng,
+            );
         }
         let grow: Option<GrowStats> = (self.known.objects.len() > n_before && !done).then(|| {
             let discovery = Discovery {
@@ -575,6 +621,7 @@ impl<'s> Loop<'s> {
                         obstacle: false,
                         grasp_from,
                         mean_score: 0.0,
+                        decisiveness: 0.0,
                         reports: 0,
                     });
                     self.ids[r.id] = Some(self.known.objects.len() - 1);

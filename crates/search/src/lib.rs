@@ -15,6 +15,7 @@ pub mod perceive;
 pub mod pointcloud;
 pub mod problem;
 pub mod robot;
+pub mod seek;
 pub mod sim;
 pub mod state;
 

@@ -32,6 +32,26 @@ pub struct SearchParams {
     /// and score it ([`crate::pointcloud::MIN_CELLS_SEEN`]).
     #[serde(default = "default_min_cells_seen")]
     pub min_cells_seen: u32,
+    /// Which log-odds the obstacle rule averages (MODEL.md section 3).
+    #[serde(default)]
+    pub obstacle_rule: ObstacleRule,
+    /// Whether the tree simulates each detected object's detections with
+    /// that object's own detection probability (Algorithm 7 feeds it to the
+    /// tree) rather than the one global `p_detect`.
+    #[serde(default)]
+    pub per_object_detection: bool,
+}
+
+/// Which of an object's 8 log-odds the obstacle rule compares with `C_d`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleRule {
+    /// Mean of the `n_odds` largest below `C_d`: even the object's most
+    /// target-like cells speak against it.
+    #[default]
+    Largest,
+    /// The appendix's rule: mean of the `n_odds` smallest below `C_d`.
+    Smallest,
 }
 
 /// [`SearchParams::min_cells_seen`] by default (the oracle's sensor) and in
@@ -54,6 +74,8 @@ impl Default for SearchParams {
             p_detect: 0.8,
             l_max: 10.0,
             min_cells_seen: default_min_cells_seen(),
+            obstacle_rule: ObstacleRule::Largest,
+            per_object_detection: false,
         }
     }
 }
@@ -95,6 +117,12 @@ impl SearchParams {
             ));
         }
         Ok(())
+    }
+
+    /// The obstacle rule on 8 log-odds ([`Self::obstacle_rule`]).
+    pub fn is_obstacle(&self, log_odds: &[f32; 8]) -> bool {
+        let smallest = self.obstacle_rule == ObstacleRule::Smallest;
+        mean_extreme(log_odds, self.n_odds, smallest) < self.c_d
     }
 
     /// The log-odds step of one simulated detection, `log(p_d / (1 - p_d))`.

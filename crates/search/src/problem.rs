@@ -27,6 +27,12 @@ pub enum RolloutPolicy {
     /// Measured: no better than `DeclareOrMove` per simulation on hidden_2/3
     /// and 3x slower (docs/results.md), so not the default.
     TargetSeeking,
+    /// Declare when the rule holds, else drive towards the configuration
+    /// that sees the most of the particle's target cells still below `C_t`
+    /// (any configuration, not just one move away), or remove an occluder
+    /// that opens such a view; a random move a quarter of the time
+    /// ([`crate::seek`]).
+    Seek,
 }
 
 /// A newly detected object, as the filter hands it to every particle.
@@ -41,6 +47,9 @@ pub struct NewObject {
     pub grasp_from: u64,
     /// Log-odds it already received from the frame that discovered it.
     pub log_odds: [f32; 8],
+    /// Its own detection probability (0: the global `p_d`), see
+    /// [`SearchParams::per_object_detection`].
+    pub p_detect: f32,
 }
 
 /// What perception discovered in one real step: the `Addition` of GPOMCP.
@@ -106,6 +115,8 @@ pub struct ObjectSearch {
     /// The prior particle (start configuration, nothing detected); its guess
     /// box is replaced by the filter.
     pub prior: SearchState,
+    /// Memoised view masks for the [`RolloutPolicy::Seek`] rollouts.
+    pub views: crate::seek::ViewTable,
 }
 
 impl ObjectSearch {
@@ -127,9 +138,9 @@ impl ObjectSearch {
         mean_extreme(&o.log_odds, self.params.n_odds, true) > self.params.c_t
     }
 
-    /// The obstacle rule: mean of the `n_odds` largest log-odds below `C_d`.
+    /// The obstacle rule ([`SearchParams::is_obstacle`]).
     pub fn is_obstacle(&self, o: &ObjState) -> bool {
-        mean_extreme(&o.log_odds, self.params.n_odds, false) < self.params.c_d
+        self.params.is_obstacle(&o.log_odds)
     }
 
     /// Applies the physical effect of `a` and returns its reward, or the
@@ -193,11 +204,16 @@ impl ObjectSearch {
             return Outcome::Unseen;
         }
         let u: f32 = rng.random();
-        let says_target = (u < self.params.p_detect) == is_target;
-        let (delta, outcome) = if says_target {
-            (self.params.delta(), Outcome::Target)
+        let (p_d, step) = if self.params.per_object_detection && o.p_detect > 0.0 {
+            (o.p_detect, crate::params::logit(o.p_detect))
         } else {
-            (-self.params.delta(), Outcome::NonTarget)
+            (self.params.p_detect, self.params.delta())
+        };
+        let says_target = (u < p_d) == is_target;
+        let (delta, outcome) = if says_target {
+            (step, Outcome::Target)
+        } else {
+            (-step, Outcome::NonTarget)
         };
         let l = self.params.l_max;
         for (c, lo) in o.log_odds.iter_mut().enumerate() {
@@ -373,6 +389,7 @@ impl ObjectSearch {
         let switch_draw: f32 = rng.random();
         let mut st = ObjState::fresh(o.grasp_from, movable);
         st.log_odds = o.log_odds;
+        st.p_detect = o.p_detect;
         s.objects[i] = st;
         s.boxes[i] = o.obox;
         s.n += 1;
@@ -484,6 +501,20 @@ impl ObjectSearch {
     }
 }
 
+impl ObjectSearch {
+    fn seeker(&self) -> crate::seek::Seeker<'_> {
+        crate::seek::Seeker {
+            sight: &self.sight,
+            table: &self.views,
+            dims: crate::seek::Dims {
+                lifts: self.n_lifts,
+                heads: self.n_heads,
+            },
+            c_t: self.params.c_t,
+        }
+    }
+}
+
 impl Pomdp for ObjectSearch {
     type State = SearchState;
     type Action = Action;
@@ -524,6 +555,12 @@ impl Pomdp for ObjectSearch {
                 }
                 self.random_move(legal, rng)
             }
+            RolloutPolicy::Seek => self.declare_if_possible(s).unwrap_or_else(|| {
+                self.seeker()
+                    .action(s, rng)
+                    .filter(|a| legal.contains(a))
+                    .unwrap_or_else(|| self.random_move(legal, rng))
+            }),
             // Declares that cannot succeed are skipped: they only burn R_min.
             RolloutPolicy::DeclareOrMove => self
                 .declare_if_possible(s)
@@ -621,6 +658,7 @@ impl ObjectSearch {
             n_heads: nh as u8,
             rollout,
             prior,
+            views: Default::default(),
         })
     }
 }
@@ -648,6 +686,7 @@ mod tests {
             target_weight: 0.0,
             grasp_from,
             log_odds: [0.0; 8],
+            p_detect: 0.0,
         }
     }
 
@@ -845,8 +884,13 @@ mod tests {
                 Some((sc, name))
             })
             .expect("some built-in scene has a graspable object");
-        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::DeclareOrMove, true)
-            .unwrap();
+        let p = ObjectSearch::new(
+            &scene,
+            SearchParams::default(),
+            RolloutPolicy::DeclareOrMove,
+            true,
+        )
+        .unwrap();
         let obj = new_object(&scene, &name);
         let w = (0..64).find(|w| obj.grasp_from & (1 << w) != 0).unwrap() as u8;
         let mut s = with_objects(&p, &[obj]);
@@ -857,7 +901,10 @@ mod tests {
         s.objects[0].log_odds = [3.0; 8];
         let mut out = Vec::new();
         p.actions(&s, &mut out);
-        assert!(out.contains(&Action::DeclareObject(0)), "declarable while present");
+        assert!(
+            out.contains(&Action::DeclareObject(0)),
+            "declarable while present"
+        );
         let mut rng = Pcg64Mcg::seed_from_u64(9);
         let mut t = s;
         p.step(&mut t, Action::RemoveObject(0), &mut rng);
@@ -877,8 +924,86 @@ mod tests {
         let legal: Vec<Action> = out.clone();
         for _ in 0..50 {
             let a = p.rollout_action(&t, &legal, &mut rng);
-            assert_ne!(a, Action::DeclareObject(0), "nor does the rollout declare it");
+            assert_ne!(
+                a,
+                Action::DeclareObject(0),
+                "nor does the rollout declare it"
+            );
         }
+    }
+
+    #[test]
+    fn a_grasp_that_failed_here_is_not_retried_until_the_base_moves() {
+        let (scene, name) = Scene::builtin_names()
+            .into_iter()
+            .map(|n| Scene::builtin(n).unwrap())
+            .find_map(|sc| {
+                let o = sc
+                    .objects
+                    .iter()
+                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?;
+                let name = o.name.clone();
+                Some((sc, name))
+            })
+            .unwrap();
+        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
+            .unwrap();
+        let obj = new_object(&scene, &name);
+        let w = (0..64).find(|w| obj.grasp_from & (1 << w) != 0).unwrap() as u8;
+        let mut s = with_objects(&p, &[obj]);
+        s.conf.waypoint = w;
+        s.grasp_failed_here = 1;
+        let mut out = Vec::new();
+        p.actions(&s, &mut out);
+        assert!(
+            !out.contains(&Action::RemoveObject(0)),
+            "failed from this pose: {out:?}"
+        );
+        let other = (0..p.n_waypoints).find(|&x| x != w).unwrap();
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        p.step(&mut s, Action::MoveBase(other), &mut rng);
+        p.step(&mut s, Action::MoveBase(w), &mut rng);
+        assert_eq!(s.grasp_failed_here, 0, "moving the base clears it");
+        out.clear();
+        p.actions(&s, &mut out);
+        assert!(out.contains(&Action::RemoveObject(0)));
+    }
+
+    #[test]
+    fn the_paper_profile_uses_each_objects_p_d_and_the_smallest_rule() {
+        let (_, p) = setup();
+        let mut o = ObjState::fresh(0, true);
+        // Two cells far below C_d, the rest high: the appendix's rule (the
+        // smallest) calls it an obstacle, ours (the largest) does not.
+        o.log_odds = [-5.0, -5.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0];
+        assert!(!p.is_obstacle(&o));
+        let paper = SearchParams {
+            obstacle_rule: crate::params::ObstacleRule::Smallest,
+            per_object_detection: true,
+            ..SearchParams::default()
+        };
+        assert!(paper.is_obstacle(&o.log_odds));
+        // The detection step follows the object's own p_d = 0.95.
+        let scene = Scene::builtin("hidden_1").unwrap();
+        let pp = ObjectSearch::new(&scene, paper, RolloutPolicy::Random, true).unwrap();
+        let mut rng = Pcg64Mcg::seed_from_u64(8);
+        let mut x = ObjState::fresh(0, true);
+        x.p_detect = 0.95;
+        let out = pp.detect(&mut x, 1, true, &mut rng);
+        let step = crate::params::logit(0.95);
+        let expect = if out == Outcome::Target { step } else { -step };
+        assert!(
+            (x.log_odds[0] - expect).abs() < 1e-5,
+            "{} vs {expect}",
+            x.log_odds[0]
+        );
+        let mut y = ObjState::fresh(0, true);
+        y.p_detect = 0.95;
+        p.detect(&mut y, 1, true, &mut rng);
+        assert!(
+            (y.log_odds[0].abs() - p.params.delta()).abs() < 1e-5,
+            "default: the global p_d"
+        );
     }
 
     #[test]

@@ -73,6 +73,9 @@ pub struct ObjState {
     pub removed: bool,
     /// Marked not-the-target by the `C_d` rule: its log-odds stop changing.
     pub obstacle: bool,
+    /// The object's own detection probability (0: use the global `p_d`);
+    /// read only with `SearchParams::per_object_detection`.
+    pub p_detect: f32,
 }
 
 impl ObjState {
@@ -84,6 +87,7 @@ impl ObjState {
             movable,
             removed: false,
             obstacle: false,
+            p_detect: 0.0,
         }
     }
 }

@@ -74,6 +74,7 @@ fn discovery(scene: &Scene, n: usize) -> Discovery {
             target_weight: 0.3,
             grasp_from: 0,
             log_odds: [0.0; 8],
+            p_detect: 0.0,
         })
         .collect();
     Discovery { objects }
