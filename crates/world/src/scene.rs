@@ -479,6 +479,11 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "objects_10",
         include_str!("../../../scenarios/objects_10.toml"),
     ),
+    (
+        "graspable_target",
+        include_str!("../../../scenarios/graspable_target.toml"),
+    ),
+    ("two_deep", include_str!("../../../scenarios/two_deep.toml")),
 ];
 
 fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
