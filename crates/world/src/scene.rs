@@ -484,6 +484,20 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../../../scenarios/graspable_target.toml"),
     ),
     ("two_deep", include_str!("../../../scenarios/two_deep.toml")),
+    ("high_low", include_str!("../../../scenarios/high_low.toml")),
+    (
+        "large_room",
+        include_str!("../../../scenarios/large_room.toml"),
+    ),
+    (
+        "same_class",
+        include_str!("../../../scenarios/same_class.toml"),
+    ),
+    (
+        "immovable_occluder",
+        include_str!("../../../scenarios/immovable_occluder.toml"),
+    ),
+    ("one_side", include_str!("../../../scenarios/one_side.toml")),
 ];
 
 fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
