@@ -498,6 +498,13 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../../../scenarios/immovable_occluder.toml"),
     ),
     ("one_side", include_str!("../../../scenarios/one_side.toml")),
+    (
+        "nominal_size",
+        include_str!("../../../scenarios/nominal_size.toml"),
+    ),
+    ("sweep_4", include_str!("../../../scenarios/sweep_4.toml")),
+    ("sweep_8", include_str!("../../../scenarios/sweep_8.toml")),
+    ("sweep_12", include_str!("../../../scenarios/sweep_12.toml")),
 ];
 
 fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
