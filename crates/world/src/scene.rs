@@ -479,6 +479,32 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "objects_10",
         include_str!("../../../scenarios/objects_10.toml"),
     ),
+    (
+        "graspable_target",
+        include_str!("../../../scenarios/graspable_target.toml"),
+    ),
+    ("two_deep", include_str!("../../../scenarios/two_deep.toml")),
+    ("high_low", include_str!("../../../scenarios/high_low.toml")),
+    (
+        "large_room",
+        include_str!("../../../scenarios/large_room.toml"),
+    ),
+    (
+        "same_class",
+        include_str!("../../../scenarios/same_class.toml"),
+    ),
+    (
+        "immovable_occluder",
+        include_str!("../../../scenarios/immovable_occluder.toml"),
+    ),
+    ("one_side", include_str!("../../../scenarios/one_side.toml")),
+    (
+        "nominal_size",
+        include_str!("../../../scenarios/nominal_size.toml"),
+    ),
+    ("sweep_4", include_str!("../../../scenarios/sweep_4.toml")),
+    ("sweep_8", include_str!("../../../scenarios/sweep_8.toml")),
+    ("sweep_12", include_str!("../../../scenarios/sweep_12.toml")),
 ];
 
 fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
