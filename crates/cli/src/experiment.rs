@@ -7,12 +7,17 @@
 //! on the same folder skips the trials already there, so an interrupted run
 //! loses at most the trials in flight. The tables (`table.md`, `table.csv`)
 //! are computed from the jsonl alone (`--tables-only` redoes just that).
+//!
+//! For a cluster, `--shard I/N` runs the trials whose position in the full
+//! ordered list (scene, then planner, then trial) is I modulo N, into
+//! `DIR/shard-I-of-N/`; `gpomcp experiment merge` (see [`crate::merge`])
+//! combines the N folders into the tables of one unsharded run.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::{IsTerminal, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rayon::prelude::*;
@@ -20,13 +25,19 @@ use search::episode::{EpisodeConfig, PlannerKind};
 use serde::{Deserialize, Serialize};
 use world::Scene;
 
+use crate::folder::{self, Configuration, VERSION};
 use crate::run::{
     PerceptionKind, SolverArgs, episode_config, load_scene, panic_message, parse_planner, simulate,
 };
 use crate::table;
+pub use crate::trials::TrialRow;
+use crate::trials::{self, Prefer};
 
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct ExperimentArgs {
+    #[command(subcommand)]
+    pub command: Option<ExperimentCommand>,
     /// Planners, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "gpomcp_m,gpomcp_b,pomcp_f,pomcp", value_parser = parse_planner)]
     pub planners: Vec<PlannerKind>,
@@ -45,67 +56,75 @@ pub struct ExperimentArgs {
     /// Trials run at once (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Output folder (trials.jsonl, table.md, table.csv).
+    /// Output folder (trials.jsonl, table.md, table.csv, experiment.json).
     #[arg(long, default_value = "reports/experiment")]
     pub out: PathBuf,
+    /// Run only shard I of N (I counts from 0, like SLURM_ARRAY_TASK_ID): the
+    /// trials whose position in the full ordered list is I modulo N, written
+    /// to OUT/shard-I-of-N/. Combine the shards with `experiment merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<Shard>,
     /// Only (re)write the tables from DIR/trials.jsonl.
     #[arg(long)]
     pub tables_only: bool,
+    /// When trials.jsonl holds two finished rows for one trial, let the last
+    /// one count (default: the first; either way a warning names both).
+    #[arg(long)]
+    pub prefer_last: bool,
     /// Print one line per finished trial even on a terminal.
     #[arg(long, short)]
     pub verbose: bool,
 }
 
-/// One finished trial: one line of `trials.jsonl`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct TrialRow {
-    pub scene: String,
-    /// The `--scenes` entry it came from (built-in name or path).
-    #[serde(default)]
-    pub scenario: String,
-    pub planner: String,
-    pub trial: usize,
-    pub seed: u64,
-    /// Hash of everything but the seed that fixes the trial (the episode config, the perception, the base seed).
-    pub config_hash: String,
-    #[serde(default)]
-    pub sims: u64,
-    #[serde(default)]
-    pub time_ms: Option<u64>,
-    #[serde(default)]
-    pub particles: usize,
-    #[serde(default)]
-    pub n_odds: usize,
-    #[serde(default)]
-    pub grid_resolution: f32,
-    #[serde(default)]
-    pub perception: String,
-    /// The planner's sensor model (`SearchParams::min_cells_seen`); 1 in rows
-    /// written before it existed.
-    #[serde(default = "search::params::default_min_cells_seen")]
-    pub min_cells_seen: u32,
-    pub discounted_return: f64,
-    pub steps: u32,
-    pub success: bool,
-    #[serde(default)]
-    pub declared: Option<usize>,
-    #[serde(default)]
-    pub objects_detected: usize,
-    /// Mean planning time per step (ms).
-    #[serde(default)]
-    pub planning_ms_per_step: f64,
-    /// Mean simulations per step.
-    #[serde(default)]
-    pub sims_per_step: f64,
-    #[serde(default)]
-    pub step_planning_ms: Vec<f64>,
-    #[serde(default)]
-    pub step_sims: Vec<u64>,
-    #[serde(default)]
-    pub wall_s: f64,
-    /// Set when the trial could not run or stopped on an error; such trials stay out of the tables.
-    #[serde(default)]
-    pub error: Option<String>,
+#[derive(clap::Subcommand)]
+pub enum ExperimentCommand {
+    /// Combine the shard folders of one experiment (`--shard I/N`) into one
+    /// folder with the tables of the unsharded run.
+    Merge(crate::merge::MergeArgs),
+}
+
+/// One slice of an experiment's trials: those at positions `index` modulo
+/// `count` in the full ordered job list (scene, then planner, then trial),
+/// so every shard gets a mix of scenes and planners and the slices are
+/// disjoint and cover everything.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    /// Whether the job at `position` of the full list belongs to this shard.
+    pub fn holds(&self, position: usize) -> bool {
+        position % self.count == self.index
+    }
+
+    /// The shard's own folder under `out`, so that array tasks given one
+    /// `--out` never write the same files.
+    pub fn folder(&self, out: &Path) -> PathBuf {
+        out.join(format!("shard-{}-of-{}", self.index, self.count))
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let usage = "expected I/N with 0 <= I < N, I counting from 0 like SLURM_ARRAY_TASK_ID (e.g. 0/4)";
+        let (i, n) = s.trim().split_once('/').ok_or(format!("`{s}`: {usage}"))?;
+        let parse = |x: &str| x.trim().parse::<usize>().map_err(|_| format!("`{s}`: {usage}"));
+        let (index, count) = (parse(i)?, parse(n)?);
+        if count == 0 || index >= count {
+            return Err(format!("`{s}`: {usage}"));
+        }
+        Ok(Shard { index, count })
+    }
 }
 
 /// `hidden` and `objects` shorthands expanded, duplicates dropped, order kept.
@@ -138,6 +157,18 @@ pub fn expand_scenes(list: &[String]) -> Vec<String> {
     out
 }
 
+/// Planners with duplicates dropped, first occurrence kept (a planner named
+/// twice must not run its trials twice).
+fn unique_planners(list: &[PlannerKind]) -> Vec<PlannerKind> {
+    let mut out: Vec<PlannerKind> = Vec::new();
+    for &p in list {
+        if !out.contains(&p) {
+            out.push(p);
+        }
+    }
+    out
+}
+
 /// FNV-1a, 64 bits, as 16 hex digits.
 pub fn fnv_hex(bytes: &[u8]) -> String {
     format!("{:016x}", fnv(bytes))
@@ -149,12 +180,32 @@ fn fnv(bytes: &[u8]) -> u64 {
     })
 }
 
-/// The hash stored with each trial: the config without its seed, the perception and the base seed.
-pub fn config_hash(cfg: &EpisodeConfig, perception: PerceptionKind, base_seed: u64) -> String {
+/// Hash of what a scene holds (room, furniture, objects, target, robot,
+/// overrides), whatever file it came from: moving the target changes it,
+/// reformatting the file or a comment does not. Its origin is left out so
+/// that a copied file hashes as the original.
+pub fn scene_hash(scene: &Scene) -> String {
+    let content = Scene {
+        origin: String::new(),
+        ..scene.clone()
+    };
+    fnv_hex(format!("{content:?}").as_bytes())
+}
+
+/// The hash stored with each trial: the config without its seed, the
+/// perception, the base seed, the scene's content and the program version.
+/// Two rows with one hash and one seed are the same deterministic trial.
+pub fn config_hash(
+    cfg: &EpisodeConfig,
+    perception: PerceptionKind,
+    base_seed: u64,
+    scene_hash: &str,
+) -> String {
     let mut c = cfg.clone();
     c.seed = 0;
     c.threads = 1;
-    let text = serde_json::to_string(&(c, perception, base_seed)).unwrap_or_default();
+    let text =
+        serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION)).unwrap_or_default();
     fnv_hex(text.as_bytes())
 }
 
@@ -166,29 +217,10 @@ pub fn trial_seed(base: u64, scene: &str, trial: usize) -> u64 {
     )
 }
 
-/// Reads `trials.jsonl`; unreadable lines (a line cut by an interruption) are reported and skipped.
-pub fn read_rows(path: &Path) -> anyhow::Result<(Vec<TrialRow>, Vec<String>)> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((Vec::new(), Vec::new())),
-        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
-    };
-    let mut rows = Vec::new();
-    let mut warnings = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str::<TrialRow>(line) {
-            Ok(r) => rows.push(r),
-            Err(e) => warnings.push(format!(
-                "{}:{}: skipped an unreadable line ({e})",
-                path.display(),
-                i + 1
-            )),
-        }
-    }
-    Ok((rows, warnings))
+/// Position of (scene, planner, trial) in the full ordered job list: scene
+/// major, then planner, then trial. Sharding and merging both use it.
+pub fn job_position(scene: usize, planner: usize, trial: usize, planners: usize, trials: usize) -> usize {
+    (scene * planners + planner) * trials + trial
 }
 
 struct Job {
@@ -199,148 +231,239 @@ struct Job {
     hash: String,
 }
 
+/// The scenes of a run, loaded, with their content hashes.
+struct Scenes {
+    /// (`--scenes` entry, scene, content hash), in order.
+    list: Vec<(String, Scene, String)>,
+}
+
+impl Scenes {
+    /// Loads every entry; two entries naming one scene are refused because
+    /// rows are keyed by the scene's name.
+    fn load(names: &[String]) -> anyhow::Result<Self> {
+        let mut list = Vec::new();
+        let mut seen = HashSet::new();
+        for n in names {
+            let s = load_scene(n)?;
+            anyhow::ensure!(
+                seen.insert(s.name.clone()),
+                "two scenes are named `{}` (the second from {n}): trials are keyed by scene name",
+                s.name
+            );
+            let h = scene_hash(&s);
+            list.push((n.clone(), s, h));
+        }
+        Ok(Self { list })
+    }
+}
+
 pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
-    let jsonl = args.out.join("trials.jsonl");
+    if let Some(ExperimentCommand::Merge(m)) = args.command {
+        return crate::merge::run(m);
+    }
+    let dir = match args.shard {
+        Some(s) => s.folder(&args.out),
+        None => args.out.clone(),
+    };
+    let prefer = if args.prefer_last { Prefer::Last } else { Prefer::First };
+    let jsonl = dir.join("trials.jsonl");
     if args.tables_only {
         anyhow::ensure!(
             jsonl.exists(),
             "{} does not exist: nothing to tabulate",
             jsonl.display()
         );
-        return write_and_print_tables(&args.out, &jsonl);
+        return tables_from_file(&dir, &jsonl, prefer);
     }
     anyhow::ensure!(!args.planners.is_empty(), "--planners is empty");
     anyhow::ensure!(args.trials >= 1, "--trials must be at least 1");
     let names = expand_scenes(&args.scenes);
     anyhow::ensure!(!names.is_empty(), "--scenes is empty");
-    let scenes: Vec<(String, Scene)> = names
-        .iter()
-        .map(|n| load_scene(n).map(|s| (n.clone(), s)))
-        .collect::<anyhow::Result<_>>()?;
-    let mut seen_names = HashSet::new();
-    for (arg, s) in &scenes {
-        anyhow::ensure!(
-            seen_names.insert(s.name.clone()),
-            "two scenes are named `{}` (the second from {arg}): trials are keyed by scene name",
-            s.name
-        );
-    }
-    let mut planners = args.planners.clone();
-    planners.dedup();
+    let scenes = Scenes::load(&names)?;
+    let planners = unique_planners(&args.planners);
 
     // A perception that cannot be built fails here, not once per trial.
-    crate::run::make_perceiver(args.solver.perception, &scenes[0].1, 0)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let (existing, warnings) = read_rows(&jsonl)?;
-    for w in &warnings {
-        eprintln!("warning: {w}");
-    }
-    // Trials that ended on an error are run again (the newer line wins in the tables).
-    let done: HashMap<(String, String, usize), String> = existing
-        .iter()
-        .filter(|r| r.error.is_none())
-        .map(|r| {
-            (
-                (r.scene.clone(), r.planner.clone(), r.trial),
-                r.config_hash.clone(),
-            )
-        })
+    crate::run::make_perceiver(args.solver.perception, &scenes.list[0].1, 0)?;
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let (existing, warnings) = trials::read_rows(&jsonl)?;
+    print_warnings(&warnings);
+    let all = plan_jobs(&args, &scenes, &planners)?;
+    let total = all.len();
+    let mine: Vec<Job> = all
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| args.shard.is_none_or(|s| s.holds(*i)))
+        .map(|(_, j)| j)
         .collect();
+    let in_shard = mine.len();
+    let (jobs, skipped) = jobs_to_run(mine, &existing, &scenes, &args, &jsonl)?;
+    print_warnings(&folder::record(&dir, &configuration(&args, &scenes, &planners))?);
 
-    // Every (scene, planner, trial) not yet in the file; a trial there under
-    // another configuration is refused rather than mixed into the tables.
-    let mut jobs = Vec::new();
-    let mut skipped = 0usize;
-    for (si, (_, scene)) in scenes.iter().enumerate() {
-        for &p in &planners {
-            for t in 0..args.trials {
-                let seed = trial_seed(args.seed, &scene.name, t);
-                let cfg = episode_config(scene, p, &args.solver, seed, 1)
-                    .with_context(|| format!("configuration for scene {}", scene.name))?;
-                let hash = config_hash(&cfg, args.solver.perception, args.seed);
-                match done.get(&(scene.name.clone(), p.name().to_string(), t)) {
-                    Some(h) if *h == hash => skipped += 1,
-                    Some(h) => anyhow::bail!(
-                        "{} already holds trial {t} of {} / {} under another configuration (hash {h}, now {hash}); use another --out or the same flags",
-                        jsonl.display(),
-                        scene.name,
-                        p.name()
-                    ),
-                    None => jobs.push(Job {
-                        scene: si,
-                        planner: p,
-                        trial: t,
-                        cfg,
-                        hash,
-                    }),
-                }
-            }
-        }
-    }
-    let settings = serde_json::json!({
-        "planners": planners.iter().map(|p| p.name()).collect::<Vec<_>>(),
-        "scenes": names,
-        "trials": args.trials,
-        "seed": args.seed,
-        "sims": args.solver.sims,
-        "time_ms": args.solver.time_ms,
-        "particles": args.solver.particles,
-        "n_odds": args.solver.n_odds,
-        "grid_resolution": args.solver.grid_resolution,
-        "perception": args.solver.perception.name(),
-    });
-    let settings_path = args.out.join("experiment.json");
-    std::fs::write(&settings_path, serde_json::to_string_pretty(&settings)?)
-        .with_context(|| format!("cannot write {}", settings_path.display()))?;
-
-    let n_jobs = args
-        .jobs
-        .unwrap_or_else(|| {
-            std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1)
-        })
-        .max(1);
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    if n_jobs > cores && jobs.iter().any(|j| j.cfg.time_ms.is_some()) {
-        eprintln!(
-            "warning: --jobs {n_jobs} > {cores} cores with a planning-time budget: trials share cores and plan fewer simulations"
-        );
-    }
+    let n_jobs = n_jobs(&args, &jobs);
+    let shard_note = match args.shard {
+        Some(s) => format!(", {in_shard} of them in shard {s}"),
+        None => String::new(),
+    };
     eprintln!(
-        "experiment: {} scenes x {} planners x {} trials = {} trials; {} already in {}, {} to run on {} jobs",
-        scenes.len(),
+        "experiment: {} scenes x {} planners x {} trials = {total} trials{shard_note}; {skipped} already in {}, {} to run on {n_jobs} jobs",
+        scenes.list.len(),
         planners.len(),
         args.trials,
-        scenes.len() * planners.len() * args.trials,
-        skipped,
         jsonl.display(),
         jobs.len(),
-        n_jobs
     );
     if !jobs.is_empty() {
         run_jobs(&args, &scenes, jobs, n_jobs, &jsonl)?;
     }
-    write_and_print_tables(&args.out, &jsonl)
+    tables_from_file(&dir, &jsonl, prefer)
 }
 
-fn run_jobs(
-    args: &ExperimentArgs,
-    scenes: &[(String, Scene)],
+fn print_warnings(warnings: &[String]) {
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
+/// The full ordered job list: every (scene, planner, trial), at the
+/// positions [`job_position`] gives.
+fn plan_jobs(args: &ExperimentArgs, scenes: &Scenes, planners: &[PlannerKind]) -> anyhow::Result<Vec<Job>> {
+    let mut jobs = Vec::new();
+    for (si, (_, scene, scene_h)) in scenes.list.iter().enumerate() {
+        for &p in planners {
+            for t in 0..args.trials {
+                let seed = trial_seed(args.seed, &scene.name, t);
+                let cfg = episode_config(scene, p, &args.solver, seed, 1)
+                    .with_context(|| format!("configuration for scene {}", scene.name))?;
+                let hash = config_hash(&cfg, args.solver.perception, args.seed, scene_h);
+                jobs.push(Job {
+                    scene: si,
+                    planner: p,
+                    trial: t,
+                    cfg,
+                    hash,
+                });
+            }
+        }
+    }
+    Ok(jobs)
+}
+
+/// The jobs not yet in the file and how many are. A trial there under
+/// another configuration is refused (with the reason) rather than mixed into
+/// the tables; trials that ended on an error run again.
+fn jobs_to_run(
     jobs: Vec<Job>,
-    n_jobs: usize,
+    existing: &[trials::Sourced],
+    scenes: &Scenes,
+    args: &ExperimentArgs,
     jsonl: &Path,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<(Vec<Job>, usize)> {
+    let done: HashMap<(&str, &str, usize), &TrialRow> = existing
+        .iter()
+        .map(|s| &s.row)
+        .filter(|r| r.error.is_none())
+        .map(|r| ((r.scene.as_str(), r.planner.as_str(), r.trial), r))
+        .collect();
+    let mut todo = Vec::new();
+    let mut skipped = 0;
+    for job in jobs {
+        let (_, scene, scene_h) = &scenes.list[job.scene];
+        match done.get(&(scene.name.as_str(), job.planner.name(), job.trial)) {
+            Some(row) if row.config_hash == job.hash => skipped += 1,
+            Some(row) => anyhow::bail!(
+                "{} already holds {} under another configuration: {} (hash {}, now {}); resume with the same flags, files and program, or use another --out",
+                jsonl.display(),
+                row.label(),
+                mismatch_reason(row, &job, scene_h, args),
+                row.config_hash,
+                job.hash
+            ),
+            None => todo.push(job),
+        }
+    }
+    Ok((todo, skipped))
+}
+
+/// Why a stored row's configuration differs from the job's, most telling
+/// cause first: the program, the scene's content, then a setting by name.
+fn mismatch_reason(row: &TrialRow, job: &Job, scene_h: &str, args: &ExperimentArgs) -> String {
+    if row.program_version.is_empty() {
+        return format!("it was run by a gpomcp older than {VERSION} that recorded no version");
+    }
+    if row.program_version != VERSION {
+        return format!("it was run by gpomcp {}, this is {VERSION}", row.program_version);
+    }
+    if row.scene_hash != scene_h {
+        return format!(
+            "the scene's content changed since (scene hash {} then, {scene_h} now): trials of an edited scene are not mixed with the old one's",
+            row.scene_hash
+        );
+    }
+    let c = &job.cfg;
+    let settings = [
+        ("--sims", row.sims.to_string(), c.sims.to_string()),
+        ("--time-ms", format!("{:?}", row.time_ms), format!("{:?}", c.time_ms)),
+        ("--particles", row.particles.to_string(), c.particles.to_string()),
+        ("--n-odds", row.n_odds.to_string(), c.params.n_odds.to_string()),
+        ("--grid-resolution", row.grid_resolution.to_string(), c.grid_resolution.to_string()),
+        ("--perception", row.perception.clone(), args.solver.perception.name().to_string()),
+        ("--min-cells-seen", row.min_cells_seen.to_string(), c.params.min_cells_seen.to_string()),
+    ];
+    settings
+        .iter()
+        .find(|(_, then, now)| then != now)
+        .map(|(flag, then, now)| format!("{flag} was {then}, now {now}"))
+        .unwrap_or_else(|| "other settings differ (the base seed, the scene's overrides or the search parameters)".into())
+}
+
+/// The configuration this invocation records in `experiment.json`.
+fn configuration(args: &ExperimentArgs, scenes: &Scenes, planners: &[PlannerKind]) -> Configuration {
+    Configuration {
+        program_version: VERSION.into(),
+        planners: planners.iter().map(|p| p.name().to_string()).collect(),
+        scenes: scenes.list.iter().map(|(n, _, _)| n.clone()).collect(),
+        scene_hashes: scenes
+            .list
+            .iter()
+            .map(|(n, _, h)| (n.clone(), h.clone()))
+            .collect::<BTreeMap<_, _>>(),
+        trials: args.trials,
+        seed: args.seed,
+        sims: args.solver.sims,
+        time_ms: args.solver.time_ms,
+        particles: args.solver.particles,
+        n_odds: args.solver.n_odds,
+        grid_resolution: args.solver.grid_resolution,
+        min_cells_seen: args.solver.min_cells_seen,
+        perception: args.solver.perception.name().into(),
+        shard: args.shard,
+    }
+}
+
+/// Trials at once: `--jobs`, else the cores; warns when a time budget would
+/// be shared by more trials than cores.
+fn n_jobs(args: &ExperimentArgs, jobs: &[Job]) -> usize {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let n = args.jobs.unwrap_or(cores).max(1);
+    if n > cores && jobs.iter().any(|j| j.cfg.time_ms.is_some()) {
+        eprintln!(
+            "warning: --jobs {n} > {cores} cores with a planning-time budget: trials share cores and plan fewer simulations"
+        );
+    }
+    n
+}
+
+/// Opens `trials.jsonl` for appending; a line cut short by an interruption
+/// gets its newline first, so that it cannot swallow the next row.
+fn open_for_append(jsonl: &Path) -> anyhow::Result<std::fs::File> {
     let mut file = std::fs::OpenOptions::new()
         .create(true)
         .read(true)
         .append(true)
         .open(jsonl)
         .with_context(|| format!("cannot open {}", jsonl.display()))?;
-    // A line cut short by an interruption must not swallow the next one.
     let len = file.metadata().map(|m| m.len()).unwrap_or(0);
     if len > 0 {
         let mut last = [0u8; 1];
@@ -352,18 +475,86 @@ fn run_jobs(
                 .with_context(|| format!("cannot write {}", jsonl.display()))?;
         }
     }
-    let tty = std::io::stderr().is_terminal();
-    let total = jobs.len();
-    let pb = if tty {
-        indicatif::ProgressBar::new(total as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{elapsed_precise} [{bar:30}] {pos}/{len} trials (eta {eta}) {msg}",
-    ) {
-        pb.set_style(style.progress_chars("=> "));
+    Ok(file)
+}
+
+/// Progress of the trials: a bar with the count and the time left on a
+/// terminal; on anything else (a log, a SLURM output file) no bar at all,
+/// only one plain line per finished trial with the count and the time left.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    tty: bool,
+    verbose: bool,
+    total: usize,
+    start: Instant,
+}
+
+impl Progress {
+    fn new(total: usize, verbose: bool) -> Self {
+        let tty = std::io::stderr().is_terminal();
+        let bar = if tty {
+            indicatif::ProgressBar::new(total as u64)
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} trials (eta {eta}) {msg}",
+        ) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        Self {
+            bar,
+            tty,
+            verbose,
+            total,
+            start: Instant::now(),
+        }
     }
+
+    /// One more trial done (`done` of them so far).
+    fn finished(&self, row: &TrialRow, done: usize) {
+        self.bar.inc(1);
+        self.bar.set_message(format!("last: {} {} #{} {}", row.scene, row.planner, row.trial, outcome(row)));
+        let left = self.time_left(done);
+        let msg = format!(
+            "[{done}/{}, {} left] {}",
+            self.total,
+            indicatif::HumanDuration(left),
+            trial_line(row)
+        );
+        if !self.tty {
+            eprintln!("{msg}");
+        } else if self.verbose {
+            self.bar.println(msg);
+        }
+    }
+
+    /// The time left if the remaining trials take as long as the finished ones did.
+    fn time_left(&self, done: usize) -> Duration {
+        let per = self.start.elapsed().as_secs_f64() / done.max(1) as f64;
+        Duration::from_secs_f64(per * self.total.saturating_sub(done) as f64)
+    }
+}
+
+fn outcome(r: &TrialRow) -> &'static str {
+    if r.error.is_some() {
+        "error"
+    } else if r.success {
+        "success"
+    } else {
+        "failure"
+    }
+}
+
+fn run_jobs(
+    args: &ExperimentArgs,
+    scenes: &Scenes,
+    jobs: Vec<Job>,
+    n_jobs: usize,
+    jsonl: &Path,
+) -> anyhow::Result<()> {
+    let file = open_for_append(jsonl)?;
+    let progress = Progress::new(jobs.len(), args.verbose);
     let sink = Mutex::new((file, 0usize, None::<anyhow::Error>));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(n_jobs)
@@ -375,48 +566,24 @@ fn run_jobs(
             if sink.lock().map(|s| s.2.is_some()).unwrap_or(true) {
                 return; // writing failed: stop starting trials
             }
-            let (arg, scene) = &scenes[job.scene];
-            let row = run_trial(arg, scene, job, perception);
-            let line = serde_json::to_string(&row).map(|mut l| {
-                l.push('\n');
-                l
-            });
+            let (arg, scene, scene_h) = &scenes.list[job.scene];
+            let row = run_trial(arg, scene, scene_h, job, perception);
             let Ok(mut s) = sink.lock() else { return };
-            let written = line.map_err(anyhow::Error::from).and_then(|l| {
-                s.0.write_all(l.as_bytes())?;
-                s.0.flush()?;
-                Ok(())
-            });
-            if let Err(e) = written {
-                s.2.get_or_insert(e.context(format!("cannot append to {}", jsonl.display())));
+            if let Err(e) = append_row(&mut s.0, &row) {
+                s.2.get_or_insert(e.context(format!(
+                    "{} was not saved to {} (the rows before it are kept; it runs again on resume)",
+                    row.label(),
+                    jsonl.display()
+                )));
                 return;
             }
             s.1 += 1;
             let done = s.1;
             drop(s);
-            pb.inc(1);
-            pb.set_message(format!(
-                "last: {} {} #{} {}",
-                row.scene,
-                row.planner,
-                row.trial,
-                if row.error.is_some() {
-                    "error"
-                } else if row.success {
-                    "success"
-                } else {
-                    "failure"
-                }
-            ));
-            let msg = format!("[{done}/{total}] {}", trial_line(&row));
-            if !tty {
-                eprintln!("{msg}");
-            } else if args.verbose {
-                pb.println(msg);
-            }
+            progress.finished(&row, done);
         })
     });
-    pb.finish_and_clear();
+    progress.bar.finish_and_clear();
     let (_, _, err) = sink
         .into_inner()
         .map_err(|_| anyhow::anyhow!("a trial thread panicked while writing"))?;
@@ -424,6 +591,15 @@ fn run_jobs(
         Some(e) => Err(e),
         None => Ok(()),
     }
+}
+
+/// Appends one row as one line, in one write, flushed.
+fn append_row(file: &mut std::fs::File, row: &TrialRow) -> anyhow::Result<()> {
+    let mut line = serde_json::to_string(row)?;
+    line.push('\n');
+    file.write_all(line.as_bytes())?;
+    file.flush()?;
+    Ok(())
 }
 
 fn trial_line(r: &TrialRow) -> String {
@@ -434,7 +610,7 @@ fn trial_line(r: &TrialRow) -> String {
             r.scene,
             r.planner,
             r.trial,
-            if r.success { "success" } else { "failure" },
+            outcome(r),
             r.discounted_return,
             r.steps,
             r.planning_ms_per_step,
@@ -444,7 +620,13 @@ fn trial_line(r: &TrialRow) -> String {
 }
 
 /// One trial; never fails (errors and panics go into the row).
-fn run_trial(arg: &str, scene: &Scene, job: &Job, perception: PerceptionKind) -> TrialRow {
+fn run_trial(
+    arg: &str,
+    scene: &Scene,
+    scene_h: &str,
+    job: &Job,
+    perception: PerceptionKind,
+) -> TrialRow {
     let cfg = &job.cfg;
     let start = Instant::now();
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -457,6 +639,8 @@ fn run_trial(arg: &str, scene: &Scene, job: &Job, perception: PerceptionKind) ->
         trial: job.trial,
         seed: cfg.seed,
         config_hash: job.hash.clone(),
+        scene_hash: scene_h.to_string(),
+        program_version: VERSION.into(),
         sims: cfg.sims,
         time_ms: cfg.time_ms,
         particles: cfg.particles,
@@ -496,38 +680,51 @@ fn run_trial(arg: &str, scene: &Scene, job: &Job, perception: PerceptionKind) ->
     row
 }
 
-/// One row per (scene, planner, trial): the last one in the file (a retried trial supersedes its error).
-pub fn latest_rows(rows: Vec<TrialRow>) -> Vec<TrialRow> {
-    let mut index: HashMap<(String, String, usize), usize> = HashMap::new();
-    let mut out: Vec<TrialRow> = Vec::new();
-    for r in rows {
-        match index.get(&(r.scene.clone(), r.planner.clone(), r.trial)) {
-            Some(&i) => out[i] = r,
-            None => {
-                index.insert((r.scene.clone(), r.planner.clone(), r.trial), out.len());
-                out.push(r);
-            }
-        }
-    }
-    out
+/// Reads `trials.jsonl`, reduces it to one row per trial and writes the tables.
+fn tables_from_file(dir: &Path, jsonl: &Path, prefer: Prefer) -> anyhow::Result<()> {
+    let (rows, warnings) = trials::read_rows(jsonl)?;
+    print_warnings(&warnings);
+    anyhow::ensure!(!rows.is_empty(), "{} holds no trials", jsonl.display());
+    let (rows, warnings) = trials::one_per_trial(rows, prefer);
+    print_warnings(&warnings);
+    tabulate(dir, &rows)
 }
 
-fn write_and_print_tables(dir: &Path, jsonl: &Path) -> anyhow::Result<()> {
-    let (rows, warnings) = read_rows(jsonl)?;
-    for w in &warnings {
-        eprintln!("warning: {w}");
+/// Writes `table.md` and `table.csv` (each atomically; one that fails does
+/// not stop the other, and the error names what was not written) and prints
+/// the Markdown.
+pub fn tabulate(dir: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
+    let t = table::Tables::from_rows(rows);
+    for ((scene, planner), c) in &t.cells {
+        if c.hashes.len() > 1 {
+            eprintln!(
+                "warning: {scene} / {planner} mixes trials of {} configurations (see {}); its cell is marked",
+                c.hashes.len(),
+                dir.join(folder::FILE).display()
+            );
+        }
     }
-    anyhow::ensure!(!rows.is_empty(), "{} holds no trials", jsonl.display());
-    let rows = latest_rows(rows);
-    let t = table::Tables::from_rows(&rows);
     let md = t.markdown(&dir.display().to_string());
-    let md_path = dir.join("table.md");
-    std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
-    let csv_path = dir.join("table.csv");
-    std::fs::write(&csv_path, t.csv())
-        .with_context(|| format!("cannot write {}", csv_path.display()))?;
+    let files = [("table.md", md.clone()), ("table.csv", t.csv())];
+    let failures: Vec<String> = files
+        .iter()
+        .filter_map(|(name, text)| {
+            crate::atomic::write(&dir.join(name), text.as_bytes())
+                .err()
+                .map(|e| format!("{e:#}"))
+        })
+        .collect();
     print!("{md}");
-    eprintln!("wrote {} and {}", md_path.display(), csv_path.display());
+    anyhow::ensure!(
+        failures.is_empty(),
+        "{} (trials.jsonl is unchanged: `--tables-only` writes the tables again)",
+        failures.join("; ")
+    );
+    eprintln!(
+        "wrote {} and {}",
+        dir.join("table.md").display(),
+        dir.join("table.csv").display()
+    );
     Ok(())
 }
 
@@ -575,9 +772,47 @@ mod tests {
             sims: 7,
             ..EpisodeConfig::default()
         };
-        let h = |c: &EpisodeConfig| config_hash(c, PerceptionKind::Oracle, 0);
+        let h = |c: &EpisodeConfig| config_hash(c, PerceptionKind::Oracle, 0, "s");
         assert_eq!(h(&a), h(&b), "the seed is not part of the hash");
         assert_ne!(h(&a), h(&c));
-        assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0));
+        assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0, "s"));
+        assert_ne!(h(&a), config_hash(&a, PerceptionKind::Oracle, 0, "t"), "the scene's content is");
+    }
+
+    #[test]
+    fn the_scene_hash_follows_content_not_origin() {
+        let s = Scene::builtin("hidden_1").unwrap();
+        let mut copy = s.clone();
+        copy.origin = "/elsewhere/hidden_1.toml".into();
+        assert_eq!(scene_hash(&s), scene_hash(&copy));
+        assert_eq!(scene_hash(&s), scene_hash(&Scene::builtin("hidden_1").unwrap()));
+        let mut moved = s.clone();
+        let t = moved.target;
+        moved.objects[t].obox.center.x += 0.1;
+        assert_ne!(scene_hash(&s), scene_hash(&moved));
+    }
+
+    #[test]
+    fn shards_partition_the_job_list() {
+        assert_eq!("1/4".parse::<Shard>(), Ok(Shard { index: 1, count: 4 }));
+        for bad in ["4/4", "0/0", "1", "a/2", "-1/2", ""] {
+            let e = bad.parse::<Shard>().unwrap_err();
+            assert!(e.contains("0 <= I < N"), "{bad}: {e}");
+        }
+        let shards: Vec<Shard> = (0..3).map(|index| Shard { index, count: 3 }).collect();
+        for pos in 0..20 {
+            assert_eq!(shards.iter().filter(|s| s.holds(pos)).count(), 1);
+        }
+        assert_eq!(job_position(1, 0, 2, 2, 3), 8);
+        assert_eq!(
+            Shard { index: 2, count: 4 }.folder(Path::new("out")),
+            Path::new("out/shard-2-of-4")
+        );
+    }
+
+    #[test]
+    fn a_planner_named_twice_runs_once() {
+        use PlannerKind::*;
+        assert_eq!(unique_planners(&[Pomcp, GpomcpM, Pomcp]), [Pomcp, GpomcpM]);
     }
 }

@@ -4,12 +4,16 @@
 //! tables), `bench` (solver and world throughput, classic POMDPs), `render`
 //! (pictures of a scene).
 
+mod atomic;
 mod bench;
 mod experiment;
+mod folder;
+mod merge;
 mod render;
 mod report;
 mod run;
 mod table;
+mod trials;
 
 use clap::{Parser, Subcommand};
 
@@ -28,7 +32,8 @@ struct Cli {
 enum Command {
     /// Run one object-search episode in the simulator and write a report folder.
     Run(run::RunArgs),
-    /// Planners x scenes x trials: trials.jsonl (resumable) and the paper's tables.
+    /// Planners x scenes x trials: trials.jsonl (resumable) and the paper's tables;
+    /// `--shard I/N` runs one slice, `experiment merge` combines the slices.
     Experiment(experiment::ExperimentArgs),
     /// Benchmark a planner on a classic POMDP (or the world's hot paths).
     Bench(bench::BenchArgs),

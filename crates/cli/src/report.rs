@@ -31,6 +31,10 @@ pub struct EpisodeReport {
     /// Picture file per step (relative to the folder), `None` where none was drawn.
     pub pictures: Vec<Option<String>>,
     pub warnings: Vec<String>,
+    /// Files of the final report that could not be written, with the cause
+    /// (not part of `episode.json`: it is what `episode.json` may lack).
+    #[serde(skip)]
+    pub not_written: Vec<String>,
 }
 
 pub struct ReportWriter {
@@ -70,6 +74,7 @@ impl ReportWriter {
                 error: None,
                 pictures: Vec::new(),
                 warnings: Vec::new(),
+                not_written: Vec::new(),
             },
             steps: Vec::new(),
             target_known: Vec::new(),
@@ -82,14 +87,12 @@ impl ReportWriter {
         self.dir.join("episode.json")
     }
 
-    /// Writes `episode.json` through a temporary file, so a reader never sees half of it.
+    /// Writes `episode.json` atomically, so a reader (or a full disk) never
+    /// leaves half of it: the previous complete version stays until the new
+    /// one is whole.
     fn write_json(&self) -> anyhow::Result<()> {
-        let r = self.snapshot();
-        let path = self.json_path();
-        let tmp = self.dir.join("episode.json.tmp");
-        let text = serde_json::to_string_pretty(&r).context("serialising the episode")?;
-        std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
+        let text = serde_json::to_string_pretty(&self.snapshot()).context("serialising the episode")?;
+        crate::atomic::write(&self.json_path(), text.as_bytes())
     }
 
     /// The report as it stands, with the steps so far as its log while none came back.
@@ -101,11 +104,10 @@ impl ReportWriter {
         r
     }
 
-    /// Writes `index.html` (also while the episode runs, so an interrupted run can be looked at).
+    /// Writes `index.html` atomically (also while the episode runs, so an
+    /// interrupted run can be looked at).
     fn write_index(&self) -> anyhow::Result<()> {
-        let path = self.dir.join("index.html");
-        std::fs::write(&path, self.index_html())
-            .with_context(|| format!("cannot write {}", path.display()))
+        crate::atomic::write(&self.dir.join("index.html"), self.index_html().as_bytes())
     }
 
     /// The log of the steps seen so far, for an episode that never returned one.
@@ -141,12 +143,11 @@ impl ReportWriter {
         let mut pic = None;
         if self.pictures_on {
             let name = format!("step_{:03}.png", view.log.step);
-            match draw_step(
-                view,
-                &self.report.config,
-                self.px_per_m,
-                &self.dir.join(&name),
-            ) {
+            // Through a temporary file: a failed picture leaves no truncated PNG.
+            let drawn = crate::atomic::write_with(&self.dir.join(&name), |tmp| {
+                draw_step(view, &self.report.config, self.px_per_m, tmp)
+            });
+            match drawn {
                 Ok(()) => pic = Some(name),
                 Err(e) => self
                     .report
@@ -163,8 +164,12 @@ impl ReportWriter {
         }
     }
 
-    /// Writes the final `episode.json` and `index.html`. `Err` of the episode is its error text.
-    pub fn finish(mut self, result: Result<EpisodeLog, String>) -> anyhow::Result<EpisodeReport> {
+    /// Writes the final `episode.json` and `index.html`. `Err` of the episode
+    /// is its error text. A file that cannot be written does not stop the
+    /// others: each failure is listed in [`EpisodeReport::not_written`] (the
+    /// previous version of that file, if any, is kept), so the caller can
+    /// still print the result and say what is missing.
+    pub fn finish(mut self, result: Result<EpisodeLog, String>) -> EpisodeReport {
         match result {
             Ok(log) => {
                 self.report.status = if log.error.is_some() {
@@ -184,9 +189,12 @@ impl ReportWriter {
             }
         }
         // The episode is the valuable part: write it before anything else.
-        self.write_json()?;
-        self.write_index()?;
-        Ok(self.report)
+        let failures: Vec<String> = [self.write_json(), self.write_index()]
+            .into_iter()
+            .filter_map(|r| r.err().map(|e| format!("{e:#}")))
+            .collect();
+        self.report.not_written = failures;
+        self.report
     }
 
     fn index_html(&self) -> String {

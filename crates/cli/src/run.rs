@@ -293,40 +293,60 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "the episode panicked: {}",
             panic_message(&panic)
         ))),
-    }
-    .with_context(|| format!("writing the report in {}", dir.display()))?;
+    };
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
+    // The result is printed even when the report could not be saved, so that
+    // a full disk never loses it silently.
+    if let Some(log) = &report.log {
+        print_summary(&scene, log, &dir);
+    }
+    check_written(&report, &dir)?;
     match &report.log {
-        Some(log) => {
-            println!(
-                "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
-                if log.success { "SUCCESS" } else { "FAILURE" },
-                scene.name,
-                log.discounted_return,
+        Some(log) => match &log.error {
+            Some(e) => anyhow::bail!(
+                "the episode stopped after {} steps on an error: {e} (report kept in {})",
                 log.n_steps,
-                log.declared
-                    .map_or("nothing".to_string(), |i| format!("object_{i}")),
-                log.objects_detected,
-                mean(log.steps.iter().map(|s| s.planning_ms)),
-            );
-            println!("report: {}", dir.join("index.html").display());
-            if let Some(e) = &log.error {
-                anyhow::bail!(
-                    "the episode stopped after {} steps on an error: {e} (report kept in {})",
-                    log.n_steps,
-                    dir.display()
-                );
-            }
-            Ok(())
-        }
+                dir.display()
+            ),
+            None => Ok(()),
+        },
         None => anyhow::bail!(
             "{} (episode.json written in {})",
             report.error.as_deref().unwrap_or("episode failed"),
             dir.display()
         ),
     }
+}
+
+/// The closing lines of `run`: the outcome and where the report is.
+fn print_summary(scene: &Scene, log: &EpisodeLog, dir: &Path) {
+    println!(
+        "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
+        if log.success { "SUCCESS" } else { "FAILURE" },
+        scene.name,
+        log.discounted_return,
+        log.n_steps,
+        log.declared
+            .map_or("nothing".to_string(), |i| format!("object_{i}")),
+        log.objects_detected,
+        mean(log.steps.iter().map(|s| s.planning_ms)),
+    );
+    println!("report: {}", dir.join("index.html").display());
+}
+
+/// An error naming every report file that could not be written (each keeps
+/// its previous complete version, if it had one), `Ok` when all were.
+fn check_written(report: &EpisodeReport, dir: &Path) -> anyhow::Result<()> {
+    if report.not_written.is_empty() {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "the report in {} is incomplete: {} (the files written before are kept, each whole)",
+        dir.display(),
+        report.not_written.join("; ")
+    )
 }
 
 pub fn mean(xs: impl Iterator<Item = f64>) -> f64 {

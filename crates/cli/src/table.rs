@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 
 use pomdp::RunningStats;
 
-use crate::experiment::TrialRow;
+use crate::trials::TrialRow;
 
 /// Planners in the paper's column order; unknown names follow alphabetically.
 const PLANNER_ORDER: [&str; 4] = ["gpomcp_m", "gpomcp_b", "pomcp_f", "pomcp"];
