@@ -110,7 +110,10 @@ mod tests {
     fn the_temporary_name_keeps_the_extension() {
         let t = temp_path(Path::new("/r/step_001.png"));
         let name = t.file_name().unwrap().to_string_lossy().into_owned();
-        assert!(name.starts_with(".step_001.") && name.ends_with(".tmp.png"), "{name}");
+        assert!(
+            name.starts_with(".step_001.") && name.ends_with(".tmp.png"),
+            "{name}"
+        );
         assert_eq!(t.parent(), Some(Path::new("/r")));
     }
 }

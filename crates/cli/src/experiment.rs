@@ -116,9 +116,14 @@ impl std::str::FromStr for Shard {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, String> {
-        let usage = "expected I/N with 0 <= I < N, I counting from 0 like SLURM_ARRAY_TASK_ID (e.g. 0/4)";
+        let usage =
+            "expected I/N with 0 <= I < N, I counting from 0 like SLURM_ARRAY_TASK_ID (e.g. 0/4)";
         let (i, n) = s.trim().split_once('/').ok_or(format!("`{s}`: {usage}"))?;
-        let parse = |x: &str| x.trim().parse::<usize>().map_err(|_| format!("`{s}`: {usage}"));
+        let parse = |x: &str| {
+            x.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("`{s}`: {usage}"))
+        };
         let (index, count) = (parse(i)?, parse(n)?);
         if count == 0 || index >= count {
             return Err(format!("`{s}`: {usage}"));
@@ -219,7 +224,13 @@ pub fn trial_seed(base: u64, scene: &str, trial: usize) -> u64 {
 
 /// Position of (scene, planner, trial) in the full ordered job list: scene
 /// major, then planner, then trial. Sharding and merging both use it.
-pub fn job_position(scene: usize, planner: usize, trial: usize, planners: usize, trials: usize) -> usize {
+pub fn job_position(
+    scene: usize,
+    planner: usize,
+    trial: usize,
+    planners: usize,
+    trials: usize,
+) -> usize {
     (scene * planners + planner) * trials + trial
 }
 
@@ -265,7 +276,11 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         Some(s) => s.folder(&args.out),
         None => args.out.clone(),
     };
-    let prefer = if args.prefer_last { Prefer::Last } else { Prefer::First };
+    let prefer = if args.prefer_last {
+        Prefer::Last
+    } else {
+        Prefer::First
+    };
     let jsonl = dir.join("trials.jsonl");
     if args.tables_only {
         anyhow::ensure!(
@@ -297,7 +312,10 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         .collect();
     let in_shard = mine.len();
     let (jobs, skipped) = jobs_to_run(mine, &existing, &scenes, &args, &jsonl)?;
-    print_warnings(&folder::record(&dir, &configuration(&args, &scenes, &planners))?);
+    print_warnings(&folder::record(
+        &dir,
+        &configuration(&args, &scenes, &planners),
+    )?);
 
     let n_jobs = n_jobs(&args, &jobs);
     let shard_note = match args.shard {
@@ -326,7 +344,11 @@ fn print_warnings(warnings: &[String]) {
 
 /// The full ordered job list: every (scene, planner, trial), at the
 /// positions [`job_position`] gives.
-fn plan_jobs(args: &ExperimentArgs, scenes: &Scenes, planners: &[PlannerKind]) -> anyhow::Result<Vec<Job>> {
+fn plan_jobs(
+    args: &ExperimentArgs,
+    scenes: &Scenes,
+    planners: &[PlannerKind],
+) -> anyhow::Result<Vec<Job>> {
     let mut jobs = Vec::new();
     for (si, (_, scene, scene_h)) in scenes.list.iter().enumerate() {
         for &p in planners {
@@ -391,7 +413,10 @@ fn mismatch_reason(row: &TrialRow, job: &Job, scene_h: &str, args: &ExperimentAr
         return format!("it was run by a gpomcp older than {VERSION} that recorded no version");
     }
     if row.program_version != VERSION {
-        return format!("it was run by gpomcp {}, this is {VERSION}", row.program_version);
+        return format!(
+            "it was run by gpomcp {}, this is {VERSION}",
+            row.program_version
+        );
     }
     if row.scene_hash != scene_h {
         return format!(
@@ -402,22 +427,53 @@ fn mismatch_reason(row: &TrialRow, job: &Job, scene_h: &str, args: &ExperimentAr
     let c = &job.cfg;
     let settings = [
         ("--sims", row.sims.to_string(), c.sims.to_string()),
-        ("--time-ms", format!("{:?}", row.time_ms), format!("{:?}", c.time_ms)),
-        ("--particles", row.particles.to_string(), c.particles.to_string()),
-        ("--n-odds", row.n_odds.to_string(), c.params.n_odds.to_string()),
-        ("--grid-resolution", row.grid_resolution.to_string(), c.grid_resolution.to_string()),
-        ("--perception", row.perception.clone(), args.solver.perception.name().to_string()),
-        ("--min-cells-seen", row.min_cells_seen.to_string(), c.params.min_cells_seen.to_string()),
+        (
+            "--time-ms",
+            format!("{:?}", row.time_ms),
+            format!("{:?}", c.time_ms),
+        ),
+        (
+            "--particles",
+            row.particles.to_string(),
+            c.particles.to_string(),
+        ),
+        (
+            "--n-odds",
+            row.n_odds.to_string(),
+            c.params.n_odds.to_string(),
+        ),
+        (
+            "--grid-resolution",
+            row.grid_resolution.to_string(),
+            c.grid_resolution.to_string(),
+        ),
+        (
+            "--perception",
+            row.perception.clone(),
+            args.solver.perception.name().to_string(),
+        ),
+        (
+            "--min-cells-seen",
+            row.min_cells_seen.to_string(),
+            c.params.min_cells_seen.to_string(),
+        ),
     ];
     settings
         .iter()
         .find(|(_, then, now)| then != now)
         .map(|(flag, then, now)| format!("{flag} was {then}, now {now}"))
-        .unwrap_or_else(|| "other settings differ (the base seed, the scene's overrides or the search parameters)".into())
+        .unwrap_or_else(|| {
+            "other settings differ (the base seed, the scene's overrides or the search parameters)"
+                .into()
+        })
 }
 
 /// The configuration this invocation records in `experiment.json`.
-fn configuration(args: &ExperimentArgs, scenes: &Scenes, planners: &[PlannerKind]) -> Configuration {
+fn configuration(
+    args: &ExperimentArgs,
+    scenes: &Scenes,
+    planners: &[PlannerKind],
+) -> Configuration {
     Configuration {
         program_version: VERSION.into(),
         planners: planners.iter().map(|p| p.name().to_string()).collect(),
@@ -514,7 +570,13 @@ impl Progress {
     /// One more trial done (`done` of them so far).
     fn finished(&self, row: &TrialRow, done: usize) {
         self.bar.inc(1);
-        self.bar.set_message(format!("last: {} {} #{} {}", row.scene, row.planner, row.trial, outcome(row)));
+        self.bar.set_message(format!(
+            "last: {} {} #{} {}",
+            row.scene,
+            row.planner,
+            row.trial,
+            outcome(row)
+        ));
         let left = self.time_left(done);
         let msg = format!(
             "[{done}/{}, {} left] {}",
@@ -776,7 +838,11 @@ mod tests {
         assert_eq!(h(&a), h(&b), "the seed is not part of the hash");
         assert_ne!(h(&a), h(&c));
         assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0, "s"));
-        assert_ne!(h(&a), config_hash(&a, PerceptionKind::Oracle, 0, "t"), "the scene's content is");
+        assert_ne!(
+            h(&a),
+            config_hash(&a, PerceptionKind::Oracle, 0, "t"),
+            "the scene's content is"
+        );
     }
 
     #[test]
@@ -785,7 +851,10 @@ mod tests {
         let mut copy = s.clone();
         copy.origin = "/elsewhere/hidden_1.toml".into();
         assert_eq!(scene_hash(&s), scene_hash(&copy));
-        assert_eq!(scene_hash(&s), scene_hash(&Scene::builtin("hidden_1").unwrap()));
+        assert_eq!(
+            scene_hash(&s),
+            scene_hash(&Scene::builtin("hidden_1").unwrap())
+        );
         let mut moved = s.clone();
         let t = moved.target;
         moved.objects[t].obox.center.x += 0.1;

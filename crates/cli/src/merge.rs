@@ -62,7 +62,11 @@ pub fn run(args: MergeArgs) -> anyhow::Result<()> {
             all.push(r);
         }
     }
-    let prefer = if args.prefer_last { Prefer::Last } else { Prefer::First };
+    let prefer = if args.prefer_last {
+        Prefer::Last
+    } else {
+        Prefer::First
+    };
     let rows = merged_rows(all, &config, count, prefer, args.partial)?;
     write_merged(&args.out, &shards, &config, &rows)
 }
@@ -88,7 +92,11 @@ fn read_shard(dir: &Path) -> anyhow::Result<ShardDir> {
         "{} records {} configurations{}: a shard folder must hold one (it was resumed with other settings, or by an older gpomcp); rerun that shard into a fresh folder",
         dir.join(folder::FILE).display(),
         file.configurations.len(),
-        if configs.len() < file.configurations.len() { " of which some are from an older gpomcp" } else { "" }
+        if configs.len() < file.configurations.len() {
+            " of which some are from an older gpomcp"
+        } else {
+            ""
+        }
     );
     let config = configs.into_iter().next().context("one configuration")?;
     let shard = config.shard.with_context(|| {
@@ -158,7 +166,10 @@ fn check_all_shards(shards: &[ShardDir], partial: bool) -> anyhow::Result<()> {
         "shard {} not given (folders shard-I-of-{n})",
         missing.join(", ")
     );
-    anyhow::ensure!(partial, "{msg}: give all {n} shard folders, or --partial for a partial table");
+    anyhow::ensure!(
+        partial,
+        "{msg}: give all {n} shard folders, or --partial for a partial table"
+    );
     eprintln!("warning: {msg}; merging the others (--partial)");
     Ok(())
 }
@@ -175,7 +186,10 @@ fn locate(row: &TrialRow, c: &Configuration) -> Result<usize, String> {
         ));
     };
     if row.trial >= c.trials {
-        return Err(format!("it is beyond the {} trials of the configuration", c.trials));
+        return Err(format!(
+            "it is beyond the {} trials of the configuration",
+            c.trials
+        ));
     }
     Ok(job_position(si, pi, row.trial, c.planners.len(), c.trials))
 }
@@ -183,8 +197,14 @@ fn locate(row: &TrialRow, c: &Configuration) -> Result<usize, String> {
 /// Checks that a shard's row is one its configuration and shard index would
 /// have produced; refuses it otherwise, naming file and line.
 fn check_row(r: &Sourced, c: &Configuration, shard: Shard, dir: &Path) -> anyhow::Result<()> {
-    let pos = locate(&r.row, c)
-        .map_err(|why| anyhow::anyhow!("{}: {} does not belong in {}: {why}", r.at, r.row.label(), dir.display()))?;
+    let pos = locate(&r.row, c).map_err(|why| {
+        anyhow::anyhow!(
+            "{}: {} does not belong in {}: {why}",
+            r.at,
+            r.row.label(),
+            dir.display()
+        )
+    })?;
     anyhow::ensure!(
         shard.holds(pos),
         "{}: {} belongs to shard {}/{}, not to shard {shard} whose folder holds it",

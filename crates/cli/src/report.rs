@@ -91,7 +91,8 @@ impl ReportWriter {
     /// leaves half of it: the previous complete version stays until the new
     /// one is whole.
     fn write_json(&self) -> anyhow::Result<()> {
-        let text = serde_json::to_string_pretty(&self.snapshot()).context("serialising the episode")?;
+        let text =
+            serde_json::to_string_pretty(&self.snapshot()).context("serialising the episode")?;
         crate::atomic::write(&self.json_path(), text.as_bytes())
     }
 

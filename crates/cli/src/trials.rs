@@ -189,7 +189,10 @@ fn duplicate_warning(first: &Sourced, second: &Sourced, prefer: Prefer) -> Strin
         "a DIFFERENT outcome"
     };
     let choice = match prefer {
-        Prefer::First => format!("kept the first ({}; --prefer-last keeps the last)", first.at),
+        Prefer::First => format!(
+            "kept the first ({}; --prefer-last keeps the last)",
+            first.at
+        ),
         Prefer::Last => format!("kept the last ({}, --prefer-last)", second.at),
     };
     format!(
@@ -214,7 +217,10 @@ mod tests {
     }
 
     fn src(at: &str, r: TrialRow) -> Sourced {
-        Sourced { at: at.into(), row: r }
+        Sourced {
+            at: at.into(),
+            row: r,
+        }
     }
 
     #[test]
@@ -249,12 +255,19 @@ mod tests {
         };
         let (kept, warnings) = one_per_trial(rows(), Prefer::First);
         let rets: Vec<f64> = kept.iter().map(|r| r.discounted_return).collect();
-        assert_eq!(rets, [1.0, 7.0], "the first result; the retry beats the error");
+        assert_eq!(
+            rets,
+            [1.0, 7.0],
+            "the first result; the retry beats the error"
+        );
         assert_eq!(warnings.len(), 1, "{warnings:?}");
         assert!(warnings[0].starts_with("f:3: a second row for trial 0 of hidden_1 / pomcp"));
         assert!(warnings[0].contains("DIFFERENT") && warnings[0].contains("kept the first (f:1"));
         let (kept, _) = one_per_trial(rows(), Prefer::Last);
         assert_eq!(kept[0].discounted_return, 2.0);
-        assert_eq!(kept[1].discounted_return, 7.0, "an error never replaces a result");
+        assert_eq!(
+            kept[1].discounted_return, 7.0,
+            "an error never replaces a result"
+        );
     }
 }

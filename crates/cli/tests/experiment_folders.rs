@@ -56,8 +56,14 @@ fn run_shards(out: &Path, n: usize, indices: &[usize], extra: &[&str]) -> Vec<Pa
 
 /// Position of a row in the full job list (scene, then planner, then trial).
 fn position(r: &serde_json::Value) -> usize {
-    let s = ["hidden_1", "hidden_2"].iter().position(|x| r["scene"] == *x).unwrap();
-    let pl = ["gpomcp_m", "pomcp"].iter().position(|x| r["planner"] == *x).unwrap();
+    let s = ["hidden_1", "hidden_2"]
+        .iter()
+        .position(|x| r["scene"] == *x)
+        .unwrap();
+    let pl = ["gpomcp_m", "pomcp"]
+        .iter()
+        .position(|x| r["planner"] == *x)
+        .unwrap();
     (s * 2 + pl) * 3 + r["trial"].as_u64().unwrap() as usize
 }
 
@@ -84,7 +90,12 @@ fn shards_merge_into_the_unsharded_run_trial_by_trial() {
         assert_eq!(rec["configurations"][0]["shard"]["count"], 3);
     }
     let shard_args: Vec<String> = shards.iter().map(|s| p(s)).collect();
-    let mut merge = vec!["experiment".to_string(), "merge".into(), "--out".into(), p(&out)];
+    let mut merge = vec![
+        "experiment".to_string(),
+        "merge".into(),
+        "--out".into(),
+        p(&out),
+    ];
     merge.extend(shard_args.iter().rev().cloned()); // any order
     let (so, _) = ok_s(&merge);
     let merged = json_lines(&out.join("trials.jsonl"));
@@ -110,7 +121,10 @@ fn shards_merge_into_the_unsharded_run_trial_by_trial() {
     let mut resume = sweep(&[]);
     resume.extend(["--out".into(), p(&out)]);
     let (_, se) = ok_s(&resume);
-    assert!(se.contains("12 already in") && se.contains("0 to run"), "{se}");
+    assert!(
+        se.contains("12 already in") && se.contains("0 to run"),
+        "{se}"
+    );
     // A merge can be redone over its own output.
     ok_s(&merge);
 }
@@ -123,14 +137,22 @@ fn merge_refuses_shards_that_do_not_belong_together() {
     let b = run_shards(&dir.join("b"), 3, &[1], &["--seed", "5"]);
     let m = p(&dir.join("m"));
     let merge = |dirs: &[&PathBuf], extra: &[&str]| {
-        let mut v: Vec<String> = vec!["experiment".into(), "merge".into(), "--out".into(), m.clone()];
+        let mut v: Vec<String> = vec![
+            "experiment".into(),
+            "merge".into(),
+            "--out".into(),
+            m.clone(),
+        ];
         v.extend(extra.iter().map(|s| s.to_string()));
         v.extend(dirs.iter().map(|d| p(d)));
         v
     };
     // Another configuration: the folder and the key are named.
     let se = fails_s(&merge(&[&a[0], &b[0], &a[2]], &[]));
-    assert!(se.contains(&p(&b[0])) && se.contains("`seed` is 5 there, 0 here"), "{se}");
+    assert!(
+        se.contains(&p(&b[0])) && se.contains("`seed` is 5 there, 0 here"),
+        "{se}"
+    );
     // A missing shard, unless a partial table is asked for.
     let se = fails_s(&merge(&[&a[0], &a[2]], &[]));
     assert!(se.contains("shard 1/3 not given"), "{se}");
@@ -152,7 +174,10 @@ fn merge_refuses_shards_that_do_not_belong_together() {
     let lines = std::fs::read_to_string(&jsonl).unwrap();
     std::fs::write(&jsonl, lines.lines().skip(1).collect::<Vec<_>>().join("\n")).unwrap();
     let se = fails_s(&merge(&[&a[0], &a[1], &a[2]], &[]));
-    assert!(se.contains("1 of 12 trials are missing") && se.contains("(shard 1/3)"), "{se}");
+    assert!(
+        se.contains("1 of 12 trials are missing") && se.contains("(shard 1/3)"),
+        "{se}"
+    );
     // A merge never overwrites a folder with trials of its own.
     let mut into_full = merge(&[&a[0], &a[1], &a[2]], &["--partial"]);
     into_full[3] = p(&dir.join("full"));
@@ -166,15 +191,30 @@ fn a_bad_shard_spec_is_a_usage_error() {
     for bad in ["3/3", "x", "1/0"] {
         let out = run(&["experiment", "--shard", bad, "--out", "/nonexistent"]);
         assert_eq!(out.status.code(), Some(2), "{bad}");
-        assert!(text(&out.stderr).contains("0 <= I < N"), "{}", text(&out.stderr));
+        assert!(
+            text(&out.stderr).contains("0 <= I < N"),
+            "{}",
+            text(&out.stderr)
+        );
     }
 }
 
 /// One trial of hidden_1 with pomcp into `out`, with `scenes` as the scene list.
 fn one_trial(scenes: &str, out: &Path, extra: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = [
-        "experiment", "--planners", "pomcp", "--scenes", scenes, "--trials", "2", "--sims", "30",
-        "--particles", "100", "--jobs=1", "--out",
+        "experiment",
+        "--planners",
+        "pomcp",
+        "--scenes",
+        scenes,
+        "--trials",
+        "2",
+        "--sims",
+        "30",
+        "--particles",
+        "100",
+        "--jobs=1",
+        "--out",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -188,8 +228,11 @@ fn one_trial(scenes: &str, out: &Path, extra: &[&str]) -> Vec<String> {
 fn an_edited_scene_is_refused_not_mixed_into_a_resume() {
     let dir = tmp("edited-scene");
     let scene = dir.join("scene.toml");
-    let original =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/hidden_1.toml")).unwrap();
+    let original = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/hidden_1.toml"
+    ))
+    .unwrap();
     std::fs::write(&scene, &original).unwrap();
     let out = dir.join("exp");
     let args = one_trial(scene.to_str().unwrap(), &out, &[]);
@@ -202,7 +245,11 @@ fn an_edited_scene_is_refused_not_mixed_into_a_resume() {
     assert!(se.contains("2 already in"), "{se}");
     // Move the target 5 cm: the old trials must not count for the new scene.
     assert_eq!(original.matches("at = [0.0, 0.15]").count(), 1);
-    std::fs::write(&scene, original.replace("at = [0.0, 0.15]", "at = [0.05, 0.15]")).unwrap();
+    std::fs::write(
+        &scene,
+        original.replace("at = [0.0, 0.15]", "at = [0.05, 0.15]"),
+    )
+    .unwrap();
     let se = fails_s(&args);
     assert!(se.contains("under another configuration"), "{se}");
     assert!(se.contains("the scene's content changed"), "{se}");
@@ -219,7 +266,10 @@ fn an_edited_scene_is_refused_not_mixed_into_a_resume() {
         .collect();
     std::fs::write(&jsonl, rows.join("\n") + "\n").unwrap();
     let se = fails_s(&args);
-    assert!(se.contains("older than") && se.contains("recorded no version"), "{se}");
+    assert!(
+        se.contains("older than") && se.contains("recorded no version"),
+        "{se}"
+    );
 }
 
 #[test]
@@ -233,7 +283,11 @@ fn an_invalid_utf8_byte_is_skipped_and_reported_not_a_lock() {
     let rows = json_lines(&jsonl);
     // Flip one byte of the second line's scene name to 0xff.
     let second = bytes.iter().position(|&b| b == b'\n').unwrap() + 1;
-    let at = second + bytes[second..].windows(8).position(|w| w == b"hidden_1").unwrap();
+    let at = second
+        + bytes[second..]
+            .windows(8)
+            .position(|w| w == b"hidden_1")
+            .unwrap();
     bytes[at] = 0xff;
     std::fs::write(&jsonl, &bytes).unwrap();
     let tables = [
@@ -243,9 +297,15 @@ fn an_invalid_utf8_byte_is_skipped_and_reported_not_a_lock() {
         p(&out),
     ];
     let (_, se) = ok_s(&tables);
-    assert!(se.contains("trials.jsonl:2: skipped an unreadable line (invalid UTF-8"), "{se}");
+    assert!(
+        se.contains("trials.jsonl:2: skipped an unreadable line (invalid UTF-8"),
+        "{se}"
+    );
     let (_, se) = ok_s(&args);
-    assert!(se.contains("invalid UTF-8") && se.contains("1 already in") && se.contains("1 to run"), "{se}");
+    assert!(
+        se.contains("invalid UTF-8") && se.contains("1 already in") && se.contains("1 to run"),
+        "{se}"
+    );
     // The rerun trial is the lost one, with the same outcome (determinism).
     let after: Vec<serde_json::Value> = std::fs::read(&jsonl)
         .unwrap()
@@ -271,14 +331,30 @@ fn a_second_row_for_a_trial_warns_and_keeps_the_first_unless_told() {
     std::fs::write(&jsonl, text).unwrap();
     let mean = |csv: &str| -> f64 {
         let lines: Vec<&str> = csv.lines().collect();
-        let col = lines[0].split(',').position(|h| h == "pomcp_return_mean").unwrap();
+        let col = lines[0]
+            .split(',')
+            .position(|h| h == "pomcp_return_mean")
+            .unwrap();
         lines[1].split(',').nth(col).unwrap().parse().unwrap()
     };
-    let other = rows.iter().find(|r| r["trial"] == 1).unwrap()["discounted_return"].as_f64().unwrap();
-    let base = ["experiment", "--tables-only", "--out", out.to_str().unwrap()];
+    let other = rows.iter().find(|r| r["trial"] == 1).unwrap()["discounted_return"]
+        .as_f64()
+        .unwrap();
+    let base = [
+        "experiment",
+        "--tables-only",
+        "--out",
+        out.to_str().unwrap(),
+    ];
     let (_, se) = ok(&base);
-    assert!(se.contains("trials.jsonl:3: a second row for trial 0 of hidden_1 / pomcp"), "{se}");
-    assert!(se.contains("DIFFERENT outcome") && se.contains("kept the first"), "{se}");
+    assert!(
+        se.contains("trials.jsonl:3: a second row for trial 0 of hidden_1 / pomcp"),
+        "{se}"
+    );
+    assert!(
+        se.contains("DIFFERENT outcome") && se.contains("kept the first"),
+        "{se}"
+    );
     let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
     let want = (first["discounted_return"].as_f64().unwrap() + other) / 2.0;
     assert!((mean(&csv) - want).abs() < 1e-3, "{csv}");
@@ -308,7 +384,13 @@ fn a_resume_with_other_settings_records_every_configuration() {
     assert!(configs[1]["scene_hashes"]["hidden_2"].is_string());
     // Resuming either again adds nothing.
     ok_s(&other);
-    assert_eq!(json_file(&out.join("experiment.json"))["configurations"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        json_file(&out.join("experiment.json"))["configurations"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
     assert_eq!(json_lines(&out.join("trials.jsonl")).len(), 4);
 }
 
@@ -330,14 +412,26 @@ fn run_says_what_was_not_written_and_keeps_the_rest() {
     std::fs::create_dir_all(rep.join("index.html")).unwrap();
     std::fs::create_dir_all(rep.join("step_002.png")).unwrap();
     let out = run(&[
-        "run", "--sims", "40", "--particles", "150", "--report", rep.to_str().unwrap(),
+        "run",
+        "--sims",
+        "40",
+        "--particles",
+        "150",
+        "--report",
+        rep.to_str().unwrap(),
     ]);
     let (so, se) = (text(&out.stdout), text(&out.stderr));
     assert_eq!(out.status.code(), Some(1), "{so}\n{se}");
     assert!(se.contains("index.html was not written"), "{se}");
-    assert!(se.contains("step 2: picture not drawn") && se.contains("step_002.png was not written"), "{se}");
+    assert!(
+        se.contains("step 2: picture not drawn") && se.contains("step_002.png was not written"),
+        "{se}"
+    );
     // The result is printed and episode.json is whole.
-    assert!(so.contains("SUCCESS: hidden_1") || so.contains("FAILURE: hidden_1"), "{so}");
+    assert!(
+        so.contains("SUCCESS: hidden_1") || so.contains("FAILURE: hidden_1"),
+        "{so}"
+    );
     let ep = json_file(&rep.join("episode.json"));
     assert_eq!(ep["status"], "finished");
     let n = ep["log"]["n_steps"].as_u64().unwrap();
@@ -355,11 +449,23 @@ fn tables_say_what_was_not_written_and_keep_the_rest() {
     let se = fails_s(&one_trial("hidden_1", &out, &[]));
     assert!(se.contains("table.md was not written"), "{se}");
     assert!(se.contains("--tables-only"), "{se}");
-    assert!(out.join("table.csv").is_file(), "the other table is written");
-    assert_eq!(json_lines(&out.join("trials.jsonl")).len(), 2, "no trial lost");
+    assert!(
+        out.join("table.csv").is_file(),
+        "the other table is written"
+    );
+    assert_eq!(
+        json_lines(&out.join("trials.jsonl")).len(),
+        2,
+        "no trial lost"
+    );
     assert!(temporaries(&out).is_empty());
     std::fs::remove_dir(out.join("table.md")).unwrap();
-    ok(&["experiment", "--tables-only", "--out", out.to_str().unwrap()]);
+    ok(&[
+        "experiment",
+        "--tables-only",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(out.join("table.md").is_file());
 }
 
@@ -371,6 +477,14 @@ fn progress_in_a_log_is_plain_lines_with_count_and_time_left() {
     assert!(!se.contains('\r') && !se.contains('\u{1b}'), "{se:?}");
     let lines: Vec<&str> = se.lines().filter(|l| l.starts_with('[')).collect();
     assert_eq!(lines.len(), 2, "{se}");
-    assert!(lines[0].starts_with("[1/2, ") && lines[1].starts_with("[2/2, "), "{se}");
-    assert!(lines.iter().all(|l| l.contains(" left] hidden_1 pomcp trial ")), "{se}");
+    assert!(
+        lines[0].starts_with("[1/2, ") && lines[1].starts_with("[2/2, "),
+        "{se}"
+    );
+    assert!(
+        lines
+            .iter()
+            .all(|l| l.contains(" left] hidden_1 pomcp trial ")),
+        "{se}"
+    );
 }

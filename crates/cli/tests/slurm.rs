@@ -22,7 +22,13 @@ use common::*;
 
 /// The daemons and clients the test needs.
 const BINARIES: [&str; 7] = [
-    "munged", "slurmctld", "slurmd", "sbatch", "scontrol", "sinfo", "scancel",
+    "munged",
+    "slurmctld",
+    "slurmd",
+    "sbatch",
+    "scontrol",
+    "sinfo",
+    "scancel",
 ];
 
 /// The sweep: 2 scenes x 2 planners x 3 trials = 12 trials, 3 per shard.
@@ -65,15 +71,25 @@ fn is_root() -> bool {
 
 /// Skips (prints why, returns false) or, under CI, fails when the test cannot run.
 fn can_run() -> bool {
-    let missing: Vec<&str> = BINARIES.iter().copied().filter(|b| find(b).is_none()).collect();
+    let missing: Vec<&str> = BINARIES
+        .iter()
+        .copied()
+        .filter(|b| find(b).is_none())
+        .collect();
     let why = if !missing.is_empty() {
-        format!("slurm-wlm not installed (missing {}): apt-get install -y slurm-wlm munge", missing.join(", "))
+        format!(
+            "slurm-wlm not installed (missing {}): apt-get install -y slurm-wlm munge",
+            missing.join(", ")
+        )
     } else if !is_root() {
         "the one-node SLURM cluster runs as root, as CI does".to_string()
     } else {
         return true;
     };
-    assert!(std::env::var_os("CI").is_none(), "CI is set but the SLURM test cannot run: {why}");
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI is set but the SLURM test cannot run: {why}"
+    );
     println!("skipped: {why}");
     false
 }
@@ -88,8 +104,13 @@ fn free_port() -> u16 {
 
 /// The short host name, which slurmctld insists its `SlurmctldHost` matches.
 fn short_hostname() -> String {
-    let h = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_else(|_| "localhost".into());
-    h.trim().split('.').next().unwrap_or("localhost").to_string()
+    let h =
+        std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_else(|_| "localhost".into());
+    h.trim()
+        .split('.')
+        .next()
+        .unwrap_or("localhost")
+        .to_string()
 }
 
 /// A one-node cluster; dropping it cancels its jobs and stops its daemons.
@@ -128,7 +149,11 @@ impl Cluster {
         std::fs::set_permissions(m.join("run"), std::fs::Permissions::from_mode(0o755)).unwrap();
         let key = m.join("etc/munge.key");
         let mut bytes = vec![0u8; 1024];
-        std::io::Read::read_exact(&mut std::fs::File::open("/dev/urandom").unwrap(), &mut bytes).unwrap();
+        std::io::Read::read_exact(
+            &mut std::fs::File::open("/dev/urandom").unwrap(),
+            &mut bytes,
+        )
+        .unwrap();
         std::fs::write(&key, bytes).unwrap();
         std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
         let s = |p: &str| m.join(p).to_str().unwrap().to_string();
@@ -181,7 +206,11 @@ impl Cluster {
     fn wait_until(&self, limit: Duration, what: &str, ready: impl Fn(&Self) -> bool) {
         let start = Instant::now();
         while !ready(self) {
-            assert!(start.elapsed() < limit, "{what} not ready within {limit:?}\n{}", self.diagnostics());
+            assert!(
+                start.elapsed() < limit,
+                "{what} not ready within {limit:?}\n{}",
+                self.diagnostics()
+            );
             std::thread::sleep(Duration::from_millis(200));
         }
     }
@@ -203,7 +232,14 @@ impl Cluster {
 
     /// Waits until every task of job `id` has ended; returns their states.
     fn wait_for_job(&self, id: &str, limit: Duration) -> Vec<String> {
-        const RUNNING: [&str; 6] = ["PENDING", "CONFIGURING", "RUNNING", "COMPLETING", "SUSPENDED", "REQUEUED"];
+        const RUNNING: [&str; 6] = [
+            "PENDING",
+            "CONFIGURING",
+            "RUNNING",
+            "COMPLETING",
+            "SUSPENDED",
+            "REQUEUED",
+        ];
         let start = Instant::now();
         loop {
             let states = self.job_states(id);
@@ -222,7 +258,12 @@ impl Cluster {
     /// The daemons' logs and the queue, for a failure message.
     fn diagnostics(&self) -> String {
         let mut d = format!("squeue:\n{}", self.output("squeue", &["-t", "all"]));
-        for log in ["log/slurmctld.log", "log/slurmd.log", "log/munged.out", "munge/munged.log"] {
+        for log in [
+            "log/slurmctld.log",
+            "log/slurmd.log",
+            "log/munged.out",
+            "munge/munged.log",
+        ] {
             let t = std::fs::read_to_string(self.root.join(log)).unwrap_or_default();
             let tail: Vec<&str> = t.lines().rev().take(25).collect();
             d += &format!("\n--- {log} (last lines)\n");
@@ -240,9 +281,12 @@ impl Cluster {
         }
         let mut killed = Vec::new();
         while let Some((name, mut child)) = self.daemons.pop() {
-            let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+            let _ = Command::new("kill")
+                .args(["-TERM", &child.id().to_string()])
+                .status();
             let start = Instant::now();
-            while matches!(child.try_wait(), Ok(None)) && start.elapsed() < Duration::from_secs(10) {
+            while matches!(child.try_wait(), Ok(None)) && start.elapsed() < Duration::from_secs(10)
+            {
                 std::thread::sleep(Duration::from_millis(100));
             }
             if matches!(child.try_wait(), Ok(None)) {
@@ -268,7 +312,9 @@ impl Drop for Cluster {
 /// socket, no cgroups or accounting (a container has neither), root as the
 /// SLURM user, and jobs whose dependency can no longer be met cancelled.
 fn slurm_conf(root: &Path) -> String {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    let cpus = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(4);
     let r = root.display();
     format!(
         "ClusterName=gpomcptest
@@ -335,24 +381,47 @@ fn a_sweep_sharded_on_slurm_merges_into_the_unsharded_run() {
         .output()
         .expect("bash runs");
     let so = text(&submitted.stdout);
-    assert!(submitted.status.success(), "submit.sh failed:\n{so}\n{}", text(&submitted.stderr));
+    assert!(
+        submitted.status.success(),
+        "submit.sh failed:\n{so}\n{}",
+        text(&submitted.stderr)
+    );
     let ids: Vec<String> = so.split_whitespace().map(String::from).collect();
-    assert_eq!(ids.len(), 2, "submit.sh prints the array and merge job ids: {so}");
+    assert_eq!(
+        ids.len(),
+        2,
+        "submit.sh prints the array and merge job ids: {so}"
+    );
     cluster.jobs = ids.clone();
 
     let merge = cluster.wait_for_job(&ids[1], Duration::from_secs(300));
     let shards = cluster.wait_for_job(&ids[0], Duration::from_secs(30));
     let job_log = |name: &str| std::fs::read_to_string(out.join(name)).unwrap_or_default();
     let merge_log = job_log(&format!("slurm-merge-{}.out", ids[1]));
-    assert_eq!(merge, ["COMPLETED"], "merge job\n{merge_log}\n{}", cluster.diagnostics());
+    assert_eq!(
+        merge,
+        ["COMPLETED"],
+        "merge job\n{merge_log}\n{}",
+        cluster.diagnostics()
+    );
     assert_eq!(shards, vec!["COMPLETED"; SHARDS], "shard tasks");
 
     for i in 0..SHARDS {
         let rows = json_lines(&out.join(format!("shard-{i}-of-{SHARDS}/trials.jsonl")));
-        assert_eq!(rows.len(), 12 / SHARDS, "shard {i} ran its third of the trials");
+        assert_eq!(
+            rows.len(),
+            12 / SHARDS,
+            "shard {i} ran its third of the trials"
+        );
         let log = job_log(&format!("slurm-{}_{i}.out", ids[0]));
-        assert!(log.contains(&format!("[1/{}, ", 12 / SHARDS)), "shard {i} log:\n{log}");
-        assert!(!log.contains('\r') && !log.contains('\u{1b}'), "no progress bar in a log: {log:?}");
+        assert!(
+            log.contains(&format!("[1/{}, ", 12 / SHARDS)),
+            "shard {i} log:\n{log}"
+        );
+        assert!(
+            !log.contains('\r') && !log.contains('\u{1b}'),
+            "no progress bar in a log: {log:?}"
+        );
     }
     let merged = json_lines(&out.join("trials.jsonl"));
     let unsharded = json_lines(&full.join("trials.jsonl"));
@@ -360,8 +429,14 @@ fn a_sweep_sharded_on_slurm_merges_into_the_unsharded_run() {
     assert_eq!(outcomes(&merged), outcomes(&unsharded), "trial by trial");
     let md = |d: &Path| outcome_table(&std::fs::read_to_string(d.join("table.md")).unwrap());
     assert_eq!(md(&out), md(&full));
-    assert!(merge_log.contains("merged 4 shard folders: 12 trials"), "{merge_log}");
+    assert!(
+        merge_log.contains("merged 4 shard folders: 12 trials"),
+        "{merge_log}"
+    );
 
     let killed = cluster.stop();
-    assert!(killed.is_empty(), "daemons that ignored SIGTERM: {killed:?}");
+    assert!(
+        killed.is_empty(),
+        "daemons that ignored SIGTERM: {killed:?}"
+    );
 }

@@ -28,7 +28,10 @@ pub fn text(b: &[u8]) -> String {
 pub fn ok(args: &[&str]) -> (String, String) {
     let out = run(args);
     let (so, se) = (text(&out.stdout), text(&out.stderr));
-    assert!(out.status.success(), "gpomcp {args:?} failed\nstdout:\n{so}\nstderr:\n{se}");
+    assert!(
+        out.status.success(),
+        "gpomcp {args:?} failed\nstdout:\n{so}\nstderr:\n{se}"
+    );
     (so, se)
 }
 
@@ -36,7 +39,11 @@ pub fn ok(args: &[&str]) -> (String, String) {
 pub fn fails(args: &[&str]) -> String {
     let out = run(args);
     let se = text(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "gpomcp {args:?} should fail cleanly\nstderr:\n{se}");
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "gpomcp {args:?} should fail cleanly\nstderr:\n{se}"
+    );
     assert!(!se.contains("panicked"), "{se}");
     se
 }
@@ -51,8 +58,10 @@ pub fn json_lines(path: &Path) -> Vec<serde_json::Value> {
 }
 
 pub fn json_file(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
-        .unwrap()
+    serde_json::from_str(
+        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
 }
 
 /// The fields of a trial row that its seed and configuration determine
@@ -72,7 +81,9 @@ pub const OUTCOME_FIELDS: [&str; 11] = [
 ];
 
 /// Rows keyed by (scene, planner, trial), with only the outcome fields.
-pub fn outcomes(rows: &[serde_json::Value]) -> std::collections::BTreeMap<(String, String, u64), Vec<serde_json::Value>> {
+pub fn outcomes(
+    rows: &[serde_json::Value],
+) -> std::collections::BTreeMap<(String, String, u64), Vec<serde_json::Value>> {
     rows.iter()
         .map(|r| {
             (
