@@ -105,6 +105,12 @@ fn read_shard(dir: &Path) -> anyhow::Result<ShardDir> {
             dir.display()
         )
     })?;
+    // The record is input like any other: a hand-edited shard must not divide by zero.
+    anyhow::ensure!(
+        shard.index < shard.count,
+        "{} names shard {shard}, which does not exist (0 <= I < N)",
+        dir.join(folder::FILE).display()
+    );
     let (rows, warnings) = trials::read_rows(&dir.join("trials.jsonl"))?;
     for w in warnings {
         eprintln!("warning: {w}");
@@ -261,6 +267,35 @@ fn merged_rows(
     Ok(keyed.into_iter().map(|(_, r)| r).collect())
 }
 
+/// Refuses to overwrite `OUT/trials.jsonl` unless `OUT` is an earlier merge
+/// and every trial it holds is among the new rows: a folder with trials of
+/// its own (an unsharded run, or trials resumed into a partial merge) never
+/// loses them to a merge.
+fn check_overwrite(out: &Path, jsonl: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
+    if !jsonl.exists() {
+        return Ok(());
+    }
+    let is_merge = matches!(folder::read(out)?, Record::Read(ref f) if !f.merged_from.is_empty());
+    anyhow::ensure!(
+        is_merge,
+        "{} already holds trials of its own: merge into a new folder",
+        jsonl.display()
+    );
+    let new: HashSet<_> = rows.iter().map(TrialRow::key).collect();
+    let (old, _) = trials::read_rows(jsonl)?;
+    let lost: Vec<&Sourced> = old.iter().filter(|s| !new.contains(&s.row.key())).collect();
+    if let Some(first) = lost.first() {
+        anyhow::bail!(
+            "{} holds {} trials that the shards do not (e.g. {} at {}): merge into a new folder",
+            jsonl.display(),
+            lost.len(),
+            first.row.label(),
+            first.at
+        );
+    }
+    Ok(())
+}
+
 /// "trial 3 of hidden_1 / pomcp" for a job position.
 fn describe(pos: usize, c: &Configuration) -> String {
     let (per_scene, t) = (c.planners.len() * c.trials, c.trials);
@@ -272,9 +307,7 @@ fn describe(pos: usize, c: &Configuration) -> String {
     )
 }
 
-/// Writes the merged folder: rows, record, tables. An existing folder is
-/// only overwritten when it is itself a merge (its inputs still exist), never
-/// when it holds trials of its own.
+/// Writes the merged folder: rows, record, tables.
 fn write_merged(
     out: &Path,
     shards: &[ShardDir],
@@ -283,12 +316,7 @@ fn write_merged(
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let jsonl = out.join("trials.jsonl");
-    let is_merge = matches!(folder::read(out)?, Record::Read(ref f) if !f.merged_from.is_empty());
-    anyhow::ensure!(
-        !jsonl.exists() || is_merge,
-        "{} already holds trials of its own: merge into a new folder",
-        jsonl.display()
-    );
+    check_overwrite(out, &jsonl, rows)?;
     let mut text = String::new();
     for r in rows {
         text.push_str(&serde_json::to_string(r)?);

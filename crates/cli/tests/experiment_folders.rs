@@ -158,6 +158,19 @@ fn merge_refuses_shards_that_do_not_belong_together() {
     assert!(se.contains("shard 1/3 not given"), "{se}");
     ok_s(&merge(&[&a[0], &a[2]], &["--partial"]));
     assert_eq!(json_lines(&dir.join("m/trials.jsonl")).len(), 8);
+    // The partial merge resumed in place runs the 4 missing trials; merging
+    // the partial shards over it again would lose them, so it is refused.
+    let mut resume = sweep(&[]);
+    resume.extend(["--out".into(), m.clone()]);
+    let (_, se) = ok_s(&resume);
+    assert!(
+        se.contains("8 already in") && se.contains("4 to run"),
+        "{se}"
+    );
+    let se = fails_s(&merge(&[&a[0], &a[2]], &["--partial"]));
+    assert!(se.contains("holds 4 trials that the shards do not"), "{se}");
+    assert_eq!(json_lines(&dir.join("m/trials.jsonl")).len(), 12);
+    std::fs::remove_dir_all(dir.join("m")).unwrap();
     // The same shard twice; an unsharded folder; another shard count.
     let se = fails_s(&merge(&[&a[0], &a[0], &a[1], &a[2]], &[]));
     assert!(se.contains("are both shard 0/3"), "{se}");
@@ -169,6 +182,14 @@ fn merge_refuses_shards_that_do_not_belong_together() {
     let c = run_shards(&dir.join("c"), 2, &[0], &[]);
     let se = fails_s(&merge(&[&a[0], &c[0]], &[]));
     assert!(se.contains("shard count differs"), "{se}");
+    // A hand-edited record naming an impossible shard is refused, not a panic.
+    let bad = dir.join("bad-shard");
+    std::fs::create_dir_all(&bad).unwrap();
+    let mut rec = json_file(&a[0].join("experiment.json"));
+    rec["configurations"][0]["shard"]["count"] = 0.into();
+    std::fs::write(bad.join("experiment.json"), rec.to_string()).unwrap();
+    let se = fails_s(&merge(&[&bad], &[]));
+    assert!(se.contains("names shard 0/0, which does not exist"), "{se}");
     // A trial missing from a shard (interrupted) is refused too.
     let jsonl = a[1].join("trials.jsonl");
     let lines = std::fs::read_to_string(&jsonl).unwrap();
