@@ -276,11 +276,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         Some(s) => s.folder(&args.out),
         None => args.out.clone(),
     };
-    let prefer = if args.prefer_last {
-        Prefer::Last
-    } else {
-        Prefer::First
-    };
+    let prefer = Prefer::from_flag(args.prefer_last);
     let jsonl = dir.join("trials.jsonl");
     if args.tables_only {
         anyhow::ensure!(

@@ -62,11 +62,7 @@ pub fn run(args: MergeArgs) -> anyhow::Result<()> {
             all.push(r);
         }
     }
-    let prefer = if args.prefer_last {
-        Prefer::Last
-    } else {
-        Prefer::First
-    };
+    let prefer = Prefer::from_flag(args.prefer_last);
     let rows = merged_rows(all, &config, count, prefer, args.partial)?;
     write_merged(&args.out, &shards, &config, &rows)
 }

@@ -151,6 +151,17 @@ pub enum Prefer {
     Last,
 }
 
+impl Prefer {
+    /// The choice of a `--prefer-last` flag.
+    pub fn from_flag(prefer_last: bool) -> Self {
+        if prefer_last {
+            Prefer::Last
+        } else {
+            Prefer::First
+        }
+    }
+}
+
 /// One row per deterministic trial ([`TrialRow::key`]), in first-seen order.
 /// A finished row always beats an error row (an error is retried and the
 /// retry supersedes it, silently: that is what resume is for). Among
