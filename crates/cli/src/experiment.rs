@@ -42,7 +42,8 @@ pub struct ExperimentArgs {
     #[arg(long, value_delimiter = ',', default_value = "gpomcp_m,gpomcp_b,pomcp_f,pomcp", value_parser = parse_planner)]
     pub planners: Vec<PlannerKind>,
     /// Scenes, comma-separated: built-in names or TOML paths; `hidden` = hidden_1..4,
-    /// `objects` = objects_2..10 (the object-count sweep).
+    /// `objects` = objects_2..10 (the object-count sweep, target in view), `sweep` =
+    /// sweep_4..12 (objects discovered on the way), `kinds` = the eight scenes of other kinds.
     #[arg(long, value_delimiter = ',', default_value = "hidden")]
     pub scenes: Vec<String>,
     /// Trials per (scene, planner).
@@ -133,12 +134,26 @@ impl std::str::FromStr for Shard {
 }
 
 /// `hidden` and `objects` shorthands expanded, duplicates dropped, order kept.
+/// The built-in scenes of kinds the hidden set lacks (issue 12 item 6): the
+/// `kinds` group of `--scenes`.
+pub const KINDS: [&str; 8] = [
+    "graspable_target",
+    "two_deep",
+    "high_low",
+    "large_room",
+    "same_class",
+    "immovable_occluder",
+    "one_side",
+    "nominal_size",
+];
+
 pub fn expand_scenes(list: &[String]) -> Vec<String> {
     let builtin = Scene::builtin_names();
     let mut out: Vec<String> = Vec::new();
     for s in list.iter().map(|s| s.trim()).filter(|s| !s.is_empty()) {
         let group: Vec<String> = match s {
-            "hidden" | "objects" => {
+            "kinds" => KINDS.iter().map(|n| n.to_string()).collect(),
+            "hidden" | "objects" | "sweep" => {
                 let mut g: Vec<&str> = builtin
                     .iter()
                     .copied()
@@ -806,6 +821,12 @@ mod tests {
                 "objects_8",
                 "objects_10"
             ]
+        );
+        assert_eq!(v(&["sweep"]), ["sweep_4", "sweep_8", "sweep_12"]);
+        assert_eq!(v(&["kinds"]).len(), 8);
+        assert!(
+            v(&["kinds"]).iter().all(|n| Scene::builtin(n).is_ok()),
+            "every kind is a built-in scene"
         );
         assert_eq!(
             v(&["hidden_2", "hidden", " x.toml "]),
