@@ -94,6 +94,17 @@ impl KnownObject {
         }
     }
 
+    /// Waypoints from which a remove is worth offering: none once the object
+    /// is known immovable (`r_move = 0`, e.g. too big for the gripper), where
+    /// every particle's grasp would fail.
+    pub fn removable_from(&self) -> u64 {
+        if self.movable_probability() > 0.0 {
+            self.grasp_from
+        } else {
+            0
+        }
+    }
+
     /// Its weight as the target when particles are drawn afresh.
     pub fn target_weight(&self) -> f32 {
         if self.obstacle {
@@ -108,7 +119,7 @@ impl KnownObject {
             obox: self.obox,
             r_move: self.movable_probability(),
             target_weight: self.target_weight(),
-            grasp_from: self.grasp_from,
+            grasp_from: self.removable_from(),
             log_odds: self.log_odds,
             p_detect: self.detection_probability(),
         }
@@ -248,7 +259,7 @@ fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
         o.log_odds = k.log_odds;
         o.removed = k.removed;
         o.obstacle = k.obstacle;
-        o.grasp_from = k.grasp_from;
+        o.grasp_from = k.removable_from();
         o.p_detect = k.detection_probability();
         if let Some(m) = k.movable {
             o.movable = m;
@@ -303,7 +314,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     s.n_old = s.n;
     for (i, k) in known.objects.iter().take(n).enumerate() {
         let r = k.movable_probability();
-        s.objects[i] = ObjState::fresh(k.grasp_from, rng.random::<f32>() < r);
+        s.objects[i] = ObjState::fresh(k.removable_from(), rng.random::<f32>() < r);
     }
     overwrite_known(&mut s, known, n);
     let none_weight = grid.unseen_share().max(1e-3);

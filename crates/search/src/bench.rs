@@ -139,3 +139,95 @@ pub fn sims_per_second(scene: &Scene, sims: u64, reuse: bool, seed: u64) -> f64 
     let dt = t0.elapsed().as_secs_f64();
     out.map_or(0.0, |o| o.sims as f64 / dt.max(1e-9))
 }
+
+/// Fresh simulations that one planner kind runs under a time budget, from
+/// the start belief and right after a growth, median over `repeats` plans
+/// (issue 12's fair-budget check: replays and grow time are paid out of the
+/// same budget, so the grown plan of a reusing planner runs fewer fresh
+/// simulations than the first).
+#[derive(Clone, Debug, Serialize)]
+pub struct TimeBudgetRow {
+    pub scene: String,
+    pub planner: String,
+    pub time_ms: u64,
+    /// Median fresh simulations of the first plan.
+    pub initial_sims: u64,
+    /// Median fresh simulations of the plan after growing by `added` objects.
+    pub grown_sims: u64,
+    /// Median histories replayed by the growth (0 without reuse).
+    pub grown_replayed: u64,
+    pub added: usize,
+    pub repeats: usize,
+}
+
+/// Measures a [`TimeBudgetRow`] with the episode defaults of `kind`.
+pub fn time_budget_sims(
+    scene: &Scene,
+    kind: crate::episode::PlannerKind,
+    time_ms: u64,
+    added: usize,
+    repeats: usize,
+) -> TimeBudgetRow {
+    let cfg = crate::episode::EpisodeConfig {
+        planner: kind,
+        ..Default::default()
+    };
+    let p = Arc::new(
+        ObjectSearch::new(scene, cfg.params, cfg.rollout, kind.uses_guess())
+            .expect("built-in scenes are valid"),
+    );
+    let (_, _, belief) = planner_on(scene, false);
+    let budget = Budget::Time(std::time::Duration::from_millis(time_ms));
+    let discovery = Discovery {
+        objects: scene
+            .objects
+            .iter()
+            .take(added)
+            .map(|o| NewObject {
+                obox: o.obox,
+                r_move: o.movable,
+                target_weight: 0.3,
+                grasp_from: crate::problem::grasp_mask(&scene.robot, &o.obox),
+                log_odds: [0.0; 8],
+                p_detect: 0.0,
+            })
+            .collect(),
+    };
+    let (mut first, mut grown, mut replayed) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..repeats {
+        let mut rng = Pcg64Mcg::seed_from_u64(r as u64);
+        let mut planner = Planner::new(p.clone(), cfg.planner_config()).expect("valid config");
+        let Ok(out) = planner.plan(&belief, budget, &mut rng) else {
+            continue;
+        };
+        first.push(out.sims);
+        let g = planner.grow(&discovery);
+        let mut b: Vec<_> = belief.clone();
+        for s in &mut b {
+            for o in &discovery.objects {
+                p.add_object(s, o, &mut rng);
+            }
+            s.n_old = s.n;
+        }
+        let root = planner.root_particles();
+        let b = if root.is_empty() { b } else { root };
+        if let Ok(out) = planner.plan(&b, budget, &mut rng) {
+            grown.push(out.sims);
+            replayed.push(g.histories_replayed);
+        }
+    }
+    let median = |v: &mut Vec<u64>| {
+        v.sort_unstable();
+        v.get(v.len() / 2).copied().unwrap_or(0)
+    };
+    TimeBudgetRow {
+        scene: scene.name.clone(),
+        planner: kind.name().to_string(),
+        time_ms,
+        initial_sims: median(&mut first),
+        grown_sims: median(&mut grown),
+        grown_replayed: median(&mut replayed),
+        added,
+        repeats,
+    }
+}

@@ -204,7 +204,8 @@ impl EpisodeConfig {
         }
     }
 
-    fn planner_config(&self) -> PlannerConfig {
+    /// The planner configuration this episode configuration implies.
+    pub fn planner_config(&self) -> PlannerConfig {
         PlannerConfig {
             exploration: self.exploration,
             belief_difference: if self.planner == PlannerKind::GpomcpM {

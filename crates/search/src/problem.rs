@@ -414,6 +414,13 @@ impl ObjectSearch {
 /// a size test on an estimated box would flip with a few millimetres of box
 /// noise around the gripper opening and hide `remove_object_i` for good.
 pub fn grasp_mask(robot: &world::RobotModel, obox: &OBox) -> u64 {
+    // The simulator (and a real gripper) refuses an object wider than the
+    // gripper from anywhere: offering its remove only spends steps. The box
+    // is an estimate, so it may be this much wider than the object.
+    const SIZE_TOLERANCE: f32 = 0.02;
+    if 2.0 * obox.half.x.min(obox.half.y) > robot.arm.gripper_opening + SIZE_TOLERANCE {
+        return 0;
+    }
     let reachable = |w: usize| {
         robot
             .base_pose(w, &world::PoseError::ZERO)
