@@ -23,7 +23,10 @@ use std::time::{Duration, Instant};
 /// Arguments of `gpomcp bench`.
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
-    /// tiger | rocksample-7-8 | rocksample-11-11 | rocksample-15-15 | tag
+    /// tiger | rocksample-7-8 | rocksample-11-11 | rocksample-15-15 | tag |
+    /// search-SCENE (the object-search planners under a time budget, e.g.
+    /// search-hidden_3: fresh simulations from the start belief and after a
+    /// growth, `--episodes` repeats, `--time-ms` per plan, default 100)
     #[arg(long, default_value = "rocksample-7-8")]
     problem: String,
     /// legal (uniform rollouts, no priors) | preferred (smart init + rollouts)
@@ -118,6 +121,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             bail!("--reuse-cost goes with --problem lamps (the growing toy problem)");
         }
         return reuse_cost(&args);
+    }
+    if let Some(scene) = args.problem.strip_prefix("search-") {
+        return search_time_budget(&args, scene);
     }
     match args.problem.as_str() {
         "tiger" => bench(Arc::new(Tiger), &args, knowledge, (110.0, 0.0), 20),
@@ -452,4 +458,51 @@ fn peak_mib() -> f64 {
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// `gpomcp bench --problem search-SCENE`: fresh simulations per plan of
+/// `pomcp_f`, `gpomcp_b` and `gpomcp_m` under the same time budget, from the
+/// start belief and right after a growth by the scene's first two objects
+/// (replays and grow time are paid from the budget), medians over repeats.
+fn search_time_budget(args: &BenchArgs, name: &str) -> anyhow::Result<()> {
+    use search::episode::PlannerKind;
+    let scene = crate::run::load_scene(name)?;
+    let time_ms = args.time_ms.unwrap_or(100);
+    let repeats = args.episodes as usize;
+    let rows: Vec<search::bench::TimeBudgetRow> = [
+        PlannerKind::PomcpF,
+        PlannerKind::GpomcpB,
+        PlannerKind::GpomcpM,
+    ]
+    .into_iter()
+    .map(|k| search::bench::time_budget_sims(&scene, k, time_ms, 2, repeats))
+    .collect();
+    if args.json {
+        for r in &rows {
+            println!("{}", serde_json::to_string(r)?);
+        }
+        return Ok(());
+    }
+    let base = rows[0].initial_sims.max(1) as f64;
+    let base_grown = rows[0].grown_sims.max(1) as f64;
+    println!(
+        "{} at {time_ms} ms per plan, medians of {repeats} repeats:",
+        scene.name
+    );
+    println!(
+        "| planner | start belief: sims | vs pomcp_f | after growth: fresh sims (+ replayed) | vs pomcp_f |"
+    );
+    println!("|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.2}x | {} (+ {}) | {:.2}x |",
+            r.planner,
+            r.initial_sims,
+            r.initial_sims as f64 / base,
+            r.grown_sims,
+            r.grown_replayed,
+            r.grown_sims as f64 / base_grown,
+        );
+    }
+    Ok(())
 }

@@ -73,7 +73,11 @@ fn moves_reach_the_same_configuration_in_both() {
         let st = pomdp::Pomdp::step(&p, &mut s, a, &mut rng);
         let f = sim.execute(c).unwrap();
         assert_eq!(f.conf, s.conf, "after {a}");
-        assert_eq!((st.reward, st.terminal), (p.params.r_min, false), "{a} costs R_min");
+        assert_eq!(
+            (st.reward, st.terminal),
+            (p.params.r_min, false),
+            "{a} costs R_min"
+        );
     }
 }
 
@@ -87,7 +91,8 @@ fn a_removed_target_cannot_be_declared_in_the_model_or_the_world() {
     // The world: grasp the target until it is put away, then declare it.
     let mut sim = SimRobot::new(scene.clone(), no_noise(), false, 2);
     sim.execute(Command::MoveBase(w)).unwrap();
-    let removed = (0..20).any(|_| sim.execute(Command::Remove(tbox)).unwrap().removed == Some(true));
+    let removed =
+        (0..20).any(|_| sim.execute(Command::Remove(tbox)).unwrap().removed == Some(true));
     assert!(removed, "the graspable target comes away within 20 tries");
     let f = sim.execute(Command::Declare(tbox)).unwrap();
     assert_eq!(
@@ -104,7 +109,10 @@ fn a_removed_target_cannot_be_declared_in_the_model_or_the_world() {
     assert!(legal.contains(&Action::RemoveObject(t as u8)));
     assert!(legal.contains(&Action::DeclareObject(t as u8)));
     pomdp::Pomdp::step(&p, &mut s, Action::RemoveObject(t as u8), &mut rng);
-    assert!(s.objects[t].removed, "the movable target comes away in the model too");
+    assert!(
+        s.objects[t].removed,
+        "the movable target comes away in the model too"
+    );
     legal.clear();
     pomdp::Pomdp::actions(&p, &s, &mut legal);
     assert!(
@@ -160,10 +168,19 @@ fn objects_the_arm_cannot_take_are_not_offered_and_do_not_come_away() {
         t.conf.waypoint = w as u8;
         let mut legal = Vec::new();
         pomdp::Pomdp::actions(&p, &t, &mut legal);
-        assert!(!legal.contains(&Action::RemoveObject(i as u8)), "{} from {w}", o.name);
+        assert!(
+            !legal.contains(&Action::RemoveObject(i as u8)),
+            "{} from {w}",
+            o.name
+        );
         let mut sim = SimRobot::new(scene.clone(), no_noise(), false, 4);
         sim.execute(Command::MoveBase(w)).unwrap();
         let f = sim.execute(Command::Remove(o.obox)).unwrap();
-        assert_eq!(f.removed, Some(false), "the world refuses {} from {w}", o.name);
+        assert_eq!(
+            f.removed,
+            Some(false),
+            "the world refuses {} from {w}",
+            o.name
+        );
     }
 }
