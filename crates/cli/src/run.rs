@@ -79,6 +79,9 @@ pub struct SolverArgs {
     /// Belief-difference weight `C_b` of gpomcp_m (default 50000, or the scene's `[solver] c_b`).
     #[arg(long = "c-b")]
     pub c_b: Option<f64>,
+    /// Guess-grid log-odds step `Delta_g` of every seen cell (default 0.85).
+    #[arg(long = "delta-g")]
+    pub delta_g: Option<f32>,
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
@@ -139,6 +142,13 @@ pub fn episode_config(
             "--exploration must be finite and >= 0, got {c}"
         );
         cfg.exploration = c;
+    }
+    if let Some(d) = s.delta_g {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0 && d <= 10.0,
+            "--delta-g must be in (0, 10], got {d}"
+        );
+        cfg.delta_g = d;
     }
     if let Some(c) = s.c_b {
         anyhow::ensure!(
