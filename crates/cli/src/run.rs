@@ -86,7 +86,7 @@ pub struct SolverArgs {
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
-        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking or seek")
+        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking, seek or seek_detected")
     })
 }
 

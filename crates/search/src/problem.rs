@@ -33,6 +33,12 @@ pub enum RolloutPolicy {
     /// that opens such a view; a random move a quarter of the time
     /// ([`crate::seek`]).
     Seek,
+    /// `Seek` when the particle's target is a detected object (its box is
+    /// known), `DeclareOrMove` when it is the guess: seeking each particle's
+    /// own sampled guess makes every action look as good as the others (each
+    /// rollout finds its guess within a few steps), which hides the value of
+    /// the views that clear the most grid mass.
+    SeekDetected,
 }
 
 /// A newly detected object, as the filter hands it to every particle.
@@ -562,12 +568,17 @@ impl Pomdp for ObjectSearch {
                 }
                 self.random_move(legal, rng)
             }
-            RolloutPolicy::Seek => self.declare_if_possible(s).unwrap_or_else(|| {
-                self.seeker()
-                    .action(s, rng)
-                    .filter(|a| legal.contains(a))
-                    .unwrap_or_else(|| self.random_move(legal, rng))
-            }),
+            RolloutPolicy::SeekDetected if s.target == Target::Guess => self
+                .declare_if_possible(s)
+                .unwrap_or_else(|| self.random_move(legal, rng)),
+            RolloutPolicy::Seek | RolloutPolicy::SeekDetected => {
+                self.declare_if_possible(s).unwrap_or_else(|| {
+                    self.seeker()
+                        .action(s, rng)
+                        .filter(|a| legal.contains(a))
+                        .unwrap_or_else(|| self.random_move(legal, rng))
+                })
+            }
             // Declares that cannot succeed are skipped: they only burn R_min.
             RolloutPolicy::DeclareOrMove => self
                 .declare_if_possible(s)
