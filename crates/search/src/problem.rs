@@ -1024,6 +1024,73 @@ mod tests {
         );
     }
 
+    /// The seeking rollout drives the robot, within three moves, to a
+    /// configuration that sees the particle's (detected) target, where a
+    /// random walk from the start usually does not get.
+    #[test]
+    fn the_seek_rollout_reaches_a_view_of_a_detected_target() {
+        let scene = Scene::builtin("hidden_2").unwrap();
+        let p = ObjectSearch::new(
+            &scene,
+            SearchParams::default(),
+            RolloutPolicy::SeekDetected,
+            true,
+        )
+        .unwrap();
+        let t = &scene.objects[scene.target];
+        let mut s = with_objects(&p, &[new_object(&scene, &t.name)]);
+        s.target = Target::Object(0);
+        s.depth = 1;
+        let sees = |s: &SearchState| {
+            p.sight.cells(
+                p.conf_index(s.conf),
+                &s.boxes[0],
+                &s.boxes[..1],
+                s.active_mask(),
+                0,
+            )
+        };
+        // Start from a configuration that does not see it.
+        let blind = (0..p.sight.views.len())
+            .map(|c| {
+                let (h, l) = (p.n_heads as usize, p.n_lifts as usize);
+                RobotConf {
+                    waypoint: (c / (h * l)) as u8,
+                    lift: ((c / h) % l) as u8,
+                    head: (c % h) as u8,
+                }
+            })
+            .find(|&c| {
+                let mut x = s;
+                x.conf = c;
+                sees(&x) == 0
+            })
+            .expect("some configuration does not see the target");
+        s.conf = blind;
+        let mut rng = Pcg64Mcg::seed_from_u64(11);
+        let mut reached = 0;
+        for _ in 0..20 {
+            let mut x = s;
+            for _ in 0..3 {
+                let mut legal = Vec::new();
+                p.actions(&x, &mut legal);
+                let a = p.rollout_action(&x, &legal, &mut rng);
+                p.step(&mut x, a, &mut rng);
+            }
+            reached += u32::from(sees(&x) != 0);
+        }
+        assert!(reached >= 10, "reached a view in {reached} of 20 rollouts");
+        // A guess particle is not sought: its rollout moves at random.
+        let mut g = s;
+        g.target = Target::Guess;
+        let mut legal = Vec::new();
+        p.actions(&g, &mut legal);
+        let picks: std::collections::HashSet<_> = (0..200)
+            .map(|_| p.rollout_action(&g, &legal, &mut rng))
+            .collect();
+        assert!(picks.len() > 5, "random moves for the guess, got {picks:?}");
+    }
+
     #[test]
     fn detection_moves_seen_cells_by_delta_and_marks_obstacles() {
         let (_, p) = setup();
