@@ -69,3 +69,41 @@ pub fn target_coverage(scene: &Scene) -> Coverage {
     }
     cov
 }
+
+/// The target cells (0..8, bit `ix + 2 iy + 4 iz`) that no configuration
+/// sees even after removals: the fairness rule's failures.
+pub fn unseen_cells(cov: &Coverage) -> Vec<usize> {
+    (0..8).filter(|&c| cov.with_removal & (1 << c) == 0).collect()
+}
+
+/// A cell's octant in the object's box frame, e.g. `+x-y+z` for cell 5.
+pub fn cell_name(c: usize) -> String {
+    let sign = |bit: usize| if c & bit != 0 { '+' } else { '-' };
+    format!("{}x{}y{}z", sign(1), sign(2), sign(4))
+}
+
+/// "cell 5 (+x-y+z)" or "cells 3 (+x+y-z), 7 (+x+y+z)", for messages.
+pub fn describe_cells(cells: &[usize]) -> String {
+    let list: Vec<String> = cells
+        .iter()
+        .map(|&c| format!("{c} ({})", cell_name(c)))
+        .collect();
+    let noun = if cells.len() == 1 { "cell" } else { "cells" };
+    format!("{noun} {} (box frame)", list.join(", "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_are_named_by_octant() {
+        assert_eq!(cell_name(0), "-x-y-z");
+        assert_eq!(cell_name(5), "+x-y+z");
+        assert_eq!(describe_cells(&[7]), "cell 7 (+x+y+z) (box frame)");
+        assert_eq!(
+            describe_cells(&[3, 7]),
+            "cells 3 (+x+y-z), 7 (+x+y+z) (box frame)"
+        );
+    }
+}

@@ -12,6 +12,7 @@ pub mod camera;
 pub mod furniture;
 pub mod geometry;
 pub mod grid;
+pub mod limits;
 pub mod render;
 pub mod robot;
 pub mod scene;

@@ -7,6 +7,7 @@
 
 use crate::furniture::{Furniture, FurnitureKind, SupportSurface};
 use crate::geometry::OBox;
+use crate::limits::{self, LimitError};
 use crate::robot::{ArmSpec, CameraSpec, Config, Head, RobotModel, Waypoint};
 use nalgebra::{Point2, Point3, Vector2, Vector3};
 use serde::Deserialize;
@@ -46,6 +47,10 @@ pub enum SceneError {
     },
     #[error("unknown built-in scene `{name}` (known: {known})")]
     UnknownBuiltin { name: String, known: String },
+    /// The file is larger than [`limits::MAX_SCENE_BYTES`]; nothing past the
+    /// limit was read (so `/dev/zero` is refused at once).
+    #[error("{file}: more than {limit} bytes: scene files are at most 1 MiB")]
+    TooLarge { file: String, limit: u64 },
 }
 
 impl SceneError {
@@ -160,9 +165,36 @@ struct RawScene {
     #[serde(default)]
     objects: Vec<RawObject>,
     robot: Spanned<RawRobot>,
-    target: RawTarget,
-    reward: Option<RewardOverrides>,
-    solver: Option<SolverOverrides>,
+    target: Spanned<RawTarget>,
+    reward: Option<Spanned<RawReward>>,
+    solver: Option<Spanned<RawSolver>>,
+}
+
+/// `[reward]` as written, with the span of every key so that a refused value
+/// is reported on its own line; checked into [`RewardOverrides`].
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawReward {
+    r_max: Option<Spanned<f64>>,
+    r_min: Option<Spanned<f64>>,
+    r_wrong: Option<Spanned<f64>>,
+    gamma: Option<Spanned<f64>>,
+    n_odds: Option<Spanned<u64>>,
+    c_t: Option<Spanned<f64>>,
+    c_d: Option<Spanned<f64>>,
+    max_steps: Option<Spanned<u64>>,
+}
+
+/// `[solver]` as written (see [`RawReward`]); checked into [`SolverOverrides`].
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSolver {
+    sims: Option<Spanned<u64>>,
+    time_ms: Option<Spanned<u64>>,
+    exploration: Option<Spanned<f64>>,
+    c_b: Option<Spanned<f64>>,
+    particles: Option<Spanned<u64>>,
+    grid_resolution: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -283,38 +315,160 @@ impl Src<'_> {
         })
     }
 
-    /// A parse error with the field guessed from the key on the offending line
-    /// and the table header above it.
+    /// A parse error on the line toml points at, with the field named from
+    /// the file's structure there (see [`field_at`]); a missing or unknown
+    /// key is named from toml's message, which holds it exactly.
     fn parse_error(&self, e: &toml::de::Error) -> SceneError {
         let start = e.span().map(|s| s.start).unwrap_or(0).min(self.text.len());
         let line = self.line_of(start);
-        let line_text = self.text.lines().nth(line - 1).unwrap_or("");
-        let key = line_text
-            .split('=')
-            .next()
-            .unwrap_or("")
-            .trim()
-            .trim_matches(['[', ']'])
-            .to_string();
-        let header = self
-            .text
-            .lines()
-            .take(line.saturating_sub(1))
-            .filter(|l| l.trim_start().starts_with('['))
-            .last();
-        let field = match header {
-            Some(h) if !line_text.trim_start().starts_with('[') => {
-                format!("{}.{}", h.trim().trim_matches(['[', ']']), key)
+        let (table, key) = field_at(self.text, line);
+        let message = e.message().to_string();
+        let join = |k: &str| {
+            if table.is_empty() {
+                k.to_string()
+            } else {
+                format!("{table}.{k}")
             }
-            _ => key,
+        };
+        let field = match (backticked_after(&message, "missing field"), key) {
+            (Some(missing), _) => join(&missing),
+            (None, _) if backticked_after(&message, "unknown field").is_some() => {
+                join(&backticked_after(&message, "unknown field").unwrap_or_default())
+            }
+            (None, Some(k)) => join(&k),
+            (None, None) => table,
         };
         SceneError::Parse {
             file: self.file.to_string(),
             line,
             field,
-            message: e.message().to_string(),
+            message,
         }
     }
+
+    /// An error for a value its [`limits`] rule refused, on the value's line.
+    fn limit<T>(
+        &self,
+        span: std::ops::Range<usize>,
+        field: impl Into<String>,
+        e: LimitError,
+    ) -> Result<T, SceneError> {
+        self.err(span, field, e.to_string())
+    }
+}
+
+/// The `x` in a message like ``missing field `x` `` that follows `what`.
+fn backticked_after(message: &str, what: &str) -> Option<String> {
+    let rest = &message[message.find(what)? + what.len()..];
+    let a = rest.find('`')?;
+    let b = rest[a + 1..].find('`')?;
+    Some(rest[a + 1..a + 1 + b].to_string())
+}
+
+/// The table (`robot`, `objects[2]`, ...) and the key whose value is open at
+/// 1-based `line`, read from the file's structure rather than the line's
+/// text: lines inside a multi-line array or inline table belong to the key
+/// that opened it, and only a line at bracket depth 0 can be a table header
+/// (so `[0.7, 0.0],` inside an array is never taken for one).
+fn field_at(text: &str, line: usize) -> (String, Option<String>) {
+    let mut table = String::new();
+    let mut key = None;
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    let mut depth = 0usize;
+    let mut in_multiline = false;
+    for l in text.lines().take(line) {
+        let t = l.trim_start();
+        if depth == 0 && !in_multiline {
+            if let Some(name) = header_name(t) {
+                table = if t.starts_with("[[") {
+                    let k = match counts.iter_mut().find(|(n, _)| *n == name) {
+                        Some((_, k)) => {
+                            *k += 1;
+                            *k
+                        }
+                        None => {
+                            counts.push((name.clone(), 0));
+                            0
+                        }
+                    };
+                    format!("{name}[{k}]")
+                } else {
+                    name
+                };
+                key = None;
+                continue;
+            }
+            if let Some(k) = key_name(t) {
+                key = Some(k);
+            }
+        }
+        (depth, in_multiline) = scan_brackets(l, depth, in_multiline);
+    }
+    (table, key)
+}
+
+/// `name` of a `[name]` or `[[name]]` header line (a bare or dotted key
+/// between the brackets, an optional comment after).
+fn header_name(t: &str) -> Option<String> {
+    let double = t.starts_with("[[");
+    let inner = t.strip_prefix(if double { "[[" } else { "[" })?;
+    let close = if double { "]]" } else { "]" };
+    let end = inner.find(close)?;
+    let rest = inner[end + close.len()..].trim();
+    let name = inner[..end].trim();
+    let key_like = !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '"'));
+    (key_like && (rest.is_empty() || rest.starts_with('#'))).then(|| name.replace([' ', '"'], ""))
+}
+
+/// `key` of a `key = value` line (bare or dotted key).
+fn key_name(t: &str) -> Option<String> {
+    let (k, _) = t.split_once('=')?;
+    let k = k.trim();
+    let ok = !k.is_empty()
+        && k
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '"'));
+    ok.then(|| k.replace([' ', '"'], ""))
+}
+
+/// Bracket depth after `line`, skipping strings and comments; `multiline`
+/// tracks a `"""` string left open.
+fn scan_brackets(line: &str, mut depth: usize, mut multiline: bool) -> (usize, bool) {
+    let b = line.as_bytes();
+    let mut i = 0;
+    while i < b.len() {
+        if multiline {
+            if b[i..].starts_with(b"\"\"\"") {
+                multiline = false;
+                i += 3;
+            } else {
+                i += 1;
+            }
+            continue;
+        }
+        match b[i] {
+            b'#' => break,
+            b'"' if b[i..].starts_with(b"\"\"\"") => {
+                multiline = true;
+                i += 3;
+                continue;
+            }
+            q @ (b'"' | b'\'') => {
+                i += 1;
+                while i < b.len() && b[i] != q {
+                    i += if q == b'"' && b[i] == b'\\' { 2 } else { 1 };
+                }
+            }
+            b'[' | b'{' => depth += 1,
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        i += 1;
+    }
+    (depth, multiline)
 }
 
 fn finite(v: &[f32]) -> bool {
@@ -339,6 +493,40 @@ fn check_positive(
         );
     }
     Ok(())
+}
+
+/// An object's or the nominal target's size: finite, at least
+/// [`limits::MIN_OBJECT_SIDE`] and at most [`limits::MAX_ROOM_SIDE`] a side.
+fn check_object_size(src: &Src, s: &Spanned<[f32; 3]>, field: &str) -> Result<(), SceneError> {
+    check_positive(src, s, field)?;
+    let (lo, hi) = (limits::MIN_OBJECT_SIDE, limits::MAX_ROOM_SIDE);
+    let v = s.get_ref();
+    if v.iter().any(|&x| !(lo..=hi).contains(&x)) {
+        return src.err(
+            s.span(),
+            field,
+            format!("object sides must lie in [{lo}, {hi}] m (1 cm is the smallest the camera can resolve), got {v:?}"),
+        );
+    }
+    Ok(())
+}
+
+/// A yaw (rad) within [`limits::MAX_ABS_YAW`] (one turn either way).
+fn check_yaw(
+    src: &Src,
+    yaw: f32,
+    span: std::ops::Range<usize>,
+    field: &str,
+) -> Result<(), SceneError> {
+    let m = limits::MAX_ABS_YAW;
+    if yaw.is_finite() && yaw.abs() <= m {
+        return Ok(());
+    }
+    src.err(
+        span,
+        field,
+        format!("yaw {yaw} is outside [-{m}, {m}] rad (one turn either way)"),
+    )
 }
 
 fn check_finite(src: &Src, s: &Spanned<impl AsRef<[f32]>>, field: &str) -> Result<(), SceneError> {
@@ -381,20 +569,57 @@ fn dist_to_footprint(b: &OBox, x: f32, y: f32) -> f32 {
 impl Scene {
     /// Parses and validates a scene; `origin` names the source in error messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scene, SceneError> {
+        if text.len() as u64 > limits::MAX_SCENE_BYTES {
+            return Err(SceneError::TooLarge {
+                file: origin.to_string(),
+                limit: limits::MAX_SCENE_BYTES,
+            });
+        }
         let src = Src { text, file: origin };
         let raw: RawScene = toml::from_str(text).map_err(|e| src.parse_error(&e))?;
         build(&src, raw)
     }
 
-    /// Reads, parses and validates a scene file.
+    /// Parses and validates a scene from raw bytes (a file's content): at
+    /// most [`limits::MAX_SCENE_BYTES`], UTF-8 (a bad byte is reported on
+    /// its line).
+    pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Scene, SceneError> {
+        if bytes.len() as u64 > limits::MAX_SCENE_BYTES {
+            return Err(SceneError::TooLarge {
+                file: origin.to_string(),
+                limit: limits::MAX_SCENE_BYTES,
+            });
+        }
+        match std::str::from_utf8(bytes) {
+            Ok(text) => Scene::from_toml_str(text, origin),
+            Err(e) => {
+                let at = e.valid_up_to();
+                Err(SceneError::Parse {
+                    file: origin.to_string(),
+                    line: bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1,
+                    field: String::new(),
+                    message: format!("not UTF-8 text (byte {at})"),
+                })
+            }
+        }
+    }
+
+    /// Reads, parses and validates a scene file. Reads at most one byte
+    /// past [`limits::MAX_SCENE_BYTES`], so an endless file (`/dev/zero`)
+    /// is refused at once instead of filling memory.
     pub fn from_path(path: impl AsRef<std::path::Path>) -> Result<Scene, SceneError> {
+        use std::io::Read;
         let p = path.as_ref();
         let file = p.display().to_string();
-        let text = std::fs::read_to_string(p).map_err(|source| SceneError::Io {
+        let io = |source| SceneError::Io {
             file: file.clone(),
             source,
-        })?;
-        Scene::from_toml_str(&text, &file)
+        };
+        let mut bytes = Vec::new();
+        std::fs::File::open(p)
+            .and_then(|f| f.take(limits::MAX_SCENE_BYTES + 1).read_to_end(&mut bytes))
+            .map_err(io)?;
+        Scene::from_bytes(&bytes, &file)
     }
 
     /// A built-in scene (compiled in from `scenarios/NAME.toml`).
@@ -488,14 +713,16 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
         .iter()
         .flat_map(|f| f.surfaces.iter().cloned())
         .collect();
-    let (objects, target) = build_objects(src, &raw.objects, &furniture, &surfaces)?;
+    let (objects, target) =
+        build_objects(src, &raw.objects, &surfaces, raw.target.span())?;
     check_object_overlaps(src, &raw.objects, &objects, &furniture)?;
     let robot = build_robot(src, &raw.robot, &room, &furniture)?;
-    check_positive(src, &raw.target.size, "target.size")?;
-    let target_class = raw.target.class.get_ref().clone();
+    let raw_target = raw.target.get_ref();
+    check_object_size(src, &raw_target.size, "target.size")?;
+    let target_class = raw_target.class.get_ref().clone();
     if objects[target].class != target_class {
         return src.err(
-            raw.target.class.span(),
+            raw_target.class.span(),
             "target.class",
             format!(
                 "the target object `{}` is a `{}`, not a `{target_class}`",
@@ -503,28 +730,16 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
             ),
         );
     }
-    if let Some(r) = &raw.reward {
-        let vals = [r.r_max, r.r_min, r.r_wrong, r.gamma, r.c_t, r.c_d];
-        if vals.iter().flatten().any(|v| !v.is_finite())
-            || r.gamma.is_some_and(|g| !(0.0..=1.0).contains(&g))
-        {
-            return src.err(0..0, "reward", "values must be finite and gamma in [0, 1]");
-        }
-    }
-    if let Some(s) = &raw.solver {
-        let vals = [s.exploration, s.c_b, s.grid_resolution];
-        if vals.iter().flatten().any(|v| !v.is_finite())
-            || s.grid_resolution.is_some_and(|g| g <= 0.0)
-        {
-            return src.err(
-                0..0,
-                "solver",
-                "values must be finite and grid_resolution positive",
-            );
-        }
-    }
-    let ts = raw.target.size.get_ref();
-    Ok(Scene {
+    let reward = match &raw.reward {
+        Some(r) => check_reward(src, r.get_ref())?,
+        None => RewardOverrides::default(),
+    };
+    let solver = match &raw.solver {
+        Some(s) => check_solver(src, s.get_ref())?,
+        None => SolverOverrides::default(),
+    };
+    let ts = raw_target.size.get_ref();
+    let scene = Scene {
         name: raw.name.unwrap_or_else(|| src.file.to_string()),
         description: raw.description.unwrap_or_default(),
         origin: src.file.to_string(),
@@ -536,8 +751,83 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
         target_class,
         target_size: Vector3::new(ts[0], ts[1], ts[2]),
         robot,
-        reward: raw.reward.unwrap_or_default(),
-        solver: raw.solver.unwrap_or_default(),
+        reward,
+        solver,
+    };
+    check_target_coverage(src, &scene, &raw.objects[target])?;
+    Ok(scene)
+}
+
+/// MODEL.md section 8's fairness rule: every one of the target's 8 cells
+/// must be seen from some configuration, after removing the objects the
+/// robot can grasp where needed; otherwise no episode can ever declare the
+/// target and each would fail after `max_steps`. Costs about 0.1 ms on the
+/// built-in scenes (162 configurations).
+fn check_target_coverage(src: &Src, scene: &Scene, raw: &RawObject) -> Result<(), SceneError> {
+    let cov = crate::analysis::target_coverage(scene);
+    let unseen = crate::analysis::unseen_cells(&cov);
+    if unseen.is_empty() {
+        return Ok(());
+    }
+    let span = raw.target.as_ref().map_or(raw.name.span(), |t| t.span());
+    src.err(
+        span,
+        format!("objects[{}]", scene.target),
+        format!(
+            "the target `{}` can never be declared: its {} {} seen from no configuration of the robot, \
+             even after removing every object it can grasp (move a waypoint, a head preset or the target)",
+            scene.objects[scene.target].name,
+            crate::analysis::describe_cells(&unseen),
+            if unseen.len() == 1 { "is" } else { "are" },
+        ),
+    )
+}
+
+/// A setting of `[reward]`/`[solver]` through its [`limits`] rule, refused
+/// on its own line with the rule's message.
+fn setting<T: Copy, U>(
+    src: &Src,
+    v: &Option<Spanned<T>>,
+    field: &str,
+    rule: impl Fn(T) -> Result<U, LimitError>,
+) -> Result<Option<U>, SceneError> {
+    match v {
+        Some(s) => rule(*s.get_ref())
+            .map(Some)
+            .or_else(|e| src.limit(s.span(), field, e)),
+        None => Ok(None),
+    }
+}
+
+/// `[reward]` with the flags' rules ([`limits`]): nothing is truncated or clamped.
+fn check_reward(src: &Src, r: &RawReward) -> Result<RewardOverrides, SceneError> {
+    let reward = |name| move |v| limits::finite_within(name, v, limits::MAX_ABS_REWARD);
+    let log_odds = |name| move |v| limits::finite_within(name, v, limits::MAX_ABS_LOG_ODDS);
+    Ok(RewardOverrides {
+        r_max: setting(src, &r.r_max, "reward.r_max", reward("r_max"))?,
+        r_min: setting(src, &r.r_min, "reward.r_min", reward("r_min"))?,
+        r_wrong: setting(src, &r.r_wrong, "reward.r_wrong", reward("r_wrong"))?,
+        gamma: setting(src, &r.gamma, "reward.gamma", limits::gamma)?,
+        n_odds: setting(src, &r.n_odds, "reward.n_odds", limits::n_odds)?,
+        c_t: setting(src, &r.c_t, "reward.c_t", log_odds("c_t"))?,
+        c_d: setting(src, &r.c_d, "reward.c_d", log_odds("c_d"))?,
+        max_steps: setting(src, &r.max_steps, "reward.max_steps", limits::max_steps)?
+            .map(|n| n as usize),
+    })
+}
+
+/// `[solver]` with the flags' rules ([`limits`]).
+fn check_solver(src: &Src, s: &RawSolver) -> Result<SolverOverrides, SceneError> {
+    let ucb = |name| move |v| limits::non_negative(name, v, limits::MAX_UCB_CONSTANT);
+    Ok(SolverOverrides {
+        sims: setting(src, &s.sims, "solver.sims", limits::sims)?.map(|n| n as usize),
+        time_ms: setting(src, &s.time_ms, "solver.time_ms", limits::time_ms)?,
+        exploration: setting(src, &s.exploration, "solver.exploration", ucb("exploration"))?,
+        c_b: setting(src, &s.c_b, "solver.c_b", ucb("c_b"))?,
+        particles: setting(src, &s.particles, "solver.particles", limits::particles)?,
+        grid_resolution: setting(src, &s.grid_resolution, "solver.grid_resolution", |v| {
+            limits::grid_resolution(v).map(|_| v)
+        })?,
     })
 }
 
@@ -546,14 +836,33 @@ fn build_room(src: &Src, r: &RawRoom) -> Result<Room, SceneError> {
     let origin = match &r.origin {
         Some(o) => {
             check_finite(src, o, "room.origin")?;
+            let m = limits::MAX_COORD;
+            if o.get_ref().iter().any(|x| x.abs() > m) {
+                return src.err(o.span(), "room.origin", format!("coordinates must lie in [-{m}, {m}] m"));
+            }
             *o.get_ref()
         }
         None => [0.0, 0.0],
     };
-    let height = scalar(src, &r.height, 2.5, "room.height", 0.5, 20.0)?;
+    let height = scalar(
+        src,
+        &r.height,
+        2.5,
+        "room.height",
+        0.5,
+        limits::MAX_ROOM_HEIGHT,
+    )?;
     let size = r.size.get_ref();
-    if size[0] > 100.0 || size[1] > 100.0 {
-        return src.err(r.size.span(), "room.size", "rooms are at most 100 m across");
+    let m = limits::MAX_ROOM_SIDE;
+    if size[0] > m || size[1] > m {
+        return src.err(
+            r.size.span(),
+            "room.size",
+            format!(
+                "rooms are at most {m} m a side, got {} x {} m (the point-cloud pipeline's prior map grows with the floor area)",
+                size[0], size[1]
+            ),
+        );
     }
     Ok(Room {
         min: Point2::new(origin[0], origin[1]),
@@ -567,6 +876,13 @@ fn build_furniture(
     raw: &[RawFurniture],
     room: &Room,
 ) -> Result<Vec<Furniture>, SceneError> {
+    if let Some(f) = raw.get(limits::MAX_FURNITURE) {
+        return src.err(
+            f.name.span(),
+            format!("furniture[{}]", limits::MAX_FURNITURE),
+            format!("a scene holds at most {} pieces of furniture", limits::MAX_FURNITURE),
+        );
+    }
     let mut out: Vec<Furniture> = Vec::with_capacity(raw.len());
     for (i, f) in raw.iter().enumerate() {
         let field = |k: &str| format!("furniture[{i}].{k}");
@@ -586,6 +902,7 @@ fn build_furniture(
             );
         }
         check_finite(src, &f.pose, &field("pose"))?;
+        check_yaw(src, f.pose.get_ref()[2], f.pose.span(), &field("pose"))?;
         check_positive(src, &f.size, &field("size"))?;
         let size = Vector3::from(*f.size.get_ref());
         let kind = match (f.kind, &f.boards) {
@@ -665,6 +982,13 @@ fn check_shelf_boards(
     field: &str,
 ) -> Result<(), SceneError> {
     let v = b.get_ref();
+    if v.len() > limits::MAX_SHELF_BOARDS {
+        return src.err(
+            b.span(),
+            field,
+            format!("a shelf has at most {} boards", limits::MAX_SHELF_BOARDS),
+        );
+    }
     if v.is_empty() || !finite(v) {
         return src.err(
             b.span(),
@@ -696,9 +1020,19 @@ fn check_shelf_boards(
 fn build_objects(
     src: &Src,
     raw: &[RawObject],
-    furniture: &[Furniture],
     surfaces: &[SupportSurface],
+    target_span: std::ops::Range<usize>,
 ) -> Result<(Vec<SceneObject>, usize), SceneError> {
+    if let Some(o) = raw.get(limits::MAX_OBJECTS) {
+        return src.err(
+            o.name.span(),
+            format!("objects[{}]", limits::MAX_OBJECTS),
+            format!(
+                "a scene holds at most {} objects (occlusion masks are 64-bit)",
+                limits::MAX_OBJECTS
+            ),
+        );
+    }
     let mut out: Vec<SceneObject> = Vec::with_capacity(raw.len());
     let mut target = None;
     for (i, o) in raw.iter().enumerate() {
@@ -717,12 +1051,18 @@ fn build_objects(
         if o.class.get_ref().is_empty() {
             return src.err(o.class.span(), field("class"), "classes must be non-empty");
         }
-        check_positive(src, &o.size, &field("size"))?;
+        check_object_size(src, &o.size, &field("size"))?;
         let size = Vector3::from(*o.size.get_ref());
-        let yaw = scalar(src, &o.yaw, 0.0, &field("yaw"), -10.0, 10.0)?;
+        let yaw = scalar(
+            src,
+            &o.yaw,
+            0.0,
+            &field("yaw"),
+            -limits::MAX_ABS_YAW,
+            limits::MAX_ABS_YAW,
+        )?;
         let movable = scalar(src, &o.movable, 1.0, &field("movable"), 0.0, 1.0)?;
         let (obox, surface) = place_object(src, o, i, size, yaw, surfaces)?;
-        let _ = furniture;
         let is_target = o.target.as_ref().is_some_and(|t| *t.get_ref());
         if is_target {
             if let Some(prev) = target {
@@ -748,9 +1088,9 @@ fn build_objects(
     match target {
         Some(t) => Ok((out, t)),
         None => src.err(
-            0..0,
+            target_span,
             "objects.target",
-            "no object has `target = true` (exactly one must)",
+            "no object has `target = true` (exactly one must, the object that [target] describes)",
         ),
     }
 }
@@ -884,11 +1224,15 @@ fn build_robot(
     let robot_span = r.span();
     let r = r.get_ref();
     let wps = r.waypoints.get_ref();
-    if wps.is_empty() {
+    if wps.is_empty() || wps.len() > limits::MAX_WAYPOINTS {
         return src.err(
             r.waypoints.span(),
             "robot.waypoints",
-            "at least one waypoint is needed",
+            format!(
+                "give 1 to {} waypoints, got {}",
+                limits::MAX_WAYPOINTS,
+                wps.len()
+            ),
         );
     }
     let mut waypoints = Vec::with_capacity(wps.len());
@@ -897,6 +1241,7 @@ fn build_robot(
         if !finite(w) {
             return src.err(r.waypoints.span(), field, "not a finite number");
         }
+        check_yaw(src, w[2], r.waypoints.span(), &field)?;
         if !room.contains_xy(w[0], w[1], ROBOT_RADIUS) {
             return src.err(
                 r.waypoints.span(),
@@ -926,11 +1271,18 @@ fn build_robot(
     let lifts = match &r.lifts {
         Some(l) => {
             let v = l.get_ref();
-            if v.is_empty() || !finite(v) || v.iter().any(|&x| !(0.0..=0.5).contains(&x)) {
+            if v.is_empty()
+                || v.len() > limits::MAX_LIFTS
+                || !finite(v)
+                || v.iter().any(|&x| !(0.0..=0.5).contains(&x))
+            {
                 return src.err(
                     l.span(),
                     "robot.lifts",
-                    "lifts must be a non-empty list of heights in [0, 0.5] m",
+                    format!(
+                        "lifts must be a list of 1 to {} heights in [0, 0.5] m",
+                        limits::MAX_LIFTS
+                    ),
                 );
             }
             v.clone()
@@ -941,13 +1293,17 @@ fn build_robot(
         Some(h) => {
             let v = h.get_ref();
             if v.is_empty()
+                || v.len() > limits::MAX_HEADS
                 || v.iter()
                     .any(|p| !finite(p) || p[0].abs() > 3.2 || p[1].abs() > 1.6)
             {
                 return src.err(
                     h.span(),
                     "robot.heads",
-                    "heads must be a non-empty list of [pan, tilt], |pan| <= 3.2, |tilt| <= 1.6",
+                    format!(
+                        "heads must be a list of 1 to {} [pan, tilt], |pan| <= 3.2, |tilt| <= 1.6",
+                        limits::MAX_HEADS
+                    ),
                 );
             }
             v.iter()
@@ -1042,15 +1398,19 @@ fn build_camera(src: &Src, c: &Option<RawCamera>) -> Result<CameraSpec, SceneErr
         .enumerate()
     {
         if let Some(v) = v {
-            if !(1..=4096).contains(v.get_ref()) {
+            if !(1..=limits::MAX_CAMERA_SIDE).contains(v.get_ref()) {
                 return src.err(
                     v.span(),
                     format!("robot.camera.{name}"),
-                    "must be in 1..=4096 pixels",
+                    format!("must be in 1..={} pixels", limits::MAX_CAMERA_SIDE),
                 );
             }
             dims[k] = *v.get_ref();
         }
+    }
+    if let Err(e) = limits::camera_size(dims[0], dims[1]) {
+        let span = c.height.as_ref().or(c.width.as_ref()).map_or(0..0, |s| s.span());
+        return src.limit(span, "robot.camera", e);
     }
     Ok(CameraSpec {
         hfov,

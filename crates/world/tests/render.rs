@@ -22,7 +22,8 @@ on = "t"
 target = true
 
 [robot]
-waypoints = [[1.0, 1.0, 0.0]]
+# The second waypoint sees the cup's far side, as the fairness rule needs.
+waypoints = [[1.0, 1.0, 0.0], [3.3, 3.0, 3.14]]
 
 [target]
 class = "cup"
