@@ -273,3 +273,197 @@ proptest! {
         let _ = Scene::from_toml_str(&text, "fuzz.toml");
     }
 }
+
+// ---------------------------------------------------------------- issue 15, findings 6-10
+
+/// `GOOD` with `extra` appended (a `[reward]` or `[solver]` table), loaded.
+fn with_tail(extra: &str) -> (String, Result<Scene, SceneError>) {
+    let text = format!("{GOOD}\n{extra}");
+    let r = Scene::from_toml_str(&text, "x.toml");
+    (text, r)
+}
+
+/// Checks the error names `field`, sits on the line holding `needle` and says `says`.
+fn assert_refused(text: &str, r: Result<Scene, SceneError>, needle: &str, field: &str, says: &str) {
+    let e = r.expect_err("must be refused");
+    assert_eq!(e.field(), field, "{e}");
+    assert_eq!(e.line(), line_of(text, needle), "{e}");
+    assert!(e.to_string().contains(says), "`{e}` should say `{says}`");
+}
+
+#[test]
+fn max_steps_beyond_u32_is_refused_not_truncated() {
+    let (t, r) = with_tail("[reward]\nr_max = 10.0\nmax_steps = 4294967297\n");
+    assert_refused(
+        &t,
+        r,
+        "max_steps",
+        "reward.max_steps",
+        "max_steps must be in 1..=10000 (steps per episode), got 4294967297",
+    );
+}
+
+#[test]
+fn zero_sims_and_time_and_tiny_grid_are_refused() {
+    let (t, r) = with_tail("[solver]\nc_b = 2.0\nsims = 0\n");
+    assert_refused(&t, r, "sims = 0", "solver.sims", "sims must be in 1..=10000000");
+    let (t, r) = with_tail("[solver]\ntime_ms = 0\n");
+    assert_refused(&t, r, "time_ms = 0", "solver.time_ms", "time_ms must be in 1..=600000");
+    let (t, r) = with_tail("[solver]\ngrid_resolution = 1e-9\n");
+    assert_refused(
+        &t,
+        r,
+        "grid_resolution",
+        "solver.grid_resolution",
+        "grid_resolution must be in [0.005, 1] m, got 0.000000001",
+    );
+}
+
+#[test]
+fn huge_particles_sims_and_time_are_refused_with_the_limit() {
+    let (t, r) = with_tail("[solver]\nparticles = 1000000000\n");
+    assert_refused(&t, r, "particles", "solver.particles", "particles must be in 1..=1000000");
+    let (t, r) = with_tail("[solver]\nsims = 1000000000000\n");
+    assert_refused(&t, r, "sims =", "solver.sims", "1..=10000000");
+    let (t, r) = with_tail("[solver]\ntime_ms = 1000000000000\n");
+    assert_refused(&t, r, "time_ms", "solver.time_ms", "1..=600000");
+}
+
+#[test]
+fn reward_and_solver_errors_point_at_the_key_line() {
+    let (t, r) = with_tail("[reward]\nr_max = 10.0\ngamma = 2.0\n");
+    assert_refused(&t, r, "gamma", "reward.gamma", "gamma must be in (0, 1], got 2");
+    let (t, r) = with_tail("[reward]\nr_min = nan\n");
+    assert_refused(&t, r, "r_min", "reward.r_min", "finite");
+    let (t, r) = with_tail("[solver]\nsims = 10\nexploration = -inf\n");
+    assert_refused(&t, r, "exploration", "solver.exploration", "finite");
+    let (t, r) = with_tail("[reward]\nn_odds = 9\n");
+    assert_refused(&t, r, "n_odds", "reward.n_odds", "n_odds must be in 1..=8");
+}
+
+#[test]
+fn missing_target_points_at_the_target_table() {
+    let text = GOOD.replacen("target = true\n", "", 1);
+    let e = Scene::from_toml_str(&text, "x.toml").expect_err("no target");
+    assert_eq!(e.line(), line_of(&text, "[target]"), "{e}");
+    assert!(e.to_string().contains("no object has `target = true`"), "{e}");
+}
+
+#[test]
+fn cut_multiline_array_names_its_key() {
+    let multi = GOOD.replacen(
+        "waypoints = [[2.0, 1.0, 1.57], [3.2, 2.0, 3.14]]",
+        "waypoints = [\n  [2.0, 1.0, 1.57],\n  [3.2, 2.0, 3.14],\n]",
+        1,
+    );
+    assert!(Scene::from_toml_str(&multi, "m.toml").is_ok());
+    let cut = &multi[..multi.find("[3.2, 2.0,").expect("second waypoint") + 6];
+    let e = Scene::from_toml_str(cut, "cut.toml").expect_err("cut");
+    assert_eq!(e.field(), "robot.waypoints", "{e}");
+    // An error inside the array (a wrong type) names the array's key too.
+    let bad = multi.replacen("[3.2, 2.0, 3.14]", "[3.2, \"east\", 3.14]", 1);
+    let e = Scene::from_toml_str(&bad, "bad.toml").expect_err("string in array");
+    assert_eq!(e.field(), "robot.waypoints", "{e}");
+    assert_eq!(e.line(), line_of(&bad, "east"), "{e}");
+}
+
+#[test]
+fn oversized_scene_file_is_refused_with_the_limit() {
+    let dir = std::env::temp_dir().join(format!("scene_errors_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let big = dir.join("big.toml");
+    let mut text = GOOD.to_string();
+    while text.len() <= 2 << 20 {
+        text.push_str("# padding padding padding padding padding padding padding\n");
+    }
+    std::fs::write(&big, &text).expect("write");
+    let e = Scene::from_path(&big).expect_err("2 MiB");
+    assert!(matches!(e, SceneError::TooLarge { .. }), "{e}");
+    assert!(e.to_string().contains("at most 1 MiB"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn endless_scene_file_is_refused() {
+    if std::path::Path::new("/dev/zero").exists() {
+        let e = Scene::from_path("/dev/zero").expect_err("endless");
+        assert!(matches!(e, SceneError::TooLarge { .. }), "{e}");
+    }
+}
+
+#[test]
+fn room_side_is_bounded() {
+    let e = expect_err("size = [4.0, 4.0]", "size = [50.0, 4.0]", "room.size");
+    assert!(e.to_string().contains("at most 20 m a side"), "{e}");
+}
+
+#[test]
+fn tiny_target_and_tiny_objects_are_refused() {
+    let e = expect_err(
+        "size = [0.08, 0.08, 0.1]",
+        "size = [0.000001, 0.08, 0.1]",
+        "objects[0].size",
+    );
+    assert!(e.to_string().contains("[0.01, 20] m"), "{e}");
+    let at = GOOD.rfind("size = [0.08, 0.08, 0.1]").expect("target size");
+    let bad = format!("{}size = [0.08, 0.08, 1e-6]\n", &GOOD[..at]);
+    let e = Scene::from_toml_str(&bad, "t.toml").expect_err("tiny nominal target");
+    assert_eq!(e.field(), "target.size", "{e}");
+    assert_eq!(e.line(), line_of(&bad, "1e-6"), "{e}");
+}
+
+#[test]
+fn absurd_waypoint_and_furniture_yaws_are_refused() {
+    let e = expect_err(
+        "waypoints = [[2.0, 1.0, 1.57]",
+        "waypoints = [[2.0, 1.0, 1e30]",
+        "robot.waypoints[0]",
+    );
+    assert!(e.to_string().contains("one turn"), "{e}");
+    expect_err("pose = [2.0, 2.0, 0.0]", "pose = [2.0, 2.0, 100.0]", "furniture[0].pose");
+    expect_err(
+        "at = [0.1, 0.0]",
+        "at = [0.1, 0.0]\nyaw = 7.0",
+        "objects[0].yaw",
+    );
+}
+
+#[test]
+fn camera_pixels_are_bounded() {
+    let cam = GOOD.replacen(
+        "start = { waypoint = 1, lift = 2, head = 4 }",
+        "start = { waypoint = 1, lift = 2, head = 4 }\ncamera = { width = 4096, height = 4096 }",
+        1,
+    );
+    let e = Scene::from_toml_str(&cam, "c.toml").expect_err("16 Mpx");
+    assert!(e.to_string().contains("at most 4194304 pixels"), "{e}");
+    assert_eq!(e.line(), line_of(&cam, "camera ="), "{e}");
+}
+
+#[test]
+fn waypoint_count_is_bounded() {
+    let many: Vec<String> = (0..65).map(|_| "[2.0, 1.0, 1.57]".to_string()).collect();
+    let text = GOOD.replacen(
+        "waypoints = [[2.0, 1.0, 1.57], [3.2, 2.0, 3.14]]",
+        &format!("waypoints = [{}, [3.2, 2.0, 3.14]]", many.join(", ")),
+        1,
+    );
+    let e = Scene::from_toml_str(&text, "w.toml").expect_err("66 waypoints");
+    assert!(e.to_string().contains("1 to 64 waypoints"), "{e}");
+}
+
+#[test]
+fn unfair_target_is_refused_naming_the_unseen_cells() {
+    // One waypoint, south of the table: the cup's far (+y) side is never seen.
+    let text = GOOD.replacen(
+        "waypoints = [[2.0, 1.0, 1.57], [3.2, 2.0, 3.14]]\nstart = { waypoint = 1, lift = 2, head = 4 }",
+        "waypoints = [[2.0, 1.0, 1.57]]",
+        1,
+    );
+    let e = Scene::from_toml_str(&text, "u.toml").expect_err("unfair");
+    let msg = e.to_string();
+    assert!(msg.contains("can never be declared"), "{msg}");
+    assert!(msg.contains("cell") && msg.contains("+y"), "{msg}");
+    assert_eq!(e.field(), "objects[0]", "{msg}");
+    assert_eq!(e.line(), line_of(&text, "target = true"), "{msg}");
+}
