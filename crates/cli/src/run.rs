@@ -118,6 +118,8 @@ pub fn episode_config(
         (None, PerceptionKind::Pointcloud) => search::pointcloud::MIN_CELLS_SEEN,
         (None, PerceptionKind::Oracle) => cfg.params.min_cells_seen,
     };
+    search::params::check_limits(&cfg, scene)
+        .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
     cfg.params
         .validate()
         .map_err(|e| anyhow::anyhow!("invalid search parameters for scene {}: {e}", scene.name))?;

@@ -1,6 +1,7 @@
 //! The object-search POMDP's constants (MODEL.md section 3), overridable per scene.
 
 use serde::{Deserialize, Serialize};
+use world::limits::{self, LimitError};
 
 /// Reward values, the declaring rule and the detection model.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -60,13 +61,26 @@ impl Default for SearchParams {
 
 impl SearchParams {
     /// Checks that the numbers make a well-posed problem.
+    /// `n_odds`, `gamma` and `max_steps` follow the scene files' rules
+    /// ([`world::limits`]), with the same messages.
     pub fn validate(&self) -> Result<(), String> {
-        if !(1..=8).contains(&self.n_odds) {
-            return Err(format!("n_odds must be in 1..=8, got {}", self.n_odds));
-        }
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(format!("gamma must be in (0, 1], got {}", self.gamma));
-        }
+        let shared = || -> Result<(), LimitError> {
+            limits::n_odds(self.n_odds as u64)?;
+            limits::gamma(self.gamma)?;
+            limits::max_steps(u64::from(self.max_steps))?;
+            for (name, v) in [
+                ("r_max", self.r_max),
+                ("r_min", self.r_min),
+                ("r_wrong", self.r_wrong),
+            ] {
+                limits::finite_within(name, v, limits::MAX_ABS_REWARD)?;
+            }
+            for (name, v) in [("c_t", self.c_t), ("c_d", self.c_d)] {
+                limits::finite_within(name, f64::from(v), limits::MAX_ABS_LOG_ODDS)?;
+            }
+            Ok(())
+        };
+        shared().map_err(|e| e.to_string())?;
         if !(self.p_detect > 0.5 && self.p_detect < 1.0) {
             return Err(format!(
                 "p_detect must be in (0.5, 1), got {}",
@@ -85,9 +99,6 @@ impl SearchParams {
                 self.l_max, self.c_t
             ));
         }
-        if self.max_steps == 0 {
-            return Err("max_steps must be positive".into());
-        }
         if !(1..=8).contains(&self.min_cells_seen) {
             return Err(format!(
                 "min_cells_seen must be in 1..=8 (an object has 8 cells), got {}",
@@ -101,6 +112,53 @@ impl SearchParams {
     pub fn delta(&self) -> f32 {
         logit(self.p_detect)
     }
+}
+
+/// Most guess-grid cells (support-surface area over the resolution squared).
+/// The built-in scenes have 10,619 cells at the default 2 cm and 169,904
+/// at the finest 5 mm; 2 million is 12 times that, while a shelf of 16
+/// room-sized boards at 5 mm would be 256 million (gigabytes of grid).
+pub const MAX_GRID_CELLS: u64 = 2_000_000;
+
+/// Cells of the guess grid over `surfaces` at `resolution`, counted the way
+/// [`world::SurfaceGrid::new`] lays them out, without building it.
+pub fn grid_cell_count(surfaces: &[world::SupportSurface], resolution: f32) -> u64 {
+    let side = |half: f32| ((2.0 * half / resolution).floor() as u64).max(1);
+    surfaces
+        .iter()
+        .map(|s| side(s.half_xy.x).saturating_mul(side(s.half_xy.y)))
+        .fold(0u64, u64::saturating_add)
+}
+
+/// Checks an episode's solver settings (defaults, then the scene's
+/// overrides, then the flags) against the bounds of [`world::limits`], the
+/// rules scene files are loaded with, plus the guess grid's size on this
+/// scene: what the command line sets is refused with the same message as
+/// the same value in a scene file.
+pub fn check_limits(
+    cfg: &crate::episode::EpisodeConfig,
+    scene: &world::Scene,
+) -> Result<(), LimitError> {
+    match cfg.time_ms {
+        Some(t) => limits::time_ms(t).map(drop)?,
+        None => limits::sims(cfg.sims).map(drop)?,
+    }
+    limits::particles(cfg.particles as u64)?;
+    limits::grid_resolution(f64::from(cfg.grid_resolution))?;
+    limits::non_negative("exploration", cfg.exploration, limits::MAX_UCB_CONSTANT)?;
+    limits::non_negative("c_b", cfg.c_b, limits::MAX_UCB_CONSTANT)?;
+    let cells = grid_cell_count(&scene.surfaces, cfg.grid_resolution);
+    if cells > MAX_GRID_CELLS {
+        return Err(LimitError {
+            name: "grid_resolution",
+            rule: format!(
+                "coarse enough for at most {MAX_GRID_CELLS} guess-grid cells on scene {}",
+                scene.name
+            ),
+            got: format!("{} m ({cells} cells)", cfg.grid_resolution),
+        });
+    }
+    Ok(())
 }
 
 /// `log(p / (1 - p))`, with `p` clamped away from 0 and 1.
@@ -162,5 +220,121 @@ mod tests {
             ..Default::default()
         };
         assert!(p.validate().unwrap_err().contains("c_d"));
+    }
+
+    use crate::episode::EpisodeConfig;
+    use world::Scene;
+
+    /// A 20 m room: a small table with the cup (seen from two waypoints) and
+    /// a 15 m table whose guess grid is 9 million cells at 5 mm.
+    const BIG_TABLE: &str = r#"
+[room]
+size = [20.0, 20.0]
+
+[[furniture]]
+name = "t"
+kind = "table"
+pose = [2.0, 2.0, 0.0]
+size = [1.0, 0.6, 0.7]
+
+[[furniture]]
+name = "big"
+kind = "table"
+pose = [11.0, 11.0, 0.0]
+size = [15.0, 15.0, 0.7]
+
+[[objects]]
+name = "c"
+class = "cup"
+size = [0.08, 0.08, 0.1]
+on = "t"
+at = [0.1, 0.0]
+target = true
+
+[robot]
+waypoints = [[2.0, 1.0, 1.57], [3.2, 2.0, 3.14]]
+
+[target]
+class = "cup"
+size = [0.08, 0.08, 0.1]
+"#;
+
+    fn hidden_1() -> Scene {
+        Scene::builtin("hidden_1").expect("built-in")
+    }
+
+    #[test]
+    fn defaults_and_builtins_are_within_the_limits() {
+        for name in Scene::builtin_names() {
+            let scene = Scene::builtin(name).expect("built-in");
+            let cfg = EpisodeConfig::default().with_scene_overrides(&scene);
+            assert_eq!(check_limits(&cfg, &scene), Ok(()), "{name}");
+            let finest = EpisodeConfig {
+                grid_resolution: 0.005,
+                ..cfg
+            };
+            assert_eq!(check_limits(&finest, &scene), Ok(()), "{name} at 5 mm");
+        }
+    }
+
+    #[test]
+    fn huge_budgets_and_particles_are_refused_with_the_limit() {
+        let scene = hidden_1();
+        let cfg = |f: &dyn Fn(&mut EpisodeConfig)| {
+            let mut c = EpisodeConfig::default();
+            f(&mut c);
+            check_limits(&c, &scene).map_err(|e| e.to_string())
+        };
+        let e = cfg(&|c| c.sims = 1_000_000_000_000).unwrap_err();
+        assert_eq!(
+            e,
+            "sims must be in 1..=10000000 (simulations per planning step), got 1000000000000"
+        );
+        let e = cfg(&|c| c.time_ms = Some(1_000_000_000_000)).unwrap_err();
+        assert!(e.starts_with("time_ms must be in 1..=600000"), "{e}");
+        let e = cfg(&|c| c.particles = 100_000_000).unwrap_err();
+        assert!(e.starts_with("particles must be in 1..=1000000"), "{e}");
+        let e = cfg(&|c| c.grid_resolution = 1e-9).unwrap_err();
+        assert!(
+            e.starts_with("grid_resolution must be in [0.005, 1] m"),
+            "{e}"
+        );
+        assert!(cfg(&|c| c.sims = 0).is_err());
+        assert!(cfg(&|c| c.exploration = f64::NAN).is_err());
+    }
+
+    #[test]
+    fn a_guess_grid_too_fine_for_the_scene_is_refused() {
+        let scene = Scene::from_toml_str(BIG_TABLE, "big.toml").expect("valid");
+        let coarse = EpisodeConfig::default();
+        assert_eq!(check_limits(&coarse, &scene), Ok(()));
+        let fine = EpisodeConfig {
+            grid_resolution: 0.005,
+            ..EpisodeConfig::default()
+        };
+        let e = check_limits(&fine, &scene).unwrap_err().to_string();
+        assert!(e.contains("at most 2000000 guess-grid cells"), "{e}");
+        let grid = world::SurfaceGrid::new(&scene, 0.02);
+        assert_eq!(
+            grid_cell_count(&scene.surfaces, 0.02),
+            grid.cells.len() as u64
+        );
+    }
+
+    #[test]
+    fn validate_refuses_what_scene_files_refuse() {
+        let p = SearchParams {
+            max_steps: 100_000,
+            ..Default::default()
+        };
+        assert_eq!(
+            p.validate().unwrap_err(),
+            "max_steps must be in 1..=10000 (steps per episode), got 100000"
+        );
+        let p = SearchParams {
+            r_max: f64::INFINITY,
+            ..Default::default()
+        };
+        assert!(p.validate().unwrap_err().contains("r_max"));
     }
 }

@@ -73,7 +73,9 @@ pub fn target_coverage(scene: &Scene) -> Coverage {
 /// The target cells (0..8, bit `ix + 2 iy + 4 iz`) that no configuration
 /// sees even after removals: the fairness rule's failures.
 pub fn unseen_cells(cov: &Coverage) -> Vec<usize> {
-    (0..8).filter(|&c| cov.with_removal & (1 << c) == 0).collect()
+    (0..8)
+        .filter(|&c| cov.with_removal & (1 << c) == 0)
+        .collect()
 }
 
 /// A cell's octant in the object's box frame, e.g. `+x-y+z` for cell 5.

@@ -62,8 +62,8 @@ pub const MAX_CAMERA_SIDE: u32 = 4096;
 pub const MAX_SIMS: u64 = 10_000_000;
 /// Longest planning time per step (ms): ten minutes, ten times the paper's.
 pub const MAX_TIME_MS: u64 = 600_000;
-/// Most belief particles. A particle of the object search is about 2 KB, so
-/// a million is 2 GB; `1e8` aborted the process on allocation.
+/// Most belief particles. A particle of the object search is 1,920 bytes,
+/// so a million is 1.9 GB; `1e8` aborted the process on allocation.
 pub const MAX_PARTICLES: u64 = 1_000_000;
 /// Longest episode (steps). MODEL.md uses 50.
 pub const MAX_STEPS: u64 = 10_000;
@@ -133,7 +133,13 @@ pub fn sims(n: u64) -> Result<u64, LimitError> {
 
 /// Planning time per step (`--time-ms`, `[solver] time_ms`).
 pub fn time_ms(t: u64) -> Result<u64, LimitError> {
-    int_in("time_ms", t, 1, MAX_TIME_MS, "milliseconds per planning step")
+    int_in(
+        "time_ms",
+        t,
+        1,
+        MAX_TIME_MS,
+        "milliseconds per planning step",
+    )
 }
 
 /// Belief particles (`--particles`, `[solver] particles`).
@@ -155,7 +161,9 @@ pub fn n_odds(n: u64) -> Result<usize, LimitError> {
 /// Refused, not clamped: a clamped value would silently run another experiment.
 pub fn grid_resolution(r: f64) -> Result<f32, LimitError> {
     let (lo, hi) = GRID_RESOLUTION;
-    if r.is_finite() && (lo..=hi).contains(&r) {
+    // Compared in f32, the type the grid and the flag use (0.005f32 is
+    // 0.004999999888 as an f64).
+    if r.is_finite() && (lo as f32..=hi as f32).contains(&(r as f32)) {
         Ok(r as f32)
     } else {
         refuse("grid_resolution", format!("in [{lo}, {hi}] m"), r)
@@ -198,9 +206,19 @@ mod tests {
             e.to_string(),
             "sims must be in 1..=10000000 (simulations per planning step), got 0"
         );
-        assert!(particles(1_000_000_000).unwrap_err().to_string().contains("1000000"));
+        assert!(
+            particles(1_000_000_000)
+                .unwrap_err()
+                .to_string()
+                .contains("1000000")
+        );
         assert_eq!(max_steps(4_294_967_297).unwrap_err().got, "4294967297");
-        assert!(grid_resolution(1e-9).unwrap_err().to_string().contains("[0.005, 1] m"));
+        assert!(
+            grid_resolution(1e-9)
+                .unwrap_err()
+                .to_string()
+                .contains("[0.005, 1] m")
+        );
         assert!(grid_resolution(f64::NAN).is_err());
         assert!(gamma(0.0).is_err() && gamma(f64::NAN).is_err() && gamma(1.0).is_ok());
         assert!(finite_within("r_max", f64::INFINITY, MAX_ABS_REWARD).is_err());

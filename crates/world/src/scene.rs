@@ -428,8 +428,7 @@ fn key_name(t: &str) -> Option<String> {
     let (k, _) = t.split_once('=')?;
     let k = k.trim();
     let ok = !k.is_empty()
-        && k
-            .chars()
+        && k.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | ' ' | '"'));
     ok.then(|| k.replace([' ', '"'], ""))
 }
@@ -713,8 +712,7 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
         .iter()
         .flat_map(|f| f.surfaces.iter().cloned())
         .collect();
-    let (objects, target) =
-        build_objects(src, &raw.objects, &surfaces, raw.target.span())?;
+    let (objects, target) = build_objects(src, &raw.objects, &surfaces, raw.target.span())?;
     check_object_overlaps(src, &raw.objects, &objects, &furniture)?;
     let robot = build_robot(src, &raw.robot, &room, &furniture)?;
     let raw_target = raw.target.get_ref();
@@ -822,7 +820,12 @@ fn check_solver(src: &Src, s: &RawSolver) -> Result<SolverOverrides, SceneError>
     Ok(SolverOverrides {
         sims: setting(src, &s.sims, "solver.sims", limits::sims)?.map(|n| n as usize),
         time_ms: setting(src, &s.time_ms, "solver.time_ms", limits::time_ms)?,
-        exploration: setting(src, &s.exploration, "solver.exploration", ucb("exploration"))?,
+        exploration: setting(
+            src,
+            &s.exploration,
+            "solver.exploration",
+            ucb("exploration"),
+        )?,
         c_b: setting(src, &s.c_b, "solver.c_b", ucb("c_b"))?,
         particles: setting(src, &s.particles, "solver.particles", limits::particles)?,
         grid_resolution: setting(src, &s.grid_resolution, "solver.grid_resolution", |v| {
@@ -838,7 +841,11 @@ fn build_room(src: &Src, r: &RawRoom) -> Result<Room, SceneError> {
             check_finite(src, o, "room.origin")?;
             let m = limits::MAX_COORD;
             if o.get_ref().iter().any(|x| x.abs() > m) {
-                return src.err(o.span(), "room.origin", format!("coordinates must lie in [-{m}, {m}] m"));
+                return src.err(
+                    o.span(),
+                    "room.origin",
+                    format!("coordinates must lie in [-{m}, {m}] m"),
+                );
             }
             *o.get_ref()
         }
@@ -880,7 +887,10 @@ fn build_furniture(
         return src.err(
             f.name.span(),
             format!("furniture[{}]", limits::MAX_FURNITURE),
-            format!("a scene holds at most {} pieces of furniture", limits::MAX_FURNITURE),
+            format!(
+                "a scene holds at most {} pieces of furniture",
+                limits::MAX_FURNITURE
+            ),
         );
     }
     let mut out: Vec<Furniture> = Vec::with_capacity(raw.len());
@@ -1409,7 +1419,11 @@ fn build_camera(src: &Src, c: &Option<RawCamera>) -> Result<CameraSpec, SceneErr
         }
     }
     if let Err(e) = limits::camera_size(dims[0], dims[1]) {
-        let span = c.height.as_ref().or(c.width.as_ref()).map_or(0..0, |s| s.span());
+        let span = c
+            .height
+            .as_ref()
+            .or(c.width.as_ref())
+            .map_or(0..0, |s| s.span());
         return src.limit(span, "robot.camera", e);
     }
     Ok(CameraSpec {

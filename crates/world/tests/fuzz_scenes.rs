@@ -28,16 +28,53 @@ use world::{Scene, SceneError};
 
 /// Floats that break naive validators.
 const FLOATS: &[&str] = &[
-    "nan", "+nan", "-nan", "inf", "-inf", "0.0", "-0.0", "-1.0", "1e-9", "1e-45", "1e30",
-    "-1e30", "1e308", "4294967297.0", "0.5", "3.14", "7.0", "100.0", "1e6",
+    "nan",
+    "+nan",
+    "-nan",
+    "inf",
+    "-inf",
+    "0.0",
+    "-0.0",
+    "-1.0",
+    "1e-9",
+    "1e-45",
+    "1e30",
+    "-1e30",
+    "1e308",
+    "4294967297.0",
+    "0.5",
+    "3.14",
+    "7.0",
+    "100.0",
+    "1e6",
 ];
 /// Integers that break naive validators (beyond u32, i64 and u64 included).
 const INTS: &[&str] = &[
-    "0", "-1", "1", "2", "8", "9", "255", "256", "4294967297", "9223372036854775807",
-    "-9223372036854775808", "18446744073709551616", "1000000000", "1000000000000",
+    "0",
+    "-1",
+    "1",
+    "2",
+    "8",
+    "9",
+    "255",
+    "256",
+    "4294967297",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "18446744073709551616",
+    "1000000000",
+    "1000000000000",
 ];
 /// Values of the wrong type.
-const WRONG: &[&str] = &["\"text\"", "true", "[]", "[1.0, 2.0]", "{}", "1979-05-27", "\"\""];
+const WRONG: &[&str] = &[
+    "\"text\"",
+    "true",
+    "[]",
+    "[1.0, 2.0]",
+    "{}",
+    "1979-05-27",
+    "\"\"",
+];
 
 /// Settings a scene may append, each with its table.
 const SETTINGS: &[(&str, &str, bool)] = &[
@@ -129,10 +166,16 @@ fn numbers(text: &[u8]) -> Vec<(usize, usize)> {
             && (i == 0 || !(text[i - 1].is_ascii_alphanumeric() || text[i - 1] == b'_'));
         if starts {
             let mut j = i;
-            while j < text.len() && (text[j].is_ascii_digit() || matches!(text[j], b'.' | b'e' | b'-')) {
+            while j < text.len()
+                && (text[j].is_ascii_digit() || matches!(text[j], b'.' | b'e' | b'-'))
+            {
                 j += 1;
             }
-            let s = if i > 0 && text[i - 1] == b'-' { i - 1 } else { i };
+            let s = if i > 0 && text[i - 1] == b'-' {
+                i - 1
+            } else {
+                i
+            };
             out.push((s, j));
             i = j;
         } else {
@@ -236,18 +279,37 @@ fn check_loaded(s: &Scene) -> Result<(), String> {
     let r = &s.room;
     let ok = (r.max.x - r.min.x) <= limits::MAX_ROOM_SIDE
         && (r.max.y - r.min.y) <= limits::MAX_ROOM_SIDE
-        && s.solver.sims.is_none_or(|n| (1..=limits::MAX_SIMS as usize).contains(&n))
-        && s.solver.time_ms.is_none_or(|t| (1..=limits::MAX_TIME_MS).contains(&t))
-        && s.solver.particles.is_none_or(|n| (1..=limits::MAX_PARTICLES as usize).contains(&n))
-        && s.reward.max_steps.is_none_or(|n| (1..=limits::MAX_STEPS as usize).contains(&n))
+        && s.solver
+            .sims
+            .is_none_or(|n| (1..=limits::MAX_SIMS as usize).contains(&n))
+        && s.solver
+            .time_ms
+            .is_none_or(|t| (1..=limits::MAX_TIME_MS).contains(&t))
+        && s.solver
+            .particles
+            .is_none_or(|n| (1..=limits::MAX_PARTICLES as usize).contains(&n))
+        && s.reward
+            .max_steps
+            .is_none_or(|n| (1..=limits::MAX_STEPS as usize).contains(&n))
         && s.reward.n_odds.is_none_or(|n| (1..=8).contains(&n))
-        && s.solver.grid_resolution.is_none_or(|g| (0.005..=1.0).contains(&g))
+        && s.solver
+            .grid_resolution
+            .is_none_or(|g| (0.005..=1.0).contains(&g))
         && u64::from(s.robot.camera.width) * u64::from(s.robot.camera.height)
             <= limits::MAX_CAMERA_PIXELS
-        && s.objects.iter().all(|o| o.obox.half.min() * 2.0 >= limits::MIN_OBJECT_SIDE * 0.999)
-        && s.robot.waypoints.iter().all(|w| w.yaw.abs() <= limits::MAX_ABS_YAW)
+        && s.objects
+            .iter()
+            .all(|o| o.obox.half.min() * 2.0 >= limits::MIN_OBJECT_SIDE * 0.999)
+        && s.robot
+            .waypoints
+            .iter()
+            .all(|w| w.yaw.abs() <= limits::MAX_ABS_YAW)
         && target_coverage(s).with_removal == 0xFF;
-    if ok { Ok(()) } else { Err(format!("a loaded scene breaks a limit: {s:?}")) }
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("a loaded scene breaks a limit: {s:?}"))
+    }
 }
 
 /// Tallies of one run, printed at the end.
@@ -273,7 +335,10 @@ fn run_case(base: usize, muts: &[Mutation], tally: &mut Tally) -> Result<(), Tes
     let text_lossy = String::from_utf8_lossy(&text);
     let r = r.map_err(|_| TestCaseError::fail(format!("panicked on:\n{text_lossy}")))?;
     // A hang guard, far above the slowest case seen (a few ms).
-    prop_assert!(dt < Duration::from_secs(10), "took {dt:?} on:\n{text_lossy}");
+    prop_assert!(
+        dt < Duration::from_secs(10),
+        "took {dt:?} on:\n{text_lossy}"
+    );
     match r {
         Ok(s) => {
             tally.loaded += 1;

@@ -306,9 +306,21 @@ fn max_steps_beyond_u32_is_refused_not_truncated() {
 #[test]
 fn zero_sims_and_time_and_tiny_grid_are_refused() {
     let (t, r) = with_tail("[solver]\nc_b = 2.0\nsims = 0\n");
-    assert_refused(&t, r, "sims = 0", "solver.sims", "sims must be in 1..=10000000");
+    assert_refused(
+        &t,
+        r,
+        "sims = 0",
+        "solver.sims",
+        "sims must be in 1..=10000000",
+    );
     let (t, r) = with_tail("[solver]\ntime_ms = 0\n");
-    assert_refused(&t, r, "time_ms = 0", "solver.time_ms", "time_ms must be in 1..=600000");
+    assert_refused(
+        &t,
+        r,
+        "time_ms = 0",
+        "solver.time_ms",
+        "time_ms must be in 1..=600000",
+    );
     let (t, r) = with_tail("[solver]\ngrid_resolution = 1e-9\n");
     assert_refused(
         &t,
@@ -322,7 +334,13 @@ fn zero_sims_and_time_and_tiny_grid_are_refused() {
 #[test]
 fn huge_particles_sims_and_time_are_refused_with_the_limit() {
     let (t, r) = with_tail("[solver]\nparticles = 1000000000\n");
-    assert_refused(&t, r, "particles", "solver.particles", "particles must be in 1..=1000000");
+    assert_refused(
+        &t,
+        r,
+        "particles",
+        "solver.particles",
+        "particles must be in 1..=1000000",
+    );
     let (t, r) = with_tail("[solver]\nsims = 1000000000000\n");
     assert_refused(&t, r, "sims =", "solver.sims", "1..=10000000");
     let (t, r) = with_tail("[solver]\ntime_ms = 1000000000000\n");
@@ -332,7 +350,13 @@ fn huge_particles_sims_and_time_are_refused_with_the_limit() {
 #[test]
 fn reward_and_solver_errors_point_at_the_key_line() {
     let (t, r) = with_tail("[reward]\nr_max = 10.0\ngamma = 2.0\n");
-    assert_refused(&t, r, "gamma", "reward.gamma", "gamma must be in (0, 1], got 2");
+    assert_refused(
+        &t,
+        r,
+        "gamma",
+        "reward.gamma",
+        "gamma must be in (0, 1], got 2",
+    );
     let (t, r) = with_tail("[reward]\nr_min = nan\n");
     assert_refused(&t, r, "r_min", "reward.r_min", "finite");
     let (t, r) = with_tail("[solver]\nsims = 10\nexploration = -inf\n");
@@ -346,7 +370,10 @@ fn missing_target_points_at_the_target_table() {
     let text = GOOD.replacen("target = true\n", "", 1);
     let e = Scene::from_toml_str(&text, "x.toml").expect_err("no target");
     assert_eq!(e.line(), line_of(&text, "[target]"), "{e}");
-    assert!(e.to_string().contains("no object has `target = true`"), "{e}");
+    assert!(
+        e.to_string().contains("no object has `target = true`"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -420,7 +447,11 @@ fn absurd_waypoint_and_furniture_yaws_are_refused() {
         "robot.waypoints[0]",
     );
     assert!(e.to_string().contains("one turn"), "{e}");
-    expect_err("pose = [2.0, 2.0, 0.0]", "pose = [2.0, 2.0, 100.0]", "furniture[0].pose");
+    expect_err(
+        "pose = [2.0, 2.0, 0.0]",
+        "pose = [2.0, 2.0, 100.0]",
+        "furniture[0].pose",
+    );
     expect_err(
         "at = [0.1, 0.0]",
         "at = [0.1, 0.0]\nyaw = 7.0",
