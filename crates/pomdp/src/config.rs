@@ -3,6 +3,17 @@
 use core::fmt;
 use std::time::Duration;
 
+/// Memory a search tree may take by default (bytes): 2 GiB.
+pub const DEFAULT_TREE_BYTES: usize = 2 << 30;
+/// Bytes per tree node assumed to turn [`DEFAULT_TREE_BYTES`] into a node
+/// count. Measured on the object search (hidden_1, 60,000 simulations per
+/// step): 1.27 million nodes in 534 MB with `pomcp` (420 B per node) and
+/// 1.23 million in 693 MB with `gpomcp_m` (560 B, histories included),
+/// counting the nodes' particles and the arena's spare capacity.
+pub const BYTES_PER_NODE: usize = 512;
+/// Default [`PlannerConfig::max_nodes`]: 4,194,304 nodes.
+pub const DEFAULT_MAX_NODES: usize = DEFAULT_TREE_BYTES / BYTES_PER_NODE;
+
 /// How much the planner may spend on one decision.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -65,6 +76,16 @@ pub struct PlannerConfig {
     /// Master seed for callers that build their rng from the config (the
     /// planner itself draws from the rng passed to `plan`).
     pub seed: u64,
+    /// Most nodes (observation plus action nodes) of one search tree, and
+    /// most particles its nodes keep in all: a budget of 1e12 simulations
+    /// or an hour-long time budget must not grow the tree until memory runs
+    /// out. When the tree is full, simulations go on but create no node:
+    /// each descends the existing tree by UCB and, where it would leave it,
+    /// rolls out from that frontier and backs the return up the path, so
+    /// the values of the existing nodes keep improving (see
+    /// [`crate::tree::Tree::expand`]). Per tree: root-parallel planners hold
+    /// `threads` trees. Default [`DEFAULT_MAX_NODES`] (about 2 GiB).
+    pub max_nodes: usize,
 }
 
 impl Default for PlannerConfig {
@@ -82,6 +103,7 @@ impl Default for PlannerConfig {
             prior_value: 1.0,
             count_replayed: false,
             seed: 0,
+            max_nodes: DEFAULT_MAX_NODES,
         }
     }
 }
@@ -101,6 +123,8 @@ pub enum ConfigError {
     MaxDepth,
     /// `prior_value` must be finite.
     PriorValue(f64),
+    /// `max_nodes` must be at least 1.
+    MaxNodes,
 }
 
 impl fmt::Display for ConfigError {
@@ -119,6 +143,7 @@ impl fmt::Display for ConfigError {
             Self::Threads => write!(f, "threads must be at least 1"),
             Self::MaxDepth => write!(f, "max depth must be at least 1"),
             Self::PriorValue(v) => write!(f, "prior value must be finite, got {v}"),
+            Self::MaxNodes => write!(f, "max_nodes (the tree's node cap) must be at least 1"),
         }
     }
 }
@@ -145,6 +170,9 @@ impl PlannerConfig {
         }
         if !self.prior_value.is_finite() {
             return Err(ConfigError::PriorValue(self.prior_value));
+        }
+        if self.max_nodes == 0 {
+            return Err(ConfigError::MaxNodes);
         }
         Ok(())
     }

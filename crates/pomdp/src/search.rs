@@ -166,6 +166,7 @@ impl<P: Pomdp> SearchTree<P> {
         budget: Budget,
         rng: &mut Pcg64Mcg,
     ) -> u64 {
+        self.tree.set_max_nodes(cfg.max_nodes);
         self.refresh_root_actions(p, cfg, &belief[0]);
         let mut sims = 0u64;
         match budget {
@@ -431,6 +432,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
         let round = self.grow_round;
         self.grow_round += 1;
         self.tree.clear();
+        self.tree.set_max_nodes(cfg.max_nodes);
         let mut counts = RebuildCounts::default();
         for i in 0..old.len() {
             let mut s = old.start[i].clone();

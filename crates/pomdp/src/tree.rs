@@ -9,6 +9,11 @@
 //!
 //! Observations are interned in two tables, observation -> id and
 //! id -> observation, as appendix G prescribes; the tree stores ids only.
+//!
+//! The arena is capped ([`Tree::set_max_nodes`], from
+//! `PlannerConfig::max_nodes`): once full, no node is created and
+//! simulations roll out from the frontier instead (see [`Tree::expand`] and
+//! [`Tree::child_or_insert`]).
 
 use core::hash::Hash;
 use rustc_hash::FxHashMap;
@@ -142,6 +147,15 @@ pub struct Tree<S, A> {
     pub obs_nodes: Vec<ObsNode<S>>,
     /// Action nodes.
     pub action_nodes: Vec<ActionNode<A>>,
+    /// Most nodes, and most particles kept in all `B(h)`.
+    max_nodes: usize,
+    /// The frontier leaf handed out once the tree is full: never linked to
+    /// a parent (so never found, re-rooted at or copied by a re-root) and
+    /// never expanded; its counts and particles are never read. `NONE`
+    /// until first needed.
+    sink: u32,
+    /// Particles kept in the nodes through [`Tree::add_particle`].
+    held: usize,
 }
 
 /// The root's index.
@@ -154,19 +168,49 @@ impl<S: Clone, A: Copy + Eq> Default for Tree<S, A> {
 }
 
 impl<S: Clone, A: Copy + Eq> Tree<S, A> {
-    /// A tree with a bare root.
+    /// A tree with a bare root, capped at [`crate::config::DEFAULT_MAX_NODES`].
     pub fn new() -> Self {
         Self {
             obs_nodes: vec![ObsNode::new(NONE)],
             action_nodes: Vec::new(),
+            max_nodes: crate::config::DEFAULT_MAX_NODES,
+            sink: NONE,
+            held: 0,
         }
     }
 
-    /// Back to a bare root, keeping the arenas' capacity.
+    /// Back to a bare root, keeping the arenas' capacity and the cap.
     pub fn clear(&mut self) {
         self.obs_nodes.clear();
         self.action_nodes.clear();
         self.obs_nodes.push(ObsNode::new(NONE));
+        self.sink = NONE;
+        self.held = 0;
+    }
+
+    /// Sets the cap on nodes (and on particles kept), `PlannerConfig::max_nodes`.
+    /// Lowering it below the current size creates nothing more; nothing is freed.
+    pub fn set_max_nodes(&mut self, max_nodes: usize) {
+        self.max_nodes = max_nodes.max(1);
+    }
+
+    /// The cap on nodes.
+    pub fn max_nodes(&self) -> usize {
+        self.max_nodes
+    }
+
+    /// Whether the cap is reached: no more nodes are created.
+    pub fn is_full(&self) -> bool {
+        self.len() >= self.max_nodes
+    }
+
+    /// The frontier leaf of a full tree (see [`Tree::child_or_insert`]).
+    fn sink(&mut self) -> u32 {
+        if self.sink == NONE {
+            self.sink = self.obs_nodes.len() as u32;
+            self.obs_nodes.push(ObsNode::new(NONE));
+        }
+        self.sink
     }
 
     /// Observation plus action nodes.
@@ -197,6 +241,13 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// action in both keeps its statistics and subtree, the others are
     /// dropped (their nodes stay in the arena, unreachable, until the next
     /// re-root compacts it) and new ones start fresh.
+    ///
+    /// The node cap: a fresh expansion that would pass `max_nodes` does
+    /// nothing, so `h` stays a leaf and the simulation that reached it rolls
+    /// out from there (the caller's `!is_expanded()` branch), as POMCP does
+    /// at any new leaf. The root is always expanded and re-expansions (the
+    /// root's legal actions refreshed once per plan) always happen, so the
+    /// planner can always choose among the right actions.
     pub fn expand(
         &mut self,
         h: u32,
@@ -208,6 +259,10 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         let first = self.action_nodes.len() as u32;
         // Fresh nodes (every expansion inside a simulation) skip the lookup.
         let re_expanding = self.obs_nodes[h as usize].is_expanded();
+        let over_cap = self.len() + legal.len() > self.max_nodes;
+        if h == self.sink || (!re_expanding && h != ROOT && over_cap) {
+            return;
+        }
         for &a in legal {
             let old = if re_expanding {
                 self.find_action(h, a)
@@ -255,11 +310,18 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         None
     }
 
-    /// The child of `ha` for `obs_id`, created if missing.
+    /// The child of `ha` for `obs_id`, created if missing. When the tree is
+    /// full a missing child is not created: the shared frontier leaf is
+    /// returned instead, which is never expanded, so the simulation rolls
+    /// out from it and backs its return up through `ha` as usual (the
+    /// leaf's own visit count means nothing).
     #[inline]
     pub fn child_or_insert(&mut self, ha: u32, obs_id: u32) -> u32 {
         if let Some(c) = self.find_child(ha, obs_id) {
             return c;
+        }
+        if self.is_full() {
+            return self.sink();
         }
         let c = self.obs_nodes.len() as u32;
         let mut node = ObsNode::new(obs_id);
@@ -269,12 +331,18 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         c
     }
 
-    /// Adds `s` to `B(h)` unless it holds `cap` particles already.
+    /// Adds `s` to `B(h)` unless it holds `cap` particles already, or the
+    /// tree keeps `max_nodes` particles in all (a full tree would otherwise
+    /// keep filling its nodes' sets), or `h` is the frontier leaf.
     #[inline]
     pub fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
+        if h == self.sink || self.held >= self.max_nodes {
+            return;
+        }
         let p = &mut self.obs_nodes[h as usize].particles;
         if p.len() < cap {
             p.push(s.clone());
+            self.held += 1;
         }
     }
 
@@ -303,8 +371,12 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         let mut out = Tree {
             obs_nodes: Vec::new(),
             action_nodes: Vec::new(),
+            max_nodes: self.max_nodes,
+            sink: NONE,
+            held: 0,
         };
         self.copy_linked(h, &mut out);
+        out.held = out.obs_nodes.iter().map(|n| n.particles.len()).sum();
         out
     }
 
@@ -345,5 +417,110 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             out.obs_nodes[new as usize].particles =
                 core::mem::take(&mut self.obs_nodes[old as usize].particles);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::Belief;
+    use crate::config::{Budget, PlannerConfig};
+    use crate::planner::Planner;
+    use crate::toy::{AddLamps, LampsProblem};
+    use crate::util::rng_from_seed;
+    use std::sync::Arc;
+
+    #[test]
+    fn a_full_tree_creates_no_node_and_hands_out_the_frontier_leaf() {
+        let mut t: Tree<u8, u8> = Tree::new();
+        t.set_max_nodes(6);
+        t.expand(ROOT, &[0, 1, 2], &[], 0, 0.0); // root + 3 action nodes
+        let c0 = t.child_or_insert(0, 7);
+        t.child_or_insert(1, 7);
+        assert_eq!((t.len(), t.is_full()), (6, true));
+        // Expanding a leaf would pass the cap: it stays a leaf (a rollout start).
+        t.expand(c0, &[0, 1, 2], &[], 0, 0.0);
+        assert!(!t.obs_nodes[c0 as usize].is_expanded());
+        // A missing child is not created: the shared frontier leaf stands in.
+        let sink = t.child_or_insert(2, 9);
+        assert_eq!(t.child_or_insert(0, 8), sink);
+        assert_eq!(t.find_child(2, 9), None);
+        assert_eq!(t.len(), 7, "the cap plus the one frontier leaf");
+        t.expand(sink, &[0, 1], &[], 0, 0.0);
+        assert!(!t.obs_nodes[sink as usize].is_expanded());
+        t.add_particle(sink, &5, 100);
+        assert!(t.obs_nodes[sink as usize].particles.is_empty());
+        // Backups through the frontier leaf update the path as usual.
+        t.backup(&[(ROOT, 2, 1.0)], sink, 2.0, 0.5);
+        assert_eq!(t.action_nodes[2].visits, 1);
+        assert_eq!(t.action_nodes[2].value, 2.0);
+        // The root's actions can always be refreshed.
+        t.expand(ROOT, &[0, 1, 2, 3], &[], 0, 0.0);
+        assert_eq!(t.actions_of(ROOT).len(), 4);
+        // A re-root keeps the cap and drops the frontier leaf.
+        let sub = t.take_subtree(c0);
+        assert_eq!((sub.max_nodes(), sub.len()), (6, 1));
+    }
+
+    #[test]
+    fn a_full_tree_keeps_at_most_max_nodes_particles() {
+        let mut t: Tree<u8, u8> = Tree::new();
+        t.set_max_nodes(10);
+        t.expand(ROOT, &[0], &[], 0, 0.0);
+        let c = t.child_or_insert(0, 1);
+        for k in 0..50 {
+            t.add_particle(c, &k, 1000);
+        }
+        assert_eq!(t.obs_nodes[c as usize].particles.len(), 10);
+    }
+
+    /// `max_nodes` bounds what a planner grows under a budget far above it,
+    /// and the planner goes on simulating (rollouts from the frontier).
+    #[test]
+    fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
+        let belief = Belief::from_prior(&LampsProblem, 200, &mut rng_from_seed(1)).particles;
+        let plan = |max_nodes: usize, reuse: bool| {
+            let cfg = PlannerConfig {
+                exploration: 20.0,
+                max_depth: 20,
+                reuse,
+                max_nodes,
+                ..Default::default()
+            };
+            let mut p = Planner::new(Arc::new(LampsProblem), cfg).expect("valid");
+            let out = p
+                .plan(&belief, Budget::Sims(20_000), &mut rng_from_seed(2))
+                .expect("plans");
+            (p, out)
+        };
+        let (_, free) = plan(crate::config::DEFAULT_MAX_NODES, false);
+        assert!(free.tree_nodes > 3_000, "uncapped: {}", free.tree_nodes);
+        for reuse in [false, true] {
+            let (mut p, out) = plan(500, reuse);
+            assert_eq!(out.sims, 20_000);
+            // The cap, the frontier leaf and one refresh of the root's actions.
+            assert!(out.tree_nodes <= 500 + 1 + 16, "{}", out.tree_nodes);
+            let root_visits: u64 = out.root.iter().map(|a| a.visits).sum();
+            // Every simulation but the first (which expands the root and
+            // rolls out) backs up through a root action.
+            assert_eq!(root_visits, 19_999);
+            if reuse {
+                // Replaying the stored histories into a new tree respects the cap too.
+                p.grow(&AddLamps {
+                    count: 1,
+                    blockers: None,
+                });
+                assert!(p.tree_nodes() <= 500 + 1 + 16, "{}", p.tree_nodes());
+            }
+        }
+    }
+
+    #[test]
+    fn zero_max_nodes_is_refused() {
+        let cfg = PlannerConfig {
+            max_nodes: 0,
+            ..Default::default()
+        };
+        assert_eq!(cfg.validate(), Err(crate::config::ConfigError::MaxNodes));
     }
 }

@@ -187,6 +187,7 @@ impl EpisodeConfig {
             prior_value: 0.0,
             count_replayed: false,
             seed: self.seed,
+            ..PlannerConfig::default()
         }
     }
 }
