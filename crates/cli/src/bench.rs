@@ -103,6 +103,33 @@ struct Point {
     peak_mib: f64,
 }
 
+/// Refuses flags outside the bounds that `run` and scene files obey
+/// ([`world::limits`]), naming the flag: without this, `--sims 0` reached
+/// the planner and came back as "the root belief has no legal action", and
+/// `--particles 1e9` aborted on allocation.
+fn check_flags(args: &BenchArgs) -> anyhow::Result<()> {
+    use world::limits;
+    fn flag(f: &str) -> impl Fn(limits::LimitError) -> anyhow::Error + '_ {
+        move |e| anyhow::anyhow!("--{f}: {e}")
+    }
+    if let Some(n) = args.sims {
+        limits::sims(n).map_err(flag("sims"))?;
+    }
+    if let Some(t) = args.time_ms {
+        limits::time_ms(t).map_err(flag("time-ms"))?;
+    }
+    limits::particles(args.particles as u64).map_err(flag("particles"))?;
+    limits::threads("threads", args.threads as u64).map_err(flag("threads"))?;
+    limits::threads("jobs", args.jobs as u64).map_err(flag("jobs"))?;
+    if let Some(n) = args.steps {
+        limits::max_steps(n as u64).map_err(flag("steps"))?;
+    }
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    Ok(())
+}
+
 /// `gpomcp bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let knowledge = match args.knowledge.as_str() {
@@ -110,9 +137,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         "preferred" => Knowledge::Preferred,
         k => bail!("unknown knowledge level {k:?} (legal | preferred)"),
     };
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
+    check_flags(&args)?;
     if args.reuse_cost || args.problem == "lamps" {
         if !(args.reuse_cost && args.problem == "lamps") {
             bail!("--reuse-cost goes with --problem lamps (the growing toy problem)");
@@ -149,6 +174,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
 }
 
+/// Largest `--sweep` exponent: 2^23 = 8,388,608 <= [`world::limits::MAX_SIMS`].
+const MAX_SWEEP_EXP: u32 = 23;
+
 /// Parses `a..b` into the budgets 2^a ..= 2^b.
 fn parse_sweep(s: &str) -> anyhow::Result<Vec<u64>> {
     let (a, b) = s
@@ -162,8 +190,12 @@ fn parse_sweep(s: &str) -> anyhow::Result<Vec<u64>> {
         .trim()
         .parse()
         .with_context(|| format!("bad sweep end {b:?}"))?;
-    if a > b || b > 30 {
-        bail!("--sweep wants 0 <= a <= b <= 30, got {a}..{b}");
+    // 2^23 is the largest power of two within world::limits::MAX_SIMS.
+    if a > b || b > MAX_SWEEP_EXP {
+        bail!(
+            "--sweep wants 0 <= a <= b <= {MAX_SWEEP_EXP} (2^{MAX_SWEEP_EXP} simulations, within the limit of {}), got {a}..{b}",
+            world::limits::MAX_SIMS
+        );
     }
     Ok((a..=b).map(|k| 1u64 << k).collect())
 }
@@ -452,4 +484,53 @@ fn peak_mib() -> f64 {
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        bench: BenchArgs,
+    }
+
+    fn flags(extra: &[&str]) -> anyhow::Result<()> {
+        let args = Cli::try_parse_from(std::iter::once("bench").chain(extra.iter().copied()))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        check_flags(&args.bench)
+    }
+
+    #[test]
+    fn sizes_are_refused_naming_the_flag() {
+        let e = flags(&["--sims", "0"]).expect_err("0 sims").to_string();
+        assert_eq!(
+            e,
+            "--sims: sims must be in 1..=10000000 (simulations per planning step), got 0"
+        );
+        let e = flags(&["--particles", "100000000"])
+            .expect_err("1e8")
+            .to_string();
+        assert!(
+            e.starts_with("--particles: particles must be in 1..=1000000"),
+            "{e}"
+        );
+        assert!(flags(&["--time-ms", "0"]).is_err());
+        assert!(flags(&["--time-ms", "1000000000000"]).is_err());
+        assert!(flags(&["--jobs", "1000000"]).is_err());
+        assert!(flags(&["--threads", "0"]).is_err());
+        assert!(flags(&["--steps", "4294967297"]).is_err());
+        assert!(flags(&["--sims", "1024", "--particles", "1000"]).is_ok());
+        assert!(flags(&[]).is_ok());
+    }
+
+    #[test]
+    fn sweeps_stay_within_the_simulation_limit() {
+        assert_eq!(parse_sweep("8..10").expect("ok"), vec![256, 512, 1024]);
+        let e = parse_sweep("8..30").expect_err("2^30").to_string();
+        assert!(e.contains("<= 23"), "{e}");
+        assert!(1u64 << MAX_SWEEP_EXP <= world::limits::MAX_SIMS);
+    }
 }

@@ -2,7 +2,32 @@
 //! configuration's frustum), or the head camera's colour or depth image.
 
 use anyhow::Context;
-use world::{Config, PoseError, Scene, TopDown, View};
+use world::{Config, PoseError, Room, Scene, TopDown, View};
+
+/// `--scale` range (pixels per metre): what [`TopDown`] draws at (it would
+/// silently clamp anything else).
+pub const SCALE_RANGE: (f32, f32) = (10.0, 1000.0);
+/// Most pixels of a top view (8192 x 8192, 200 MB of RGB).
+pub const MAX_TOP_PIXELS: u64 = 8192 * 8192;
+/// Margin [`TopDown`] draws around the room (m).
+const TOP_MARGIN: f32 = 0.3;
+
+/// Refuses a `--scale` that is not a number in [`SCALE_RANGE`], or that
+/// would make the top view of `room` larger than [`MAX_TOP_PIXELS`].
+pub fn check_scale(scale: f32, room: &Room) -> anyhow::Result<()> {
+    let (lo, hi) = SCALE_RANGE;
+    anyhow::ensure!(
+        scale.is_finite() && (lo..=hi).contains(&scale),
+        "--scale must be in [{lo}, {hi}] pixels per metre, got {scale}"
+    );
+    let side = |len: f32| ((len + 2.0 * TOP_MARGIN) * scale).ceil() as u64;
+    let (w, h) = (side(room.max.x - room.min.x), side(room.max.y - room.min.y));
+    anyhow::ensure!(
+        w * h <= MAX_TOP_PIXELS,
+        "--scale {scale} makes a {w} x {h} top view; at most {MAX_TOP_PIXELS} pixels (8192 x 8192): lower --scale"
+    );
+    Ok(())
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ViewKind {
@@ -44,6 +69,9 @@ pub struct RenderArgs {
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let scene = Scene::load(&args.scenario)?;
+    if args.view == ViewKind::Top {
+        check_scale(args.scale, &scene.room)?;
+    }
     let r = &scene.robot;
     let cfg = Config {
         waypoint: args.waypoint.unwrap_or(r.start.waypoint),
@@ -75,10 +103,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         args.width.unwrap_or(r.camera.width),
         args.height.unwrap_or(r.camera.height),
     );
-    anyhow::ensure!(
-        (1..=4096).contains(&w) && (1..=4096).contains(&h),
-        "image size must be 1..=4096"
-    );
+    world::limits::camera_size(w, h).map_err(|e| anyhow::anyhow!("--width/--height: {e}"))?;
     let intr = r.intrinsics_at(w, h);
     match args.view {
         ViewKind::Top => {
@@ -114,4 +139,30 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         cfg.head
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_must_be_a_drawable_number() {
+        let room = Scene::builtin("hidden_1").expect("built-in").room;
+        for bad in [0.0, -1.0, f32::NAN, f32::INFINITY, 5.0, 1e6] {
+            let e = check_scale(bad, &room).expect_err("refused").to_string();
+            assert!(
+                e.starts_with("--scale must be in [10, 1000] pixels per metre"),
+                "{e}"
+            );
+        }
+        assert!(check_scale(120.0, &room).is_ok());
+        assert!(check_scale(1000.0, &room).is_ok());
+        let big = Room {
+            min: nalgebra::Point2::new(0.0, 0.0),
+            max: nalgebra::Point2::new(20.0, 20.0),
+            height: 2.5,
+        };
+        let e = check_scale(1000.0, &big).expect_err("too big").to_string();
+        assert!(e.contains("at most 67108864 pixels"), "{e}");
+    }
 }

@@ -144,6 +144,7 @@ pub fn check_limits(
         None => limits::sims(cfg.sims).map(drop)?,
     }
     limits::particles(cfg.particles as u64)?;
+    limits::threads("threads", cfg.threads as u64)?;
     limits::grid_resolution(f64::from(cfg.grid_resolution))?;
     limits::non_negative("exploration", cfg.exploration, limits::MAX_UCB_CONSTANT)?;
     limits::non_negative("c_b", cfg.c_b, limits::MAX_UCB_CONSTANT)?;

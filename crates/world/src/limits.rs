@@ -65,6 +65,9 @@ pub const MAX_TIME_MS: u64 = 600_000;
 /// Most belief particles. A particle of the object search is 1,920 bytes,
 /// so a million is 1.9 GB; `1e8` aborted the process on allocation.
 pub const MAX_PARTICLES: u64 = 1_000_000;
+/// Most search threads (root-parallel trees, each up to its node cap) or
+/// parallel episodes.
+pub const MAX_THREADS: u64 = 256;
 /// Longest episode (steps). MODEL.md uses 50.
 pub const MAX_STEPS: u64 = 10_000;
 /// Finest and coarsest guess-grid resolution (m), as `--grid-resolution`.
@@ -145,6 +148,11 @@ pub fn time_ms(t: u64) -> Result<u64, LimitError> {
 /// Belief particles (`--particles`, `[solver] particles`).
 pub fn particles(n: u64) -> Result<usize, LimitError> {
     int_in("particles", n, 1, MAX_PARTICLES, "belief particles").map(|n| n as usize)
+}
+
+/// Search threads or parallel jobs (`--threads`, `--jobs`).
+pub fn threads(name: &'static str, n: u64) -> Result<usize, LimitError> {
+    int_in(name, n, 1, MAX_THREADS, "threads").map(|n| n as usize)
 }
 
 /// Episode length (`[reward] max_steps`); refuses values a `u32` would truncate.
