@@ -5,11 +5,13 @@ use std::time::Duration;
 
 /// Memory a search tree may take by default (bytes): 2 GiB.
 pub const DEFAULT_TREE_BYTES: usize = 2 << 30;
-/// Bytes per tree node assumed to turn [`DEFAULT_TREE_BYTES`] into a node
-/// count. Measured on the object search (hidden_1, 60,000 simulations per
-/// step): 1.27 million nodes in 534 MB with `pomcp` (420 B per node) and
-/// 1.23 million in 693 MB with `gpomcp_m` (560 B, histories included),
-/// counting the nodes' particles and the arena's spare capacity.
+/// A node's share of a tree's memory budget: the budget of a tree capped
+/// at `max_nodes` nodes is `max_nodes * BYTES_PER_NODE`. A node itself is
+/// 40-50 bytes; the rest pays for the particles `B(h)` the nodes keep,
+/// which may fill half the budget (see [`crate::tree::Tree::add_particle`]).
+/// Measured on the object search (hidden_1, 60,000 simulations per step,
+/// 1,920-byte particles): 1.27 million nodes in 534 MB with `pomcp`
+/// (420 B per node), and with a 40 s step, uncapped, 5.1 GB by 39 s.
 pub const BYTES_PER_NODE: usize = 512;
 /// Default [`PlannerConfig::max_nodes`]: 4,194,304 nodes.
 pub const DEFAULT_MAX_NODES: usize = DEFAULT_TREE_BYTES / BYTES_PER_NODE;
@@ -76,10 +78,10 @@ pub struct PlannerConfig {
     /// Master seed for callers that build their rng from the config (the
     /// planner itself draws from the rng passed to `plan`).
     pub seed: u64,
-    /// Most nodes (observation plus action nodes) of one search tree, and
-    /// most particles its nodes keep in all: a budget of 1e12 simulations
-    /// or an hour-long time budget must not grow the tree until memory runs
-    /// out. When the tree is full, simulations go on but create no node:
+    /// Most nodes (observation plus action nodes) of one search tree; the
+    /// particles its nodes keep are bounded by half of `max_nodes *`
+    /// [`BYTES_PER_NODE`] bytes. A budget of 1e12 simulations or an
+    /// hour-long time budget must not grow the tree until memory runs out. When the tree is full, simulations go on but create no node:
     /// each descends the existing tree by UCB and, where it would leave it,
     /// rolls out from that frontier and backs the return up the path, so
     /// the values of the existing nodes keep improving (see

@@ -147,8 +147,10 @@ pub struct Tree<S, A> {
     pub obs_nodes: Vec<ObsNode<S>>,
     /// Action nodes.
     pub action_nodes: Vec<ActionNode<A>>,
-    /// Most nodes, and most particles kept in all `B(h)`.
+    /// Most nodes.
     max_nodes: usize,
+    /// Most particles kept in all `B(h)` (from `max_nodes`, see [`Tree::set_max_nodes`]).
+    max_held: usize,
     /// The frontier leaf handed out once the tree is full: never linked to
     /// a parent (so never found, re-rooted at or copied by a re-root) and
     /// never expanded; its counts and particles are never read. `NONE`
@@ -160,6 +162,12 @@ pub struct Tree<S, A> {
 
 /// The root's index.
 pub const ROOT: u32 = 0;
+
+/// Particles of type `S` that fill half the memory budget of a tree of
+/// `max_nodes` nodes.
+fn held_cap<S>(max_nodes: usize) -> usize {
+    max_nodes.saturating_mul(crate::config::BYTES_PER_NODE) / 2 / core::mem::size_of::<S>().max(1)
+}
 
 impl<S: Clone, A: Copy + Eq> Default for Tree<S, A> {
     fn default() -> Self {
@@ -174,6 +182,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             obs_nodes: vec![ObsNode::new(NONE)],
             action_nodes: Vec::new(),
             max_nodes: crate::config::DEFAULT_MAX_NODES,
+            max_held: held_cap::<S>(crate::config::DEFAULT_MAX_NODES),
             sink: NONE,
             held: 0,
         }
@@ -188,10 +197,13 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         self.held = 0;
     }
 
-    /// Sets the cap on nodes (and on particles kept), `PlannerConfig::max_nodes`.
-    /// Lowering it below the current size creates nothing more; nothing is freed.
+    /// Sets the cap on nodes, `PlannerConfig::max_nodes`, and with it the
+    /// cap on particles kept: as many as fill half of `max_nodes *
+    /// BYTES_PER_NODE` bytes. Lowering it below the current size creates
+    /// nothing more; nothing is freed.
     pub fn set_max_nodes(&mut self, max_nodes: usize) {
         self.max_nodes = max_nodes.max(1);
+        self.max_held = held_cap::<S>(self.max_nodes);
     }
 
     /// The cap on nodes.
@@ -332,11 +344,14 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     }
 
     /// Adds `s` to `B(h)` unless it holds `cap` particles already, or the
-    /// tree keeps `max_nodes` particles in all (a full tree would otherwise
-    /// keep filling its nodes' sets), or `h` is the frontier leaf.
+    /// tree's particles fill half its memory budget (a tree at its node cap
+    /// would otherwise go on filling its nodes' sets: object-search
+    /// particles are 1,920 bytes, 40 times a node), or `h` is the frontier
+    /// leaf. Nodes visited early, near the root (the next roots), fill
+    /// first; only a root's particles are ever read (after a re-root).
     #[inline]
     pub fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
-        if h == self.sink || self.held >= self.max_nodes {
+        if h == self.sink || self.held >= self.max_held {
             return;
         }
         let p = &mut self.obs_nodes[h as usize].particles;
@@ -372,6 +387,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             obs_nodes: Vec::new(),
             action_nodes: Vec::new(),
             max_nodes: self.max_nodes,
+            max_held: self.max_held,
             sink: NONE,
             held: 0,
         };
@@ -463,15 +479,20 @@ mod tests {
     }
 
     #[test]
-    fn a_full_tree_keeps_at_most_max_nodes_particles() {
-        let mut t: Tree<u8, u8> = Tree::new();
+    fn particles_kept_fill_at_most_half_the_budget() {
+        // 1 KiB particles: 10 nodes * 512 B / 2 = 2560 B, two particles.
+        let mut t: Tree<[u8; 1024], u8> = Tree::new();
         t.set_max_nodes(10);
         t.expand(ROOT, &[0], &[], 0, 0.0);
         let c = t.child_or_insert(0, 1);
-        for k in 0..50 {
-            t.add_particle(c, &k, 1000);
+        for _ in 0..50 {
+            t.add_particle(c, &[0; 1024], 1000);
         }
-        assert_eq!(t.obs_nodes[c as usize].particles.len(), 10);
+        assert_eq!(t.obs_nodes[c as usize].particles.len(), 2);
+        // A re-root counts what the subtree holds.
+        let mut sub = t.take_subtree(c);
+        sub.add_particle(ROOT, &[0; 1024], 1000);
+        assert_eq!(sub.obs_nodes[0].particles.len(), 2);
     }
 
     /// `max_nodes` bounds what a planner grows under a budget far above it,
