@@ -176,6 +176,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
 
 /// Largest `--sweep` exponent: 2^23 = 8,388,608 <= [`world::limits::MAX_SIMS`].
 const MAX_SWEEP_EXP: u32 = 23;
+const _: () = assert!(1u64 << MAX_SWEEP_EXP <= world::limits::MAX_SIMS);
 
 /// Parses `a..b` into the budgets 2^a ..= 2^b.
 fn parse_sweep(s: &str) -> anyhow::Result<Vec<u64>> {
@@ -531,6 +532,5 @@ mod tests {
         assert_eq!(parse_sweep("8..10").expect("ok"), vec![256, 512, 1024]);
         let e = parse_sweep("8..30").expect_err("2^30").to_string();
         assert!(e.contains("<= 23"), "{e}");
-        assert!(1u64 << MAX_SWEEP_EXP <= world::limits::MAX_SIMS);
     }
 }

@@ -87,13 +87,14 @@ impl SearchParams {
                 self.p_detect
             ));
         }
-        if !(self.c_d < self.c_t) {
+        // partial_cmp: NaN must fail these checks, not pass them.
+        if self.c_d.partial_cmp(&self.c_t) != Some(std::cmp::Ordering::Less) {
             return Err(format!(
                 "c_d ({}) must be below c_t ({})",
                 self.c_d, self.c_t
             ));
         }
-        if !(self.l_max > self.c_t) {
+        if self.l_max.partial_cmp(&self.c_t) != Some(std::cmp::Ordering::Greater) {
             return Err(format!(
                 "l_max ({}) must exceed c_t ({})",
                 self.l_max, self.c_t
