@@ -84,14 +84,18 @@ pub fn cell_name(c: usize) -> String {
     format!("{}x{}y{}z", sign(1), sign(2), sign(4))
 }
 
-/// "cell 5 (+x-y+z)" or "cells 3 (+x+y-z), 7 (+x+y+z)", for messages.
+/// "octant 5 (+x-y+z)" or "octants 3 (+x+y-z), 7 (+x+y+z)", for messages.
 pub fn describe_cells(cells: &[usize]) -> String {
     let list: Vec<String> = cells
         .iter()
         .map(|&c| format!("{c} ({})", cell_name(c)))
         .collect();
-    let noun = if cells.len() == 1 { "cell" } else { "cells" };
-    format!("{noun} {} (box frame)", list.join(", "))
+    let noun = if cells.len() == 1 {
+        "octant"
+    } else {
+        "octants"
+    };
+    format!("{noun} {}", list.join(", "))
 }
 
 #[cfg(test)]
@@ -102,10 +106,7 @@ mod tests {
     fn cells_are_named_by_octant() {
         assert_eq!(cell_name(0), "-x-y-z");
         assert_eq!(cell_name(5), "+x-y+z");
-        assert_eq!(describe_cells(&[7]), "cell 7 (+x+y+z) (box frame)");
-        assert_eq!(
-            describe_cells(&[3, 7]),
-            "cells 3 (+x+y-z), 7 (+x+y+z) (box frame)"
-        );
+        assert_eq!(describe_cells(&[7]), "octant 7 (+x+y+z)");
+        assert_eq!(describe_cells(&[3, 7]), "octants 3 (+x+y-z), 7 (+x+y+z)");
     }
 }

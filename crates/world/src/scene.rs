@@ -772,8 +772,8 @@ fn check_target_coverage(src: &Src, scene: &Scene, raw: &RawObject) -> Result<()
         span,
         format!("objects[{}]", scene.target),
         format!(
-            "the target `{}` can never be declared: its {} {} seen from no configuration of the robot, \
-             even after removing every object it can grasp (move a waypoint, a head preset or the target)",
+            "the target `{}` can never be declared: {} of its box {} seen from no configuration of the robot, \
+             even after removing every object it can grasp (add a waypoint or head preset that sees it, or move the target)",
             scene.objects[scene.target].name,
             crate::analysis::describe_cells(&unseen),
             if unseen.len() == 1 { "is" } else { "are" },

@@ -494,7 +494,10 @@ fn unfair_target_is_refused_naming_the_unseen_cells() {
     let e = Scene::from_toml_str(&text, "u.toml").expect_err("unfair");
     let msg = e.to_string();
     assert!(msg.contains("can never be declared"), "{msg}");
-    assert!(msg.contains("cell") && msg.contains("+y"), "{msg}");
+    assert!(
+        msg.contains("octant 3 (+x+y-z) of its box is seen from no configuration"),
+        "{msg}"
+    );
     assert_eq!(e.field(), "objects[0]", "{msg}");
     assert_eq!(e.line(), line_of(&text, "target = true"), "{msg}");
 }
