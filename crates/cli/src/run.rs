@@ -63,6 +63,31 @@ pub struct SolverArgs {
     /// which cannot detect slivers).
     #[arg(long = "min-cells-seen")]
     pub min_cells_seen: Option<u32>,
+    /// Rollout policy beyond the tree: `random` (Algorithm 6),
+    /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
+    /// of the particle's target that sees the most cells still needed).
+    #[arg(long, value_parser = parse_rollout)]
+    pub rollout: Option<search::RolloutPolicy>,
+    /// Model choices: `default` (ours) or `paper` (the appendix's: per-object
+    /// detection probability in the tree, its obstacle rule, uniform
+    /// rollouts). Flags such as `--rollout` override the profile.
+    #[arg(long, value_parser = search::episode::Profile::from_name, default_value = "default")]
+    pub profile: search::episode::Profile,
+    /// UCB1 exploration constant (default 50000, or the scene's `[solver] exploration`).
+    #[arg(long)]
+    pub exploration: Option<f64>,
+    /// Belief-difference weight `C_b` of gpomcp_m (default 50000, or the scene's `[solver] c_b`).
+    #[arg(long = "c-b")]
+    pub c_b: Option<f64>,
+    /// Guess-grid log-odds step `Delta_g` of every seen cell (default 0.85).
+    #[arg(long = "delta-g")]
+    pub delta_g: Option<f32>,
+}
+
+fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking or seek")
+    })
 }
 
 /// The episode configuration: defaults, then the scene's overrides, then the flags.
@@ -106,6 +131,31 @@ pub fn episode_config(
             "--grid-resolution must be in [0.005, 1] m, got {r}"
         );
         cfg.grid_resolution = r;
+    }
+    s.profile.apply(&mut cfg);
+    if let Some(r) = s.rollout {
+        cfg.rollout = r;
+    }
+    if let Some(c) = s.exploration {
+        anyhow::ensure!(
+            c.is_finite() && c >= 0.0,
+            "--exploration must be finite and >= 0, got {c}"
+        );
+        cfg.exploration = c;
+    }
+    if let Some(d) = s.delta_g {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0 && d <= 10.0,
+            "--delta-g must be in (0, 10], got {d}"
+        );
+        cfg.delta_g = d;
+    }
+    if let Some(c) = s.c_b {
+        anyhow::ensure!(
+            c.is_finite() && c >= 0.0,
+            "--c-b must be finite and >= 0, got {c}"
+        );
+        cfg.c_b = c;
     }
     cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception) {
         (Some(k), _) => {
@@ -295,40 +345,60 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "the episode panicked: {}",
             panic_message(&panic)
         ))),
-    }
-    .with_context(|| format!("writing the report in {}", dir.display()))?;
+    };
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
+    // The result is printed even when the report could not be saved, so that
+    // a full disk never loses it silently.
+    if let Some(log) = &report.log {
+        print_summary(&scene, log, &dir);
+    }
+    check_written(&report, &dir)?;
     match &report.log {
-        Some(log) => {
-            println!(
-                "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
-                if log.success { "SUCCESS" } else { "FAILURE" },
-                scene.name,
-                log.discounted_return,
+        Some(log) => match &log.error {
+            Some(e) => anyhow::bail!(
+                "the episode stopped after {} steps on an error: {e} (report kept in {})",
                 log.n_steps,
-                log.declared
-                    .map_or("nothing".to_string(), |i| format!("object_{i}")),
-                log.objects_detected,
-                mean(log.steps.iter().map(|s| s.planning_ms)),
-            );
-            println!("report: {}", dir.join("index.html").display());
-            if let Some(e) = &log.error {
-                anyhow::bail!(
-                    "the episode stopped after {} steps on an error: {e} (report kept in {})",
-                    log.n_steps,
-                    dir.display()
-                );
-            }
-            Ok(())
-        }
+                dir.display()
+            ),
+            None => Ok(()),
+        },
         None => anyhow::bail!(
             "{} (episode.json written in {})",
             report.error.as_deref().unwrap_or("episode failed"),
             dir.display()
         ),
     }
+}
+
+/// The closing lines of `run`: the outcome and where the report is.
+fn print_summary(scene: &Scene, log: &EpisodeLog, dir: &Path) {
+    println!(
+        "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
+        if log.success { "SUCCESS" } else { "FAILURE" },
+        scene.name,
+        log.discounted_return,
+        log.n_steps,
+        log.declared
+            .map_or("nothing".to_string(), |i| format!("object_{i}")),
+        log.objects_detected,
+        mean(log.steps.iter().map(|s| s.planning_ms)),
+    );
+    println!("report: {}", dir.join("index.html").display());
+}
+
+/// An error naming every report file that could not be written (each keeps
+/// its previous complete version, if it had one), `Ok` when all were.
+fn check_written(report: &EpisodeReport, dir: &Path) -> anyhow::Result<()> {
+    if report.not_written.is_empty() {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "the report in {} is incomplete: {} (the files written before are kept, each whole)",
+        dir.display(),
+        report.not_written.join("; ")
+    )
 }
 
 pub fn mean(xs: impl Iterator<Item = f64>) -> f64 {

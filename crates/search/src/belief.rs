@@ -30,6 +30,10 @@ pub struct KnownObject {
     pub grasp_from: u64,
     /// Mean of the detection scores reported so far.
     pub mean_score: f32,
+    /// Mean of `max(s, 1 - s)` over the reports: how decisive the detector
+    /// is on this object ([`Self::detection_probability`]).
+    #[serde(default)]
+    pub decisiveness: f32,
     pub reports: u32,
 }
 
@@ -74,7 +78,31 @@ impl KnownObject {
                 *lo = (*lo + d).clamp(-p.l_max, p.l_max);
             }
         }
-        self.obstacle = mean_extreme(&self.log_odds, p.n_odds, false) < p.c_d;
+        self.decisiveness += (score.max(1.0 - score) - self.decisiveness) / self.reports as f32;
+        self.obstacle = p.is_obstacle(&self.log_odds);
+    }
+
+    /// The object's own detection probability for the tree
+    /// ([`SearchParams::per_object_detection`]): how decisive its reports
+    /// have been, kept within [0.55, 0.95] so that one report neither
+    /// silences the object nor makes it proof.
+    pub fn detection_probability(&self) -> f32 {
+        if self.reports == 0 {
+            0.0
+        } else {
+            self.decisiveness.clamp(0.55, 0.95)
+        }
+    }
+
+    /// Waypoints from which a remove is worth offering: none once the object
+    /// is known immovable (`r_move = 0`, e.g. too big for the gripper), where
+    /// every particle's grasp would fail.
+    pub fn removable_from(&self) -> u64 {
+        if self.movable_probability() > 0.0 {
+            self.grasp_from
+        } else {
+            0
+        }
     }
 
     /// Its weight as the target when particles are drawn afresh.
@@ -91,8 +119,9 @@ impl KnownObject {
             obox: self.obox,
             r_move: self.movable_probability(),
             target_weight: self.target_weight(),
-            grasp_from: self.grasp_from,
+            grasp_from: self.removable_from(),
             log_odds: self.log_odds,
+            p_detect: self.detection_probability(),
         }
     }
 }
@@ -102,6 +131,9 @@ impl KnownObject {
 pub struct Known {
     pub conf: RobotConf,
     pub step: u32,
+    /// Objects whose last real grasp failed since the base last moved
+    /// (see [`SearchState::grasp_failed_here`]).
+    pub grasp_failed_here: u64,
     pub objects: Vec<KnownObject>,
 }
 
@@ -197,6 +229,18 @@ impl Belief {
         }
     }
 
+    /// Redraws every particle's movable flag of object `i` from its posterior
+    /// `p_movable` after a failed real grasp: the survivors of the tree node
+    /// all predicted success (a movable particle's grasp succeeds in the
+    /// model), so keeping their flags would ignore the failure's evidence.
+    pub fn redraw_movable<R: Rng + ?Sized>(&mut self, i: usize, p_movable: f32, rng: &mut R) {
+        for s in &mut self.particles {
+            if i < s.n as usize {
+                s.objects[i].movable = rng.random::<f32>() < p_movable;
+            }
+        }
+    }
+
     /// Share of particles whose target is detected object `i`.
     pub fn target_share(&self, t: Target) -> f32 {
         let hits = self.particles.iter().filter(|s| s.target == t).count();
@@ -209,12 +253,14 @@ fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
     s.conf = known.conf;
     s.step = known.step;
     s.depth = 0;
+    s.grasp_failed_here = known.grasp_failed_here;
     for (i, k) in known.objects.iter().take(n.min(MAX_OBJECTS)).enumerate() {
         let o = &mut s.objects[i];
         o.log_odds = k.log_odds;
         o.removed = k.removed;
         o.obstacle = k.obstacle;
-        o.grasp_from = k.grasp_from;
+        o.grasp_from = k.removable_from();
+        o.p_detect = k.detection_probability();
         if let Some(m) = k.movable {
             o.movable = m;
         }
@@ -268,7 +314,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     s.n_old = s.n;
     for (i, k) in known.objects.iter().take(n).enumerate() {
         let r = k.movable_probability();
-        s.objects[i] = ObjState::fresh(k.grasp_from, rng.random::<f32>() < r);
+        s.objects[i] = ObjState::fresh(k.removable_from(), rng.random::<f32>() < r);
     }
     overwrite_known(&mut s, known, n);
     let none_weight = grid.unseen_share().max(1e-3);
@@ -354,6 +400,7 @@ mod tests {
             obstacle: false,
             grasp_from: 0,
             mean_score: 0.5,
+            decisiveness: 0.5,
             reports: 1,
         }
     }

@@ -70,6 +70,47 @@ impl PlannerKind {
     }
 }
 
+/// A set of model choices: ours, or the appendix's where they differ
+/// (MODEL.md sections 3 and 6; measured in docs/results.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// Our defaults: one global `p_d` in the tree, the obstacle rule on the
+    /// `n_odds` largest log-odds, declare-or-move rollouts.
+    #[default]
+    Default,
+    /// The appendix's choices: each object's own detection probability in
+    /// the tree, the obstacle rule on the `n_odds` smallest log-odds
+    /// (compared with `C_d` as with `C_t`), uniform rollouts (Algorithm 6).
+    Paper,
+}
+
+impl Profile {
+    pub fn from_name(s: &str) -> Result<Self, String> {
+        match s {
+            "default" => Ok(Self::Default),
+            "paper" => Ok(Self::Paper),
+            _ => Err(format!("unknown profile '{s}': expected default or paper")),
+        }
+    }
+
+    /// Applies the profile's choices to a configuration.
+    pub fn apply(self, cfg: &mut EpisodeConfig) {
+        let paper = self == Self::Paper;
+        cfg.params.per_object_detection = paper;
+        cfg.params.obstacle_rule = if paper {
+            crate::params::ObstacleRule::Smallest
+        } else {
+            crate::params::ObstacleRule::Largest
+        };
+        cfg.rollout = if paper {
+            RolloutPolicy::Random
+        } else {
+            EpisodeConfig::default().rollout
+        };
+    }
+}
+
 /// Everything that fixes an episode (with the scene and the seed).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeConfig {
@@ -163,7 +204,8 @@ impl EpisodeConfig {
         }
     }
 
-    fn planner_config(&self) -> PlannerConfig {
+    /// The planner configuration this episode configuration implies.
+    pub fn planner_config(&self) -> PlannerConfig {
         PlannerConfig {
             exploration: self.exploration,
             belief_difference: if self.planner == PlannerKind::GpomcpM {
@@ -185,7 +227,9 @@ impl EpisodeConfig {
             },
             prior_count: 0,
             prior_value: 0.0,
-            count_replayed: false,
+            // Fair budgets (issue 12): replayed histories and grow time count
+            // against the budget of the next plan, for every planner.
+            count_replayed: true,
             seed: self.seed,
             ..PlannerConfig::default()
         }
@@ -369,6 +413,7 @@ impl<'s> Loop<'s> {
         let known = Known {
             conf: problem.prior.conf,
             step: 0,
+            grasp_failed_here: 0,
             objects: Vec::new(),
         };
         let rng = Pcg64Mcg::seed_from_u64(pomdp::util::mix_seed(cfg.seed, 0x9e37));
@@ -437,15 +482,7 @@ impl<'s> Loop<'s> {
         };
         self.known.conf = frame.conf;
         self.known.step += 1;
-        if let (Action::RemoveObject(i), Some(ok)) = (a, frame.removed) {
-            let k = &mut self.known.objects[i as usize];
-            if ok {
-                k.movable = Some(true);
-                k.removed = true;
-            } else {
-                k.failed_grasps += 1;
-            }
-        }
+        let failed_grasp = self.record_grasp(a, frame.removed);
         let obs = perceiver.perceive(&frame)?;
         let n_before = self.known.objects.len();
         let real_key = self.integrate(&obs, Some(n_before));
@@ -469,6 +506,13 @@ impl<'s> Loop<'s> {
             self.target_size,
             &mut self.rng,
         );
+        if let Some(i) = failed_grasp {
+            self.belief.redraw_movable(
+                i,
+                self.known.objects[i].movable_probability(),
+                &mut self.rng,
+            );
+        }
         let grow: Option<GrowStats> = (self.known.objects.len() > n_before && !done).then(|| {
             let discovery = Discovery {
                 objects: self.known.objects[n_before..]
@@ -521,6 +565,27 @@ impl<'s> Loop<'s> {
         Ok((reward, done))
     }
 
+    /// Folds the outcome of a real grasp into the known state; returns the
+    /// object whose grasp failed, if one did.
+    fn record_grasp(&mut self, a: Action, removed: Option<bool>) -> Option<usize> {
+        if matches!(a, Action::MoveBase(_)) {
+            self.known.grasp_failed_here = 0;
+        }
+        let (Action::RemoveObject(i), Some(ok)) = (a, removed) else {
+            return None;
+        };
+        let k = &mut self.known.objects[i as usize];
+        if ok {
+            k.movable = Some(true);
+            k.removed = true;
+            None
+        } else {
+            k.failed_grasps += 1;
+            self.known.grasp_failed_here |= 1 << i;
+            Some(i as usize)
+        }
+    }
+
     fn command(&self, a: Action) -> Command {
         match a {
             Action::MoveBase(i) => Command::MoveBase(i as usize),
@@ -558,6 +623,7 @@ impl<'s> Loop<'s> {
                         obstacle: false,
                         grasp_from,
                         mean_score: 0.0,
+                        decisiveness: 0.0,
                         reports: 0,
                     });
                     self.ids[r.id] = Some(self.known.objects.len() - 1);

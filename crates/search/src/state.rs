@@ -73,6 +73,9 @@ pub struct ObjState {
     pub removed: bool,
     /// Marked not-the-target by the `C_d` rule: its log-odds stop changing.
     pub obstacle: bool,
+    /// The object's own detection probability (0: use the global `p_d`);
+    /// read only with `SearchParams::per_object_detection`.
+    pub p_detect: f32,
 }
 
 impl ObjState {
@@ -84,6 +87,7 @@ impl ObjState {
             movable,
             removed: false,
             obstacle: false,
+            p_detect: 0.0,
         }
     }
 }
@@ -113,6 +117,11 @@ pub struct SearchState {
     pub step: u32,
     /// Depth below the planning root: `DeclareGuess` is legal only below it.
     pub depth: u32,
+    /// Objects whose real grasp failed from the current base pose (bit `i`):
+    /// the base's localization error that made it fail stays until the base
+    /// moves again, so retrying from the same pose only spends steps. A
+    /// known part, cleared by `move_base`.
+    pub grasp_failed_here: u64,
 }
 
 impl SearchState {
