@@ -82,8 +82,9 @@ pub struct PlannerConfig {
     /// Most nodes (observation plus action nodes) of one search tree; the
     /// particles its nodes keep are bounded by half of `max_nodes *`
     /// [`BYTES_PER_NODE`] bytes. A budget of 1e12 simulations or an
-    /// hour-long time budget must not grow the tree until memory runs out. When the tree is full, simulations go on but create no node:
-    /// each descends the existing tree by UCB and, where it would leave it,
+    /// hour-long time budget must not grow the tree until memory runs out.
+    /// When the tree is full, simulations go on but create no node: each
+    /// descends the existing tree by UCB and, where it would leave it,
     /// rolls out from that frontier and backs the return up the path, so
     /// the values of the existing nodes keep improving (see
     /// [`crate::tree::Tree::expand`]). Per tree: root-parallel planners hold
