@@ -144,8 +144,8 @@ impl SearchParams {
 }
 
 /// Most guess-grid cells (support-surface area over the resolution squared).
-/// The built-in scenes have 10,619 cells at the default 2 cm and 169,904
-/// at the finest 5 mm; 2 million is 12 times that, while a shelf of 16
+/// hidden_* and objects_* have 10,619 cells at the default 2 cm and
+/// 169,904 at the finest 5 mm; 2 million is 12 times that, while a shelf of 16
 /// room-sized boards at 5 mm would be 256 million (gigabytes of grid).
 pub const MAX_GRID_CELLS: u64 = 2_000_000;
 
