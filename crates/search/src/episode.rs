@@ -231,6 +231,7 @@ impl EpisodeConfig {
             // against the budget of the next plan, for every planner.
             count_replayed: true,
             seed: self.seed,
+            ..PlannerConfig::default()
         }
     }
 }
