@@ -37,7 +37,15 @@ fn run_writes_a_complete_report() {
     assert!(steps.len() <= 50);
     for (i, s) in steps.iter().enumerate() {
         assert_eq!(s["step"].as_u64().unwrap() as usize, i + 1);
-        assert_eq!(s["sims"], 200, "a sims budget is a fixed count");
+        // A sims budget is a fixed count, fresh simulations plus the
+        // histories the last growth replayed (fair budgets).
+        let (fresh, replayed) = (s["sims"].as_u64().unwrap(), s["replayed"].as_u64().unwrap());
+        assert_eq!(
+            fresh + replayed.min(199),
+            200,
+            "step {}: {fresh} + {replayed}",
+            i + 1
+        );
         assert!(s["action"].as_str().unwrap().len() > 3);
     }
     // The discounted return is the rewards' discounted sum.
@@ -260,7 +268,12 @@ fn experiment_writes_resumes_and_tabulates() {
         let steps = r["steps"].as_u64().unwrap();
         assert!((1..=50).contains(&steps));
         assert_eq!(r["step_sims"].as_array().unwrap().len() as u64, steps);
-        assert_eq!(r["sims_per_step"].as_f64().unwrap(), 100.0);
+        // Fresh simulations: the budget less what growths replayed.
+        let per_step = r["sims_per_step"].as_f64().unwrap();
+        assert!(per_step <= 100.0 && per_step > 50.0, "{per_step}");
+        if r["planner"] == "pomcp" {
+            assert_eq!(per_step, 100.0, "a planner without reuse replays nothing");
+        }
         assert!(r["planning_ms_per_step"].as_f64().unwrap() > 0.0);
     }
     // Same trial index, same seed for both planners; different trials differ.
