@@ -73,7 +73,7 @@ pub struct SolverArgs {
     /// rollouts). Flags such as `--rollout` override the profile.
     #[arg(long, value_parser = search::episode::Profile::from_name, default_value = "default")]
     pub profile: search::episode::Profile,
-    /// UCB1 exploration constant (default 50000, or the scene's `[solver] exploration`).
+    /// UCB1 exploration constant (default 5000, or the scene's `[solver] exploration`).
     #[arg(long)]
     pub exploration: Option<f64>,
     /// Belief-difference weight `C_b` of gpomcp_m (default 50000, or the scene's `[solver] c_b`).

@@ -125,7 +125,9 @@ pub struct EpisodeConfig {
     pub grid_resolution: f32,
     /// Guess-grid log-odds step `Delta_g`.
     pub delta_g: f32,
-    /// UCB1 exploration constant.
+    /// UCB1 exploration constant: 5000, a twentieth of `R_max - R_wrong`,
+    /// fitted on the held-out tuning scenes (`scenarios/tuning/`), not on the
+    /// built-in ones it is reported on (docs/results.md, section 3).
     pub exploration: f64,
     /// Belief-difference weight `C_b` (used by `gpomcp_m` only).
     pub c_b: f64,
@@ -150,7 +152,7 @@ impl Default for EpisodeConfig {
             params: SearchParams::default(),
             grid_resolution: 0.02,
             delta_g: 0.85,
-            exploration: 50_000.0,
+            exploration: 5_000.0,
             c_b: 50_000.0,
             rollout: RolloutPolicy::DeclareOrMove,
             rollout_cutoff: 0.3,
