@@ -420,13 +420,11 @@ impl ObjectSearch {
 /// a size test on an estimated box would flip with a few millimetres of box
 /// noise around the gripper opening and hide `remove_object_i` for good.
 pub fn grasp_mask(robot: &world::RobotModel, obox: &OBox) -> u64 {
-    // The simulator (and a real gripper) refuses an object wider than the
-    // gripper from anywhere: offering its remove only spends steps. The box
-    // is an estimate, so it may be this much wider than the object.
-    const SIZE_TOLERANCE: f32 = 0.02;
-    if 2.0 * obox.half.x.min(obox.half.y) > robot.arm.gripper_opening + SIZE_TOLERANCE {
-        return 0;
-    }
+    // Reach only: whether the object fits the gripper is the move-ability
+    // estimate's call (`r_move = 0` for an object too big, which
+    // `KnownObject::removable_from` turns into "never offered"). Testing the
+    // estimated box against the 0.10 m opening here once hid the remove of
+    // hidden_2's 0.10 m box whenever box noise made it look wider.
     let reachable = |w: usize| {
         robot
             .base_pose(w, &world::PoseError::ZERO)

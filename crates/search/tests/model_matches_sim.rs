@@ -6,7 +6,8 @@
 
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use search::problem::{NewObject, grasp_mask};
+use search::belief::KnownObject;
+use search::problem::grasp_mask;
 use search::robot::{Command, Robot};
 use search::sim::{LocalizationNoise, SimRobot};
 use search::{Action, ObjectSearch, RolloutPolicy, SearchParams, SearchState, Target};
@@ -27,21 +28,32 @@ fn no_noise() -> LocalizationNoise {
     }
 }
 
-/// A particle that knows every scene object, the true target its target,
-/// every object movable, the target's rule already met.
+/// A particle that knows every scene object as the real loop does (through
+/// `KnownObject`, with the move-ability perception reports: 0 for an object
+/// too big for the gripper, else certain), the true target its target, every
+/// movable object movable, the target's rule already met.
 fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
     let mut s = p.prior;
     let mut rng = Pcg64Mcg::seed_from_u64(0);
     for o in &scene.objects {
-        let n = NewObject {
+        let k = KnownObject {
             obox: o.obox,
-            r_move: 1.0,
-            target_weight: 0.0,
-            grasp_from: grasp_mask(&scene.robot, &o.obox),
+            r_move: if scene.robot.fits_gripper(&o.obox) {
+                1.0
+            } else {
+                0.0
+            },
             log_odds: [0.0; 8],
-            p_detect: 0.0,
+            removed: false,
+            movable: None,
+            failed_grasps: 0,
+            obstacle: false,
+            grasp_from: grasp_mask(&scene.robot, &o.obox),
+            mean_score: 0.5,
+            decisiveness: 0.5,
+            reports: 1,
         };
-        p.add_object(&mut s, &n, &mut rng);
+        p.add_object(&mut s, &k.as_new_object(), &mut rng);
     }
     s.n_old = s.n;
     s.depth = 1;
