@@ -502,14 +502,33 @@ fn search_time_budget(args: &BenchArgs, name: &str) -> anyhow::Result<()> {
     let scene = crate::run::load_scene(name)?;
     let time_ms = args.time_ms.unwrap_or(100);
     let repeats = args.episodes as usize;
-    let rows: Vec<search::bench::TimeBudgetRow> = [
+    let kinds = [
         PlannerKind::PomcpF,
         PlannerKind::GpomcpB,
         PlannerKind::GpomcpM,
-    ]
-    .into_iter()
-    .map(|k| search::bench::time_budget_sims(&scene, k, time_ms, 2, repeats))
-    .collect();
+    ];
+    // Repeats interleave the planners, so that a change of the machine's
+    // load during the run hits them alike.
+    let mut runs: Vec<Vec<search::bench::TimeBudgetRow>> = vec![Vec::new(); kinds.len()];
+    for _ in 0..repeats {
+        for (k, &kind) in kinds.iter().enumerate() {
+            runs[k].push(search::bench::time_budget_sims(&scene, kind, time_ms, 2, 1));
+        }
+    }
+    let median = |mut v: Vec<u64>| {
+        v.sort_unstable();
+        v.get(v.len() / 2).copied().unwrap_or(0)
+    };
+    let rows: Vec<search::bench::TimeBudgetRow> = runs
+        .into_iter()
+        .map(|rs| search::bench::TimeBudgetRow {
+            initial_sims: median(rs.iter().map(|r| r.initial_sims).collect()),
+            grown_sims: median(rs.iter().map(|r| r.grown_sims).collect()),
+            grown_replayed: median(rs.iter().map(|r| r.grown_replayed).collect()),
+            repeats,
+            ..rs[0].clone()
+        })
+        .collect();
     if args.json {
         for r in &rows {
             println!("{}", serde_json::to_string(r)?);
