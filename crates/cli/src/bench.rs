@@ -508,11 +508,17 @@ fn search_time_budget(args: &BenchArgs, name: &str) -> anyhow::Result<()> {
         PlannerKind::GpomcpM,
     ];
     // Repeats interleave the planners, so that a change of the machine's
-    // load during the run hits them alike.
+    // load during the run hits them alike, and rotate which goes first (the
+    // first plan of a round pays the allocator's first touch of the memory);
+    // one discarded round warms up.
     let mut runs: Vec<Vec<search::bench::TimeBudgetRow>> = vec![Vec::new(); kinds.len()];
-    for _ in 0..repeats {
-        for (k, &kind) in kinds.iter().enumerate() {
-            runs[k].push(search::bench::time_budget_sims(&scene, kind, time_ms, 2, 1));
+    for r in 0..=repeats {
+        for j in 0..kinds.len() {
+            let k = (r + j) % kinds.len();
+            let row = search::bench::time_budget_sims(&scene, kinds[k], time_ms, 2, 1);
+            if r > 0 {
+                runs[k].push(row);
+            }
         }
     }
     let median = |mut v: Vec<u64>| {
