@@ -81,7 +81,9 @@ pub struct PlannerConfig {
     pub seed: u64,
     /// Most nodes (observation plus action nodes) of one search tree; the
     /// particles its nodes keep are bounded by half of `max_nodes *`
-    /// [`BYTES_PER_NODE`] bytes. A budget of 1e12 simulations or an
+    /// [`BYTES_PER_NODE`] bytes, the stored histories of tree reuse by a
+    /// quarter (once full, simulations are no longer stored for replay).
+    /// A budget of 1e12 simulations or an
     /// hour-long time budget must not grow the tree until memory runs out.
     /// When the tree is full, simulations go on but create no node: each
     /// descends the existing tree by UCB and, where it would leave it,

@@ -215,7 +215,11 @@ impl<P: Pomdp> SearchTree<P> {
         rng: &mut Pcg64Mcg,
     ) {
         let gamma = p.discount();
-        let start = if cfg.reuse { Some(s.clone()) } else { None };
+        // The history store is bounded like the tree (a quarter of its memory
+        // budget): once full, simulations still update the tree but are not
+        // stored, so a later grow replays only the stored ones.
+        let record = cfg.reuse && self.hist.len() < history_cap::<P::State>(cfg.max_nodes);
+        let start = if record { Some(s.clone()) } else { None };
         let steps_before = self.hist.actions.len();
         self.path.clear();
         let mut h = ROOT;
@@ -235,7 +239,7 @@ impl<P: Pomdp> SearchTree<P> {
             let a = self.tree.action_nodes[ha as usize].action;
             let step = p.step(&mut s, a, &mut tree_step_rng(seed, depth));
             let oid = self.table.intern(&step.obs);
-            if cfg.reuse {
+            if record {
                 self.hist.actions.push(a);
                 self.hist.obs.push(oid);
             }
@@ -555,4 +559,11 @@ impl<P: GrowingPomdp> SearchTree<P> {
         }
         ret
     }
+}
+
+/// Most histories a tree stores: a quarter of the memory budget of
+/// `max_nodes` nodes ([`crate::config::BYTES_PER_NODE`] each), counting a
+/// history as its start state plus about 64 bytes of seeds, spans and steps.
+pub(crate) fn history_cap<S>(max_nodes: usize) -> usize {
+    max_nodes.saturating_mul(crate::config::BYTES_PER_NODE) / 4 / (core::mem::size_of::<S>() + 64)
 }

@@ -497,6 +497,28 @@ mod tests {
     }
 
     #[test]
+    fn the_history_store_is_capped_with_the_tree() {
+        // A budget of 1e12 simulations must not grow the stored histories
+        // without bound: they stop at a quarter of the tree's memory budget.
+        let max_nodes = 64;
+        let cap = crate::search::history_cap::<Lamps>(max_nodes);
+        assert!(cap > 0 && cap < 300, "cap {cap}");
+        let cfg = PlannerConfig {
+            max_nodes,
+            ..reuse_cfg()
+        };
+        let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
+        planner
+            .plan(&belief(100, 1), Budget::Sims(300), &mut rng_from_seed(1))
+            .unwrap();
+        let stats = planner.grow(&AddLamps {
+            count: 1,
+            blockers: None,
+        });
+        assert_eq!(stats.histories_replayed, cap as u64);
+    }
+
+    #[test]
     fn count_replayed_shrinks_the_sims_budget() {
         let cfg = PlannerConfig {
             count_replayed: true,
