@@ -162,21 +162,24 @@ impl ObjectSearch {
             Action::MoveHead(j) => s.conf.head = j,
             Action::RemoveObject(i) => {
                 let base = self.base_index(s.conf);
-                if let Some(o) = s.objects[..s.n as usize].get_mut(i as usize) {
-                    if !o.removed && o.movable && o.grasp_from & (1u64 << base) != 0 {
-                        o.removed = true;
-                    }
+                if let Some(o) = s.objects[..s.n as usize].get_mut(i as usize)
+                    && !o.removed
+                    && o.movable
+                    && o.grasp_from & (1u64 << base) != 0
+                {
+                    o.removed = true;
                 }
             }
             Action::DeclareObject(i) => {
                 // A removed object is out of the room: the robot cannot point
                 // at it, and the simulator matches declares against present
                 // objects only (MODEL.md section 3).
-                if let Some(o) = s.objects().get(i as usize) {
-                    if !o.removed && self.declarable(o) {
-                        let hit = s.target == Target::Object(i);
-                        return (if hit { p.r_max } else { p.r_wrong }, true);
-                    }
+                if let Some(o) = s.objects().get(i as usize)
+                    && !o.removed
+                    && self.declarable(o)
+                {
+                    let hit = s.target == Target::Object(i);
+                    return (if hit { p.r_max } else { p.r_wrong }, true);
                 }
             }
             Action::DeclareGuess => {
@@ -559,10 +562,10 @@ impl Pomdp for ObjectSearch {
                 if let Some(a) = self.declare_if_possible(s) {
                     return a;
                 }
-                if rng.random::<f32>() < 0.7 {
-                    if let Some(a) = self.best_view_move(s, legal) {
-                        return a;
-                    }
+                if rng.random::<f32>() < 0.7
+                    && let Some(a) = self.best_view_move(s, legal)
+                {
+                    return a;
                 }
                 self.random_move(legal, rng)
             }
