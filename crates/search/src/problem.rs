@@ -485,11 +485,7 @@ impl ObjectSearch {
             ),
             _ => return None,
         };
-        let needed = lo
-            .iter()
-            .enumerate()
-            .filter(|(_, l)| **l < self.params.c_t)
-            .fold(0u8, |m, (c, _)| m | (1 << c));
+        let needed = crate::seek::needed_cells(lo, self.params.c_t);
         if needed == 0 {
             return None;
         }
@@ -709,6 +705,24 @@ mod tests {
         }
     }
 
+    /// The first built-in scene with an object some waypoint can grasp, and
+    /// that object's name.
+    fn graspable_scene() -> (Scene, String) {
+        Scene::builtin_names()
+            .into_iter()
+            .map(|n| Scene::builtin(n).unwrap())
+            .find_map(|sc| {
+                let name = sc
+                    .objects
+                    .iter()
+                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?
+                    .name
+                    .clone();
+                Some((sc, name))
+            })
+            .expect("some built-in scene has a graspable object")
+    }
+
     fn with_objects(p: &ObjectSearch, objs: &[NewObject]) -> SearchState {
         let mut s = p.prior;
         let mut rng = Pcg64Mcg::seed_from_u64(0);
@@ -832,19 +846,7 @@ mod tests {
             "the big box is wider than the gripper"
         );
         // Some built-in scene has an obstacle the arm can reach.
-        let (scene, name) = Scene::builtin_names()
-            .into_iter()
-            .map(|n| Scene::builtin(n).unwrap())
-            .find_map(|sc| {
-                let name = sc
-                    .objects
-                    .iter()
-                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?
-                    .name
-                    .clone();
-                Some((sc, name))
-            })
-            .expect("some built-in scene has a graspable object");
+        let (scene, name) = graspable_scene();
         let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
             .unwrap();
         let cup = new_object(&scene, &name);
@@ -891,18 +893,7 @@ mod tests {
     /// objects still in the room, so the model must not offer or pay it.
     #[test]
     fn a_removed_target_can_be_neither_declared_nor_offered() {
-        let (scene, name) = Scene::builtin_names()
-            .into_iter()
-            .map(|n| Scene::builtin(n).unwrap())
-            .find_map(|sc| {
-                let o = sc
-                    .objects
-                    .iter()
-                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?;
-                let name = o.name.clone();
-                Some((sc, name))
-            })
-            .expect("some built-in scene has a graspable object");
+        let (scene, name) = graspable_scene();
         let p = ObjectSearch::new(
             &scene,
             SearchParams::default(),
@@ -953,18 +944,7 @@ mod tests {
 
     #[test]
     fn a_grasp_that_failed_here_is_not_retried_until_the_base_moves() {
-        let (scene, name) = Scene::builtin_names()
-            .into_iter()
-            .map(|n| Scene::builtin(n).unwrap())
-            .find_map(|sc| {
-                let o = sc
-                    .objects
-                    .iter()
-                    .find(|o| new_object(&sc, &o.name).grasp_from != 0)?;
-                let name = o.name.clone();
-                Some((sc, name))
-            })
-            .unwrap();
+        let (scene, name) = graspable_scene();
         let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
             .unwrap();
         let obj = new_object(&scene, &name);

@@ -128,12 +128,17 @@ fn target_of(s: &SearchState, c_t: f32) -> Option<(OBox, u8, usize)> {
         ),
         _ => return None,
     };
-    let needed = lo
+    Some((b, needed_cells(lo, c_t), skip))
+}
+
+/// The cells whose log-odds are still below `c_t`, as an 8-cell mask: what a
+/// view must show for the declaring rule to come closer.
+pub(crate) fn needed_cells(log_odds: &[f32; 8], c_t: f32) -> u8 {
+    log_odds
         .iter()
         .enumerate()
         .filter(|(_, l)| **l < c_t)
-        .fold(0u8, |m, (c, _)| m | (1 << c));
-    Some((b, needed, skip))
+        .fold(0u8, |m, (c, _)| m | (1 << c))
 }
 
 /// The first move on the way from `from` to `to`: base, then lift, then
