@@ -309,7 +309,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     let planners = unique_planners(&args.planners);
 
     // A perception that cannot be built fails here, not once per trial.
-    crate::run::make_perceiver(args.solver.perception, &scenes.list[0].1, 0)?;
+    crate::run::make_perceiver(args.solver.perception_kind(), &scenes.list[0].1, 0)?;
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let (existing, warnings) = trials::read_rows(&jsonl)?;
     print_warnings(&warnings);
@@ -367,7 +367,7 @@ fn plan_jobs(
                 let seed = trial_seed(args.seed, &scene.name, t);
                 let cfg = episode_config(scene, p, &args.solver, seed, 1)
                     .with_context(|| format!("configuration for scene {}", scene.name))?;
-                let hash = config_hash(&cfg, args.solver.perception, args.seed, scene_h);
+                let hash = config_hash(&cfg, args.solver.perception_kind(), args.seed, scene_h);
                 jobs.push(Job {
                     scene: si,
                     planner: p,
@@ -461,7 +461,7 @@ fn mismatch_reason(row: &TrialRow, job: &Job, scene_h: &str, args: &ExperimentAr
         (
             "--perception",
             row.perception.clone(),
-            args.solver.perception.name().to_string(),
+            args.solver.perception_kind().name().to_string(),
         ),
         (
             "--min-cells-seen",
@@ -502,7 +502,7 @@ fn configuration(
         n_odds: args.solver.n_odds,
         grid_resolution: args.solver.grid_resolution,
         min_cells_seen: args.solver.min_cells_seen,
-        perception: args.solver.perception.name().into(),
+        perception: args.solver.perception_kind().name().into(),
         shard: args.shard,
     }
 }
@@ -633,7 +633,7 @@ fn run_jobs(
         .num_threads(n_jobs)
         .build()
         .context("cannot start the trial threads")?;
-    let perception = args.solver.perception;
+    let perception = args.solver.perception_kind();
     pool.install(|| {
         jobs.par_iter().for_each(|job| {
             if sink.lock().map(|s| s.2.is_some()).unwrap_or(true) {

@@ -34,6 +34,10 @@ pub enum ViewKind {
     Top,
     Camera,
     Depth,
+    /// The target's reference views as the point-cloud perception gets
+    /// them (RGBA PNGs, alpha the matte), written into the folder `-o`:
+    /// what `[target] images` can load back, or replace with photographs.
+    Reference,
 }
 
 #[derive(clap::Args)]
@@ -112,6 +116,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             td.draw_frustum(&View::new(pose, &intr), [220, 120, 0])?;
             td.save_png(&args.output)?;
         }
+        ViewKind::Reference => return write_references(&scene, &args.output),
         ViewKind::Camera | ViewKind::Depth => {
             let present = vec![true; scene.objects.len()];
             let mut rng = <rand_pcg::Pcg64 as rand::SeedableRng>::seed_from_u64(0);
@@ -165,4 +170,24 @@ mod tests {
         let e = check_scale(1000.0, &big).expect_err("too big").to_string();
         assert!(e.contains("at most 67108864 pixels"), "{e}");
     }
+}
+
+/// `render --view reference`: the reference views into the folder `dir`.
+fn write_references(scene: &Scene, dir: &std::path::Path) -> anyhow::Result<()> {
+    let views = search::pointcloud::reference_views(scene)
+        .with_context(|| format!("reference views of scene '{}'", scene.name))?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    for (k, v) in views.iter().enumerate() {
+        let p = dir.join(format!("reference_{k}.png"));
+        v.save_png(&p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    println!(
+        "wrote {} reference views of the target ({} '{}') to {}",
+        views.len(),
+        scene.target_class,
+        scene.target_object().name,
+        dir.display()
+    );
+    Ok(())
 }

@@ -36,6 +36,14 @@ impl PerceptionKind {
     }
 }
 
+impl SolverArgs {
+    /// The perception chosen, `oracle` when none was (each command fills in
+    /// its own default first: see [`SolverArgs::perception`]).
+    pub fn perception_kind(&self) -> PerceptionKind {
+        self.perception.unwrap_or(PerceptionKind::Oracle)
+    }
+}
+
 /// Solver and perception settings shared by `run` and `experiment`. Each flag
 /// left out keeps the scene's `[solver]`/`[reward]` override, else the default.
 #[derive(clap::Args, Clone, Debug)]
@@ -46,9 +54,11 @@ pub struct SolverArgs {
     /// Planning time per step in milliseconds instead of a simulation count.
     #[arg(long = "time-ms")]
     pub time_ms: Option<u64>,
-    /// Perception: `oracle` (simulator truth, noisy) or `pointcloud` (RGB-D pipeline).
-    #[arg(long, value_enum, default_value = "oracle")]
-    pub perception: PerceptionKind,
+    /// Perception: `oracle` (simulator truth, noisy) or `pointcloud` (the
+    /// RGB-D pipeline, what a real robot runs). Default: `pointcloud` for
+    /// `run`, `oracle` (fast) for `experiment`.
+    #[arg(long, value_enum)]
+    pub perception: Option<PerceptionKind>,
     /// Particles in the belief (default 1000).
     #[arg(long)]
     pub particles: Option<usize>,
@@ -157,7 +167,7 @@ pub fn episode_config(
         );
         cfg.c_b = c;
     }
-    cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception) {
+    cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception_kind()) {
         (Some(k), _) => {
             anyhow::ensure!(
                 (1..=8).contains(&k),
@@ -286,7 +296,11 @@ pub fn slug(s: &str) -> String {
     if out.is_empty() { "scene".into() } else { out }
 }
 
-pub fn run(args: RunArgs) -> anyhow::Result<()> {
+pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
+    // `run` shows the whole system: the camera and the pipeline, not the truth.
+    args.solver
+        .perception
+        .get_or_insert(PerceptionKind::Pointcloud);
     anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
     let scene = load_scene(&args.scenario)?;
     let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
@@ -303,7 +317,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         &scene,
         &args.scenario,
         &cfg,
-        args.solver.perception,
+        args.solver.perception_kind(),
         !args.no_pictures,
     )?;
     let budget = match cfg.time_ms {
@@ -318,7 +332,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         cfg.particles,
         cfg.params.n_odds,
         cfg.grid_resolution,
-        args.solver.perception.name(),
+        args.solver.perception_kind().name(),
         cfg.params.min_cells_seen,
         cfg.seed,
         dir.display()
@@ -329,7 +343,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         simulate(
             &scene,
             &cfg,
-            args.solver.perception,
+            args.solver.perception_kind(),
             &mut |view: &StepView| {
                 if !quiet {
                     println!("{}", step_line(view.log));

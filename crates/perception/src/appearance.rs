@@ -149,6 +149,54 @@ pub struct ReferenceView {
     pub mask: Option<Vec<bool>>,
 }
 
+impl ReferenceView {
+    /// A reference photograph from a PNG file. An alpha channel with any
+    /// pixel below half opacity is the target's matte; an opaque image
+    /// counts as the target throughout.
+    pub fn load_png(path: &std::path::Path) -> Result<Self, crate::PerceptionError> {
+        let img = image::open(path)
+            .map_err(|e| crate::PerceptionError::Io(format!("{}: {e}", path.display())))?
+            .to_rgba8();
+        let (width, height) = img.dimensions();
+        if width < 16 || height < 16 {
+            return Err(crate::PerceptionError::MalformedImage(format!(
+                "{}: {width}x{height} is too small for a reference view (at least 16x16)",
+                path.display()
+            )));
+        }
+        let pixels = img.pixels().map(|p| [p.0[0], p.0[1], p.0[2]]).collect();
+        let mask: Vec<bool> = img.pixels().map(|p| p.0[3] >= 128).collect();
+        let image = RgbImage::new(width, height, pixels)?;
+        let matte = mask.iter().any(|&m| !m);
+        if matte && !mask.iter().any(|&m| m) {
+            return Err(crate::PerceptionError::MalformedImage(format!(
+                "{}: fully transparent, no pixel shows the target",
+                path.display()
+            )));
+        }
+        Ok(Self {
+            image,
+            mask: matte.then_some(mask),
+        })
+    }
+
+    /// Writes the view as an RGBA PNG whose alpha is the matte (what
+    /// [`ReferenceView::load_png`] reads back).
+    pub fn save_png(&self, path: &std::path::Path) -> Result<(), crate::PerceptionError> {
+        let (w, h) = (self.image.width, self.image.height);
+        let mut buf = image::RgbaImage::new(w, h);
+        for (k, (px, p)) in buf.pixels_mut().zip(&self.image.pixels).enumerate() {
+            let a = self
+                .mask
+                .as_ref()
+                .map_or(255, |m| if m[k] { 255 } else { 0 });
+            *px = image::Rgba([p[0], p[1], p[2], a]);
+        }
+        buf.save(path)
+            .map_err(|e| crate::PerceptionError::Io(format!("{}: {e}", path.display())))
+    }
+}
+
 impl From<RgbImage> for ReferenceView {
     fn from(image: RgbImage) -> Self {
         Self { image, mask: None }
@@ -158,6 +206,32 @@ impl From<RgbImage> for ReferenceView {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reference_png_round_trip_keeps_pixels_and_matte() {
+        let (w, h) = (20u32, 18u32);
+        let pixels: Vec<[u8; 3]> = (0..w * h).map(|k| [k as u8, (k * 3) as u8, 7]).collect();
+        let mask: Vec<bool> = (0..w * h).map(|k| k % 3 != 0).collect();
+        let v = ReferenceView {
+            image: RgbImage::new(w, h, pixels).unwrap(),
+            mask: Some(mask),
+        };
+        let dir = std::env::temp_dir().join(format!("gpomcp-ref-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("v.png");
+        v.save_png(&p).unwrap();
+        assert_eq!(ReferenceView::load_png(&p).unwrap(), v);
+        let opaque = ReferenceView {
+            mask: None,
+            ..v.clone()
+        };
+        opaque.save_png(&p).unwrap();
+        assert_eq!(ReferenceView::load_png(&p).unwrap().mask, None);
+        std::fs::write(&p, b"not a png").unwrap();
+        let e = ReferenceView::load_png(&p).unwrap_err().to_string();
+        assert!(e.contains("v.png"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     fn shade(p: [u8; 3], k: f32) -> [u8; 3] {
         p.map(|c| (c as f32 * k) as u8)

@@ -63,6 +63,7 @@ impl Default for BackprojectionConfig {
 #[derive(Clone, Copy, Debug)]
 pub struct TargetModel<'a> {
     pub colors: &'a ColorHistogram,
+    /// The largest size the target class allows ([`crate::TargetClass::largest_size`]).
     pub nominal_size: Vector3<f32>,
     pub size_sigma: f32,
 }

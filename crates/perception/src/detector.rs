@@ -326,8 +326,17 @@ pub fn project_cluster(
 #[derive(Clone, Debug, PartialEq)]
 pub struct TargetClass {
     pub name: String,
-    /// Nominal full size (m), any axis order.
+    /// Nominal full size (m), any axis order: the class's, not the instance's.
     pub nominal_size: Vector3<f32>,
+    /// Relative tolerance on `nominal_size`: an instance may be this much larger.
+    pub tolerance: f32,
+}
+
+impl TargetClass {
+    /// The largest size an instance of the class may have.
+    pub fn largest_size(&self) -> Vector3<f32> {
+        self.nominal_size * (1.0 + self.tolerance.max(0.0))
+    }
 }
 
 /// A cluster offered to the semantic scorer: its rectangle in this frame,
@@ -421,7 +430,7 @@ impl SemanticScorer for SizeColorScorer {
         candidates
             .iter()
             .map(|c| {
-                let s = self.size_score(&c.obox, &target.nominal_size);
+                let s = self.size_score(&c.obox, &target.largest_size());
                 let score = s * self.color_score(image, c).unwrap_or(1.0);
                 SemanticProposal {
                     rect: c.rect,

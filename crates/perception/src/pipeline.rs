@@ -695,7 +695,7 @@ impl Pipeline {
         };
         let model = TargetModel {
             colors,
-            nominal_size: class.nominal_size,
+            nominal_size: class.largest_size(),
             size_sigma: self.cfg.detector.size_sigma,
         };
         let mut out = Vec::with_capacity(clusters.len() + 1);

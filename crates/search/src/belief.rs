@@ -361,7 +361,7 @@ mod tests {
         let g = GuessGrid::new(
             SurfaceGrid::new(&scene, 0.02),
             &scene.surfaces,
-            ts,
+            scene.target_min_height(),
             0.85,
             10.0,
         )

@@ -67,7 +67,7 @@ fn planner_on(
     let grid = GuessGrid::new(
         SurfaceGrid::new(scene, 0.02),
         &scene.surfaces,
-        ts,
+        scene.target_min_height(),
         0.85,
         10.0,
     )

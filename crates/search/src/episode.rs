@@ -407,7 +407,7 @@ impl<'s> Loop<'s> {
         let grid = GuessGrid::new(
             SurfaceGrid::new(scene, cfg.grid_resolution),
             &scene.surfaces,
-            target_size,
+            scene.target_min_height(),
             cfg.delta_g,
             cfg.params.l_max,
         )?;

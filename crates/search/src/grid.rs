@@ -50,18 +50,19 @@ pub enum GridError {
     #[error("grid resolution must be positive and at most 1 m, got {0}")]
     Resolution(f32),
     #[error(
-        "the scene has no support surface that could hold the target (footprint {0:.3} x {1:.3} m)"
+        "the scene has no support surface with the clearance for the target ({0:.3} m, its class's shortest)"
     )]
-    NoCells(f32, f32),
+    NoCells(f32),
 }
 
 impl GuessGrid {
     /// The guess grid over `grid`'s cells; surfaces whose clearance is below
-    /// the target's height hold no probability.
+    /// `min_height`, the shortest the target class allows
+    /// ([`world::Scene::target_min_height`]), hold no probability.
     pub fn new(
         grid: SurfaceGrid,
         surfaces: &[SupportSurface],
-        target_size: [f32; 3],
+        min_height: f32,
         delta_g: f32,
         l_max: f32,
     ) -> Result<Self, GridError> {
@@ -74,11 +75,11 @@ impl GuessGrid {
             .map(|c| {
                 surfaces
                     .get(c.surface as usize)
-                    .is_some_and(|s| s.clearance >= target_size[2])
+                    .is_some_and(|s| s.clearance >= min_height)
             })
             .collect();
         if !usable.iter().any(|u| *u) {
-            return Err(GridError::NoCells(target_size[0], target_size[1]));
+            return Err(GridError::NoCells(min_height));
         }
         let n = grid.cells.len();
         let mut g = Self {
@@ -204,11 +205,10 @@ mod tests {
 
     fn grid(res: f32) -> GuessGrid {
         let scene = Scene::builtin("hidden_1").unwrap();
-        let t = scene.target_size;
         GuessGrid::new(
             SurfaceGrid::new(&scene, res),
             &scene.surfaces,
-            [t.x, t.y, t.z],
+            scene.target_min_height(),
             0.85,
             10.0,
         )

@@ -29,6 +29,48 @@ pub const REFERENCE_VIEWS: usize = 6;
 /// covers about 90 px (see docs/results.md (section 4)).
 pub const REFERENCE_SIZE: (u32, u32) = (480, 360);
 
+/// What the user tells the robot the target is: its class with the nominal
+/// size and tolerance the scene states (or the class catalogue's), never the
+/// instance's size.
+pub fn target_class(scene: &Scene) -> TargetClass {
+    TargetClass {
+        name: scene.target_class.clone(),
+        nominal_size: scene.target_size,
+        tolerance: scene.target_tolerance,
+    }
+}
+
+/// The target's reference views: the scene's `[target] images` when it
+/// names any (PNG photographs, alpha as matte), else [`REFERENCE_VIEWS`]
+/// studio renders of the target object ([`world::render_reference_views`]),
+/// which know its look but not where it stands or how it is turned.
+pub fn reference_views(scene: &Scene) -> Result<Vec<ReferenceView>, PerceiveError> {
+    let paths = scene.target_image_paths();
+    if !paths.is_empty() {
+        return paths
+            .iter()
+            .map(|p| ReferenceView::load_png(p).map_err(|e| PerceiveError::Pipeline(e.to_string())))
+            .collect();
+    }
+    world::render::render_target_reference(
+        scene,
+        REFERENCE_VIEWS,
+        REFERENCE_SIZE.0,
+        REFERENCE_SIZE.1,
+    )
+    .into_iter()
+    .map(|f| {
+        // the rendered view's depth is the target's matte
+        let mask = f.depth.iter().map(|&d| d > 0.0).collect();
+        RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).map(|image| ReferenceView {
+            image,
+            mask: Some(mask),
+        })
+    })
+    .collect::<Result<Vec<_>, _>>()
+    .map_err(|e| PerceiveError::Pipeline(e.to_string()))
+}
+
 /// The point-cloud pipeline behind the [`Perceiver`] interface.
 pub struct PointCloudPerception {
     pipeline: Pipeline,
@@ -66,29 +108,8 @@ impl PointCloudPerception {
             (scene.room.min.x, scene.room.min.y),
             (scene.room.max.x, scene.room.max.y),
         );
-        let refs = world::render::render_target_reference(
-            scene,
-            REFERENCE_VIEWS,
-            REFERENCE_SIZE.0,
-            REFERENCE_SIZE.1,
-        )
-        .into_iter()
-        .map(|f| {
-            // the rendered view's depth is the target's matte
-            let mask = f.depth.iter().map(|&d| d > 0.0).collect();
-            RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).map(|image| {
-                ReferenceView {
-                    image,
-                    mask: Some(mask),
-                }
-            })
-        })
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
-        let class = TargetClass {
-            name: scene.target_class.clone(),
-            nominal_size: scene.target_size,
-        };
+        let refs = reference_views(scene)?;
+        let class = target_class(scene);
         let arm = &scene.robot.arm;
         let reach = ReachModel {
             shoulder_height: arm.shoulder_height,

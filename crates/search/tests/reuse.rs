@@ -47,7 +47,7 @@ fn setup(
     let grid = GuessGrid::new(
         SurfaceGrid::new(&scene, 0.02),
         &scene.surfaces,
-        ts,
+        scene.target_min_height(),
         0.85,
         10.0,
     )

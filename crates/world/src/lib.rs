@@ -9,6 +9,7 @@
 
 pub mod analysis;
 pub mod camera;
+pub mod classes;
 pub mod furniture;
 pub mod geometry;
 pub mod grid;
@@ -28,8 +29,8 @@ pub use grid::{
     visible_grid_cells, visible_grid_cells_masked, visible_grid_subset_masked,
 };
 pub use render::{
-    NoiseModel, Renderer, Texture, frame_to_cloud, look_at, prior_map_cloud, render,
-    render_target_reference, render_with_pose_error,
+    Appearance, NoiseModel, Renderer, Texture, frame_to_cloud, look_at, prior_map_cloud, render,
+    render_reference_views, render_target_reference, render_with_pose_error,
 };
 pub use robot::{ArmSpec, CameraSpec, Config, Head, PoseError, RobotModel, Waypoint};
 pub use scene::{RewardOverrides, Room, Scene, SceneError, SceneObject, SolverOverrides};

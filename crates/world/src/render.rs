@@ -467,24 +467,57 @@ pub fn frame_to_cloud(frame: &RgbdFrame) -> Vec<Point3<f32>> {
     out
 }
 
-/// Reference images of the target alone on a plain grey background, from
-/// `n_views` viewpoints around it (0.6 m away, 0.3 m above its centre, looking at it).
-pub fn render_target_reference(
-    scene: &Scene,
+/// What a photograph of an object can show: its shape and its texture, not
+/// where or how it stands in a room.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Appearance {
+    /// Full extents in the object's own frame (m).
+    pub size: Vector3<f32>,
+    pub texture_seed: u64,
+}
+
+impl Appearance {
+    /// How `o` looks (its pose dropped).
+    pub fn of(o: &crate::SceneObject) -> Self {
+        Self {
+            size: o.obox.half * 2.0,
+            texture_seed: o.texture_seed,
+        }
+    }
+}
+
+/// Where the studio's first camera stands, measured from the object's +x
+/// face: off-axis, as a person photographing an object would stand, so that
+/// no reference view is square to a face by construction.
+pub const STUDIO_FIRST_VIEW: f32 = 0.35;
+
+/// Reference images of an object photographed alone on a turntable in a
+/// studio (plain grey background): `n_views` cameras evenly around it, 0.6 m
+/// away and 0.3 m above its centre, looking at it. The studio knows only the
+/// object's [`Appearance`]: a reference set never depends on where the
+/// object stands in a scene or how it is turned.
+pub fn render_reference_views(
+    appearance: &Appearance,
     n_views: usize,
     width: u32,
     height: u32,
 ) -> Vec<RgbdFrame> {
-    let r = Renderer::objects_only(scene, &[scene.target]);
-    let t = scene.target_object().obox;
+    let center = Point3::new(0.0, 0.0, appearance.size.z / 2.0);
+    let mut r = Renderer::empty();
+    r.textures
+        .push(Texture::procedural(appearance.texture_seed));
+    r.push(
+        OBox::new(center, 0.0, appearance.size),
+        Material::Textured(0),
+        Some(0),
+    );
     let intr = Intrinsics::from_hfov(width, height, 40f32.to_radians(), 0.05, 5.0);
     let mut rng = Pcg64::seed_from_u64(0);
     (0..n_views)
         .map(|k| {
-            let ang = t.yaw - std::f32::consts::FRAC_PI_2
-                + k as f32 * std::f32::consts::TAU / n_views.max(1) as f32;
-            let eye = t.center + Vector3::new(0.6 * ang.cos(), 0.6 * ang.sin(), 0.3);
-            let pose = look_at(&eye, &t.center);
+            let ang = STUDIO_FIRST_VIEW + k as f32 * std::f32::consts::TAU / n_views.max(1) as f32;
+            let eye = center + Vector3::new(0.6 * ang.cos(), 0.6 * ang.sin(), 0.3);
+            let pose = look_at(&eye, &center);
             let mut f = empty_frame(&intr, &pose);
             r.render_into(
                 &[],
@@ -498,6 +531,22 @@ pub fn render_target_reference(
             f
         })
         .collect()
+}
+
+/// The scene target's studio reference views ([`render_reference_views`] of
+/// its [`Appearance`]): what a user photographing the target object would hand over.
+pub fn render_target_reference(
+    scene: &Scene,
+    n_views: usize,
+    width: u32,
+    height: u32,
+) -> Vec<RgbdFrame> {
+    render_reference_views(
+        &Appearance::of(scene.target_object()),
+        n_views,
+        width,
+        height,
+    )
 }
 
 /// An optical camera pose at `eye` looking at `target` with image-down towards world -z.

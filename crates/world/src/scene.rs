@@ -145,8 +145,16 @@ pub struct Scene {
     /// Index of the target in `objects`.
     pub target: usize,
     pub target_class: String,
-    /// Nominal target size (the guess object's size).
+    /// The target's nominal size as the user gives it (the class catalogue's,
+    /// [`crate::classes`], unless `[target] size` states one): the guess
+    /// object's size. Never read from the target instance.
     pub target_size: Vector3<f32>,
+    /// Relative tolerance on [`Scene::target_size`].
+    pub target_tolerance: f32,
+    /// Reference photographs of the target as written in `[target] images`
+    /// (see [`Scene::target_image_paths`]); empty: the perception renders its
+    /// own in a studio.
+    pub target_images: Vec<String>,
     pub robot: RobotModel,
     pub reward: RewardOverrides,
     pub solver: SolverOverrides,
@@ -280,7 +288,11 @@ struct RawArm {
 #[serde(deny_unknown_fields)]
 struct RawTarget {
     class: Spanned<String>,
-    size: Spanned<[f32; 3]>,
+    /// The nominal size the user states; default: the class catalogue's.
+    size: Option<Spanned<[f32; 3]>>,
+    tolerance: Option<Spanned<f32>>,
+    /// Reference photographs of the target (PNG, relative to the scene file).
+    images: Option<Vec<Spanned<String>>>,
 }
 
 // ---------------------------------------------------------------- errors with lines
@@ -659,7 +671,22 @@ impl Scene {
         self.objects.iter().map(|o| o.obox).collect()
     }
 
-    /// The target object.
+    /// The shortest the target may be: its nominal height less the tolerance.
+    pub fn target_min_height(&self) -> f32 {
+        self.target_size.z * (1.0 - self.target_tolerance)
+    }
+
+    /// `[target] images` resolved against the scene file's folder.
+    pub fn target_image_paths(&self) -> Vec<std::path::PathBuf> {
+        let base = std::path::Path::new(&self.origin)
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default();
+        self.target_images.iter().map(|p| base.join(p)).collect()
+    }
+
+    /// The target object (the simulator's truth: never for the planner or
+    /// the point-cloud perception).
     pub fn target_object(&self) -> &SceneObject {
         &self.objects[self.target]
     }
@@ -742,8 +769,8 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
     check_object_overlaps(src, &raw.objects, &objects, &furniture)?;
     let robot = build_robot(src, &raw.robot, &room, &furniture)?;
     let raw_target = raw.target.get_ref();
-    check_object_size(src, &raw_target.size, "target.size")?;
     let target_class = raw_target.class.get_ref().clone();
+    let class = build_target_size(src, raw_target)?;
     if objects[target].class != target_class {
         return src.err(
             raw_target.class.span(),
@@ -762,7 +789,6 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
         Some(s) => check_solver(src, s.get_ref())?,
         None => SolverOverrides::default(),
     };
-    let ts = raw_target.size.get_ref();
     let scene = Scene {
         name: raw.name.unwrap_or_else(|| src.file.to_string()),
         description: raw.description.unwrap_or_default(),
@@ -773,13 +799,68 @@ fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
         objects,
         target,
         target_class,
-        target_size: Vector3::new(ts[0], ts[1], ts[2]),
+        target_size: class.nominal(),
+        target_tolerance: class.tolerance,
+        target_images: raw_target
+            .images
+            .iter()
+            .flatten()
+            .map(|p| p.get_ref().clone())
+            .collect(),
         robot,
         reward,
         solver,
     };
     check_target_coverage(src, &scene, &raw.objects[target])?;
     Ok(scene)
+}
+
+/// The nominal size and tolerance of `[target]`: as stated, else the class
+/// catalogue's; a class the catalogue lacks needs a stated size.
+fn build_target_size(src: &Src, t: &RawTarget) -> Result<crate::classes::ClassSize, SceneError> {
+    let class = t.class.get_ref();
+    let catalogue = crate::classes::class_size(class);
+    let nominal = match (&t.size, catalogue) {
+        (Some(s), _) => {
+            check_object_size(src, s, "target.size")?;
+            *s.get_ref()
+        }
+        (None, Some(c)) => c.nominal,
+        (None, None) => {
+            return src.err(
+                t.class.span(),
+                "target.size",
+                format!(
+                    "the class `{class}` has no catalogue size: state its nominal size as `size = [x, y, z]` (m) under [target] (known classes: {})",
+                    crate::classes::known_classes().join(", ")
+                ),
+            );
+        }
+    };
+    let tolerance = match &t.tolerance {
+        Some(tol) => {
+            let v = *tol.get_ref();
+            if !(0.0..=0.9).contains(&v) {
+                return src.err(
+                    tol.span(),
+                    "target.tolerance",
+                    format!("the relative size tolerance must lie in [0, 0.9], got {v}"),
+                );
+            }
+            v
+        }
+        None => catalogue.map_or(crate::classes::DEFAULT_TOLERANCE, |c| c.tolerance),
+    };
+    if let Some(imgs) = &t.images
+        && let Some(bad) = imgs.iter().find(|p| p.get_ref().trim().is_empty())
+    {
+        return src.err(
+            bad.span(),
+            "target.images",
+            "an empty image path".to_string(),
+        );
+    }
+    Ok(crate::classes::ClassSize { nominal, tolerance })
 }
 
 /// MODEL.md section 8's fairness rule: every one of the target's 8 cells

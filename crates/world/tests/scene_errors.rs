@@ -501,3 +501,61 @@ fn unfair_target_is_refused_naming_the_unseen_cells() {
     assert_eq!(e.field(), "objects[0]", "{msg}");
     assert_eq!(e.line(), line_of(&text, "target = true"), "{msg}");
 }
+
+#[test]
+fn the_target_size_comes_from_the_class_unless_stated() {
+    // stated: kept as the user wrote it, with the class's tolerance
+    let s = Scene::from_toml_str(GOOD, "t.toml").unwrap();
+    assert_eq!(s.target_size, nalgebra::Vector3::new(0.08, 0.08, 0.1));
+    assert_eq!(
+        s.target_tolerance,
+        world::classes::class_size("cup").unwrap().tolerance
+    );
+    // left out: the catalogue's cup, which is not this instance's size
+    let at = GOOD.rfind("size = [0.08, 0.08, 0.1]").expect("target size");
+    let plain = format!("{}tolerance = 0.3\n", &GOOD[..at]);
+    let s = Scene::from_toml_str(&plain, "t.toml").unwrap();
+    assert_eq!(
+        s.target_size,
+        world::classes::class_size("cup").unwrap().nominal()
+    );
+    assert_ne!(s.target_size, s.target_object().obox.half * 2.0);
+    assert_eq!(s.target_tolerance, 0.3);
+    assert!((s.target_min_height() - s.target_size.z * 0.7).abs() < 1e-6);
+    // a class the catalogue lacks needs a size, and the error says so
+    let odd = GOOD.replace("class = \"cup\"", "class = \"teapot\"");
+    let at = odd.rfind("size = [0.08, 0.08, 0.1]").unwrap();
+    let e = Scene::from_toml_str(&odd[..at], "t.toml").expect_err("no size");
+    assert_eq!(e.field(), "target.size", "{e}");
+    assert!(
+        e.to_string().contains("no catalogue size") && e.to_string().contains("mug"),
+        "{e}"
+    );
+    // an absurd tolerance is refused on its line
+    let bad = format!("{}tolerance = 2.5\n", &GOOD[..at_target(GOOD)]);
+    let e = Scene::from_toml_str(&bad, "t.toml").expect_err("tolerance");
+    assert_eq!(e.field(), "target.tolerance", "{e}");
+    assert_eq!(e.line(), line_of(&bad, "2.5"), "{e}");
+}
+
+/// Where `[target]`'s `size` line starts.
+fn at_target(text: &str) -> usize {
+    text.rfind("size = [0.08, 0.08, 0.1]").expect("target size")
+}
+
+#[test]
+fn target_images_resolve_beside_the_scene_file() {
+    let at = at_target(GOOD);
+    let text = format!("{}images = [\"refs/a.png\", \"b.png\"]\n", &GOOD[..at]);
+    let s = Scene::from_toml_str(&text, "/data/scenes/kitchen.toml").unwrap();
+    assert_eq!(
+        s.target_image_paths(),
+        vec![
+            std::path::PathBuf::from("/data/scenes/refs/a.png"),
+            std::path::PathBuf::from("/data/scenes/b.png")
+        ]
+    );
+    let empty = format!("{}images = [\" \"]\n", &GOOD[..at]);
+    let e = Scene::from_toml_str(&empty, "t.toml").expect_err("empty path");
+    assert_eq!(e.field(), "target.images", "{e}");
+}
