@@ -2,10 +2,11 @@
 //!
 //! Subcommands: `run` (one episode, the main job), `experiment` (the paper's
 //! tables), `bench` (solver and world throughput, classic POMDPs), `render`
-//! (pictures of a scene).
+//! (pictures of a scene), `eval` (parts scored against the simulator's truth).
 
 mod atomic;
 mod bench;
+mod eval;
 mod experiment;
 mod folder;
 mod merge;
@@ -37,8 +38,10 @@ enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Benchmark a planner on a classic POMDP (or the world's hot paths).
     Bench(bench::BenchArgs),
-    /// Draw a scene: top-down map, camera colour or depth image.
+    /// Draw a scene: top-down map, camera colour or depth image, the target's reference views.
     Render(render::RenderArgs),
+    /// Evaluations that score a part against the simulator's truth (`eval sensor-model`).
+    Eval(eval::EvalArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,6 +51,7 @@ fn main() -> std::process::ExitCode {
         Command::Experiment(args) => experiment::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Render(args) => render::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
