@@ -69,6 +69,10 @@ pub struct Agreement {
     pub target_reported_only: usize,
     /// Sum over reported-and-predicted pairs of |predicted cells - reported cells|.
     pub cell_count_error: usize,
+    /// By predicted visible cells (index 1..=8): `[pairs, reported]`, every
+    /// object, then the target alone: what any `min_cells_seen` would give.
+    pub by_cells: [[usize; 2]; 9],
+    pub target_by_cells: [[usize; 2]; 9],
 }
 
 impl Agreement {
@@ -81,6 +85,32 @@ impl Agreement {
         self.target_predicted_only += o.target_predicted_only;
         self.target_reported_only += o.target_reported_only;
         self.cell_count_error += o.cell_count_error;
+        for k in 0..9 {
+            for j in 0..2 {
+                self.by_cells[k][j] += o.by_cells[k][j];
+                self.target_by_cells[k][j] += o.target_by_cells[k][j];
+            }
+        }
+    }
+
+    /// The by-cells table: how often a view predicted to show k cells of an
+    /// object is reported, for k = 1..8.
+    fn cells_table(&self) -> String {
+        let mut t = vec![
+            "| predicted visible cells | objects: reported / views | target: reported / views |".to_string(),
+            "|---|---|---|".to_string(),
+        ];
+        let cell = |v: [usize; 2]| {
+            format!("{} / {} ({:.0} %)", v[1], v[0], 100.0 * v[1] as f64 / v[0].max(1) as f64)
+        };
+        for k in 1..9 {
+            t.push(format!(
+                "| {k} | {} | {} |",
+                cell(self.by_cells[k]),
+                cell(self.target_by_cells[k])
+            ));
+        }
+        t.join("\n")
     }
 
     /// Share of pairs where the two disagree.
@@ -150,6 +180,7 @@ fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
         table.push(g.row(&s.name));
     }
     table.push(all.row("**all**"));
+    table.push(format!("\nAll scenes, by the cells the planner predicts:\n\n{}", all.cells_table()));
     let text = table.join("\n") + "\n";
     print!("{text}");
     if let Some(dir) = &a.out {
@@ -243,6 +274,15 @@ fn score_frame(
         let report = obs.objects.iter().find(|r| covers(&r.obox, b));
         let predicted = pred >= min_cells;
         let is_target = i == scene.target;
+        if pred > 0 {
+            let k = pred as usize;
+            g.by_cells[k][0] += 1;
+            g.by_cells[k][1] += usize::from(report.is_some());
+            if is_target {
+                g.target_by_cells[k][0] += 1;
+                g.target_by_cells[k][1] += usize::from(report.is_some());
+            }
+        }
         match (predicted, report) {
             (true, Some(r)) => {
                 g.both += 1;

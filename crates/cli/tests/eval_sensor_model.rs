@@ -1,0 +1,31 @@
+//! `gpomcp eval sensor-model` on one scene: the tour covers every
+//! configuration, the counts add up, and on a scene whose target is in view
+//! the planner's predictions of the target are reported by the pipeline.
+
+mod common;
+use common::*;
+
+#[test]
+fn the_sensor_model_tour_counts_every_configuration() {
+    let dir = tmp("eval-sensor-model");
+    let d = dir.to_str().unwrap();
+    let (table, _) = ok(&["eval", "sensor-model", "--scenes", "objects_2", "--out", d]);
+    assert!(table.contains("| objects_2 |"), "{table}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sensor_model.json")).unwrap())
+            .unwrap();
+    let c = &json[0]["counts"];
+    let n = |k: &str| c[k].as_u64().unwrap_or_else(|| panic!("{k} in {c}"));
+    // the start frame, then per waypoint: the move, and per lift the move and every head
+    let s = world::Scene::builtin("objects_2").unwrap();
+    let r = &s.robot;
+    let want = 1 + r.waypoints.len() * (1 + r.lifts.len() * (1 + r.heads.len()));
+    assert_eq!(n("frames") as usize, want);
+    assert!(n("target_both") >= 5, "the target in view is reported: {c}");
+    let agree = n("both") as f64;
+    let disagree = (n("predicted_only") + n("reported_only")) as f64;
+    assert!(disagree / (agree + disagree) < 0.35, "{c}");
+    // a refused rule names the flag
+    let e = fails(&["eval", "sensor-model", "--scenes", "objects_2", "--min-cells-seen", "9"]);
+    assert!(e.contains("--min-cells-seen"), "{e}");
+}
