@@ -221,7 +221,6 @@ fn bench<P: Pomdp + Send + 'static>(
         knowledge,
         prior_count: args.prior_count,
         prior_value: args.prior_value.unwrap_or(default_prior),
-        seed: args.seed,
         ..Default::default()
     };
     cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -295,7 +294,7 @@ fn episodes<P: Pomdp + Send + 'static>(
     let mut all = Vec::new();
     let (mut sims, mut plan_time, mut prior) = (0u64, Duration::ZERO, 0usize);
     for r in results {
-        let r = r.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let r = r?;
         disc.push(r.discounted_return);
         undisc.push(r.undiscounted_return);
         steps.push(r.steps as f64);
@@ -424,7 +423,7 @@ fn report(p: &Point, args: &BenchArgs) {
 /// Reuse cost on the growing toy problem: `--episodes` rounds of `--sims`
 /// fresh simulations (reuse on), then a `grow` that replays them all.
 fn reuse_cost(args: &BenchArgs) -> anyhow::Result<()> {
-    use pomdp::toy::{AddLamps, LampsProblem};
+    use pomdp::lamps::{AddLamps, LampsProblem};
     let sims = args.sims.unwrap_or(16384);
     let cfg = PlannerConfig {
         exploration: args.c.unwrap_or(20.0),

@@ -326,7 +326,7 @@ impl Pomdp for RockSample {
 
     /// POMCP's `GenerateLegal`: no move into the border, east always (it
     /// exits), sample only on an uncollected rock, check uncollected rocks.
-    fn actions(&self, s: &RockState, out: &mut Vec<RockAction>) {
+    fn actions(&self, s: &RockState, _depth: u32, out: &mut Vec<RockAction>) {
         if s.y + 1 < self.n {
             out.push(RockAction::North);
         }
@@ -419,7 +419,7 @@ impl Pomdp for RockSample {
         }
     }
 
-    fn preferred_actions(&self, s: &RockState, out: &mut Vec<RockAction>) {
+    fn preferred_actions(&self, s: &RockState, _depth: u32, out: &mut Vec<RockAction>) {
         self.for_each_preferred(s, |a| out.push(a));
     }
 
@@ -429,6 +429,7 @@ impl Pomdp for RockSample {
     fn rollout_action<R: Rng + ?Sized>(
         &self,
         s: &RockState,
+        _depth: u32,
         legal: &[RockAction],
         rng: &mut R,
     ) -> RockAction {
@@ -612,7 +613,7 @@ mod tests {
         let rs = RockSample::new_7_8();
         let s = state(&rs, 0, 1, 0);
         let mut out = Vec::new();
-        rs.actions(&s, &mut out);
+        rs.actions(&s, 0, &mut out);
         use RockAction::*;
         assert_eq!(&out[..4], &[North, East, South, Sample]);
         assert_eq!(out.len(), 4 + 8);
@@ -620,17 +621,17 @@ mod tests {
         let mut s2 = s;
         s2.evidence[1] = 1;
         out.clear();
-        rs.preferred_actions(&s2, &mut out);
+        rs.preferred_actions(&s2, 0, &mut out);
         assert_eq!(out, vec![Sample]);
         // Every rock looks bad: go east.
         let mut s3 = s;
         s3.evidence = [-1; MAX_ROCKS];
         out.clear();
-        rs.preferred_actions(&s3, &mut out);
+        rs.preferred_actions(&s3, 0, &mut out);
         assert_eq!(out, vec![East]);
         // Fresh start: moves towards rocks, checks of all rocks.
         out.clear();
-        rs.preferred_actions(&state(&rs, 0, 3, 0), &mut out);
+        rs.preferred_actions(&state(&rs, 0, 3, 0), 0, &mut out);
         assert_eq!(&out[..3], &[North, East, South]);
         assert_eq!(out.len(), 3 + 8);
     }

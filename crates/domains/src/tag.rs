@@ -185,7 +185,7 @@ impl Pomdp for Tag {
         0.95
     }
 
-    fn actions(&self, _s: &TagState, out: &mut Vec<TagAction>) {
+    fn actions(&self, _s: &TagState, _depth: u32, out: &mut Vec<TagAction>) {
         out.extend_from_slice(&[
             TagAction::North,
             TagAction::South,
@@ -231,7 +231,7 @@ impl Pomdp for Tag {
         TagState { robot, opponent }
     }
 
-    fn preferred_actions(&self, s: &TagState, out: &mut Vec<TagAction>) {
+    fn preferred_actions(&self, s: &TagState, _depth: u32, out: &mut Vec<TagAction>) {
         self.for_each_preferred(s, |a| out.push(a));
     }
 
@@ -239,6 +239,7 @@ impl Pomdp for Tag {
     fn rollout_action<R: Rng + ?Sized>(
         &self,
         s: &TagState,
+        _depth: u32,
         legal: &[TagAction],
         rng: &mut R,
     ) -> TagAction {
@@ -401,7 +402,7 @@ mod tests {
 
     #[test]
     fn empty_node_after_same_cell_keeps_the_robot_cell() {
-        use pomdp::{Belief, BeliefTarget};
+        use pomdp::{Belief, BeliefUpdater, ParticleFilter};
         let t = Tag::new();
         let mut rng = Pcg64Mcg::new(5);
         let robot = t.cell(2, 4).unwrap();
@@ -416,11 +417,11 @@ mod tests {
             ],
         };
         // Rejection cannot explain SAME_CELL (the opponent is 7 cells away).
-        let target = BeliefTarget {
+        let mut filter = ParticleFilter {
             particles: 50,
             rejection_tries: 100,
         };
-        let (b, st) = prev.updated(&t, &[], TagAction::East, &SAME_CELL, target, &mut rng);
+        let (b, st) = filter.update(&t, &prev, &[], TagAction::East, &SAME_CELL, &mut rng);
         assert_eq!((st.prior, st.rejection, st.reinvigorated), (0, 0, 50));
         let moved = t.moved(robot, TagAction::East);
         assert!(

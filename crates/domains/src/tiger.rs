@@ -44,7 +44,7 @@ impl Pomdp for Tiger {
         0.95
     }
 
-    fn actions(&self, _s: &TigerState, out: &mut Vec<TigerAction>) {
+    fn actions(&self, _s: &TigerState, _depth: u32, out: &mut Vec<TigerAction>) {
         out.extend_from_slice(&[
             TigerAction::Listen,
             TigerAction::OpenLeft,

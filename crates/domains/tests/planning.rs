@@ -154,9 +154,9 @@ fn smart_initialisation_puts_priors_on_preferred_actions_only() {
         .plan(&belief.particles[..1], Budget::Sims(1), &mut rng)
         .unwrap();
     let mut legal = Vec::new();
-    tag.actions(&belief.particles[0], &mut legal);
+    tag.actions(&belief.particles[0], 0, &mut legal);
     let mut preferred = Vec::new();
-    tag.preferred_actions(&belief.particles[0], &mut preferred);
+    tag.preferred_actions(&belief.particles[0], 0, &mut preferred);
     assert!(!preferred.is_empty() && preferred.len() < legal.len());
     let snap = planner.snapshot(0);
     let (path, root_visits, actions) = &snap.nodes[0];

@@ -1,6 +1,5 @@
 //! Planner configuration: POMCP's constants, GPOMCP's switches and the budget.
 
-use core::fmt;
 use std::time::Duration;
 
 /// Memory a search tree may take by default (bytes): 2 GiB.
@@ -8,7 +7,7 @@ pub const DEFAULT_TREE_BYTES: usize = 2 << 30;
 /// A node's share of a tree's memory budget: the budget of a tree capped
 /// at `max_nodes` nodes is `max_nodes * BYTES_PER_NODE`. A node itself is
 /// 40-50 bytes; the rest pays for the particles `B(h)` the nodes keep,
-/// which may fill half the budget (see [`crate::tree::Tree::add_particle`]).
+/// which may fill half the budget.
 /// Measured on the object search (hidden_1, 60,000 simulations per step,
 /// 1,920-byte particles): 1.27 million nodes in 534 MB with `pomcp`
 /// (420 B per node), and with a 40 s step, uncapped, 5.1 GB by 39 s.
@@ -76,9 +75,6 @@ pub struct PlannerConfig {
     /// subtracted). Default on, so that planners that reuse their tree and
     /// planners that rebuild it spend the same budget per decision.
     pub count_replayed: bool,
-    /// Master seed for callers that build their rng from the config (the
-    /// planner itself draws from the rng passed to `plan`).
-    pub seed: u64,
     /// Most nodes (observation plus action nodes) of one search tree; the
     /// particles its nodes keep are bounded by half of `max_nodes *`
     /// [`BYTES_PER_NODE`] bytes, the stored histories of tree reuse by a
@@ -88,8 +84,8 @@ pub struct PlannerConfig {
     /// When the tree is full, simulations go on but create no node: each
     /// descends the existing tree by UCB and, where it would leave it,
     /// rolls out from that frontier and backs the return up the path, so
-    /// the values of the existing nodes keep improving (see
-    /// [`crate::tree::Tree::expand`]). Per tree: root-parallel planners hold
+    /// the values of the existing nodes keep improving. Per tree:
+    /// root-parallel planners hold
     /// `threads` trees. Default [`DEFAULT_MAX_NODES`] (about 2 GiB).
     pub max_nodes: usize,
 }
@@ -108,53 +104,37 @@ impl Default for PlannerConfig {
             prior_count: 10,
             prior_value: 1.0,
             count_replayed: true,
-            seed: 0,
             max_nodes: DEFAULT_MAX_NODES,
         }
     }
 }
 
-/// A configuration the planner refuses.
-#[derive(Clone, Debug, PartialEq)]
+/// A configuration the planner refuses, naming the field and the value, so
+/// that a bad flag or config file is reported instead of searched with.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     /// `exploration` must be finite and >= 0.
+    #[error("exploration constant must be finite and >= 0, got {0}")]
     Exploration(f64),
     /// `belief_difference` must be finite and >= 0.
+    #[error("belief-difference weight C_b must be finite and >= 0, got {0}")]
     BeliefDifference(f64),
     /// `rollout_cutoff` must be in [0, 1).
+    #[error("rollout cutoff C_r must be in [0, 1), got {0}")]
     RolloutCutoff(f64),
     /// `threads` must be at least 1.
+    #[error("threads must be at least 1")]
     Threads,
     /// `max_depth` must be at least 1.
+    #[error("max depth must be at least 1")]
     MaxDepth,
     /// `prior_value` must be finite.
+    #[error("prior value must be finite, got {0}")]
     PriorValue(f64),
     /// `max_nodes` must be at least 1.
+    #[error("max_nodes (the tree's node cap) must be at least 1")]
     MaxNodes,
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Exploration(c) => {
-                write!(f, "exploration constant must be finite and >= 0, got {c}")
-            }
-            Self::BeliefDifference(c) => {
-                write!(
-                    f,
-                    "belief-difference weight C_b must be finite and >= 0, got {c}"
-                )
-            }
-            Self::RolloutCutoff(c) => write!(f, "rollout cutoff C_r must be in [0, 1), got {c}"),
-            Self::Threads => write!(f, "threads must be at least 1"),
-            Self::MaxDepth => write!(f, "max depth must be at least 1"),
-            Self::PriorValue(v) => write!(f, "prior value must be finite, got {v}"),
-            Self::MaxNodes => write!(f, "max_nodes (the tree's node cap) must be at least 1"),
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 impl PlannerConfig {
     /// Checks every field; the planner only runs validated configs.
@@ -206,5 +186,14 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(bad.validate(), Err(ConfigError::RolloutCutoff(1.0)));
+    }
+
+    #[test]
+    fn zero_max_nodes_is_refused() {
+        let cfg = PlannerConfig {
+            max_nodes: 0,
+            ..Default::default()
+        };
+        assert_eq!(cfg.validate(), Err(ConfigError::MaxNodes));
     }
 }

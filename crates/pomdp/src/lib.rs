@@ -1,38 +1,93 @@
 //! `pomdp`: an online POMDP solver core that knows nothing of robots.
 //!
-//! - [`model`]: the generative-model traits a problem implements
-//!   ([`Pomdp`], and [`GrowingPomdp`] for state spaces that grow).
-//! - [`tree`]: the search tree as an arena with interned observations.
-//! - [`Planner`]: POMCP (Silver & Veness 2010) with UCB1, smart
-//!   initialisation, re-rooting and root parallelisation, plus GPOMCP's tree
-//!   reuse (Chen & Kurniawati 2023, appendix Algorithms 2-5) and the
-//!   belief-difference UCB term.
-//! - [`belief`]: the unweighted particle belief and its reinvigoration.
-//! - [`toy`]: "lamps", a tiny [`GrowingPomdp`] that exercises the reuse
-//!   machinery in tests and in `gpomcp bench --problem lamps --reuse-cost`.
-//! - [`runner`]: an episode loop for classic problems; [`stats`]: Welford
-//!   statistics and confidence intervals.
+//! A problem implements [`Pomdp`] (a generative model: legal actions and a
+//! step that draws from the rng it is given), and [`GrowingPomdp`] when its
+//! state space grows during a run. [`Planner`] searches it: POMCP (Silver &
+//! Veness 2010) with UCB1, smart initialisation ([`Knowledge`]), re-rooting
+//! and root parallelisation, plus GPOMCP's tree reuse (Chen & Kurniawati
+//! 2023, appendix Algorithms 2-5) and the belief-difference UCB term.
+//! A [`BeliefUpdater`] (by default POMCP's [`ParticleFilter`]) turns the
+//! belief and the real step into the next belief; [`run_episode`] and
+//! [`run_episode_with`] run the whole loop. [`lamps`] is a tiny growing
+//! problem (tests, `gpomcp bench --problem lamps --reuse-cost`), [`stats`]
+//! reports returns, [`util`] holds the draws and seeds a problem needs.
 //!
 //! Every random draw comes from an rng the caller passes in: the same seed,
 //! config and thread count give bit-identical results.
+//!
+//! # Example: Tiger
+//!
+//! ```
+//! use pomdp::{Belief, BeliefUpdater, Budget, ParticleFilter, Planner, PlannerConfig, Pomdp, Step};
+//! use pomdp::util::rng_from_seed;
+//! use rand::{Rng, RngExt};
+//!
+//! #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+//! enum A { Listen, OpenLeft, OpenRight }
+//! struct Tiger; // the state: whether the tiger is behind the left door
+//! impl Pomdp for Tiger {
+//!     type State = bool;
+//!     type Action = A;
+//!     type Obs = bool; // heard it on the left
+//!     fn discount(&self) -> f64 { 0.95 }
+//!     fn actions(&self, _: &bool, _depth: u32, out: &mut Vec<A>) {
+//!         out.extend([A::Listen, A::OpenLeft, A::OpenRight]);
+//!     }
+//!     fn step<R: Rng + ?Sized>(&self, left: &mut bool, a: A, rng: &mut R) -> Step<bool> {
+//!         let (obs, reward) = match a {
+//!             A::Listen => (*left == rng.random_bool(0.85), -1.0),
+//!             open => {
+//!                 let eaten = (open == A::OpenLeft) == *left;
+//!                 *left = rng.random_bool(0.5);
+//!                 (rng.random_bool(0.5), if eaten { -100.0 } else { 10.0 })
+//!             }
+//!         };
+//!         Step { obs, reward, terminal: false }
+//!     }
+//!     fn sample_initial<R: Rng + ?Sized>(&self, rng: &mut R) -> bool { rng.random_bool(0.5) }
+//! }
+//!
+//! let cfg = PlannerConfig { exploration: 110.0, ..Default::default() };
+//! let mut planner = Planner::new(std::sync::Arc::new(Tiger), cfg)?;
+//! let mut filter = ParticleFilter { particles: 1000, rejection_tries: 4000 };
+//! let mut rng = rng_from_seed(7);
+//! let mut belief: Belief<bool> = filter.initial(&Tiger, &mut rng);
+//! for _ in 0..2 {
+//!     planner.plan(&belief.particles, Budget::Sims(2000), &mut rng)?;
+//!     // We listen and hear the tiger on the left, twice.
+//!     let survivors = planner.advance(A::Listen, &true).unwrap_or(&[]).to_vec();
+//!     belief = filter.update(&Tiger, &belief, &survivors, A::Listen, &true, &mut rng).0;
+//! }
+//! let left = belief.particles.iter().filter(|&&l| l).count() as f64 / belief.len() as f64;
+//! assert!(left > 0.9, "two left hearings: P(left) = {left}");
+//! let decision = planner.plan(&belief.particles, Budget::Sims(2000), &mut rng)?;
+//! assert_ne!(decision.action, A::OpenLeft, "never open the door the tiger was heard behind");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
-pub mod belief;
-pub mod config;
-mod matching;
-pub mod model;
-pub mod planner;
-pub mod runner;
-mod search;
+#![deny(missing_docs)]
+
+mod belief;
+mod config;
+pub mod lamps;
+mod mcts;
+mod model;
+mod planner;
+mod runner;
 pub mod stats;
-pub mod tree;
+mod tree;
 pub mod util;
 
-pub mod toy;
-
-pub use belief::{Belief, BeliefTarget, BeliefUpdate};
-pub use config::{Budget, ConfigError, Knowledge, PlannerConfig};
+pub use belief::{Belief, BeliefUpdate, BeliefUpdater, ParticleFilter};
+pub use config::{
+    BYTES_PER_NODE, Budget, ConfigError, DEFAULT_MAX_NODES, DEFAULT_TREE_BYTES, Knowledge,
+    PlannerConfig,
+};
 pub use model::{GrowingPomdp, Pomdp, Step};
-pub use planner::{ActionValue, GrowStats, PlanError, PlanOutcome, Planner, TreeSnapshot};
-pub use runner::{EpisodeConfig, EpisodeError, EpisodeResult, run_episode, run_random_episode};
-pub use search::ucb_score;
+pub use planner::{
+    ActionValue, GrowStats, PlanError, PlanOutcome, Planner, SnapshotNode, TreeSnapshot,
+};
+pub use runner::{
+    EpisodeConfig, EpisodeError, EpisodeResult, run_episode, run_episode_with, run_random_episode,
+};
 pub use stats::RunningStats;

@@ -43,7 +43,16 @@ pub trait Pomdp: Sync {
     /// The order must be deterministic, and the list may depend only on
     /// what every particle of one belief shares (the solver lists a real
     /// root's actions from any one of its particles).
-    fn actions(&self, s: &Self::State, out: &mut Vec<Self::Action>);
+    ///
+    /// `depth` is how many generative steps `s` has been through since it
+    /// was drawn from a real belief: 0 for a particle of the belief a plan
+    /// starts from (the real root), `d` for a state `d` steps down a
+    /// simulation (a replayed simulation counts from the root it was first
+    /// run at). Problems whose actions differ between the real root and the
+    /// simulated future read it here instead of carrying a counter in every
+    /// state; the object search offers its guessed-object declare only for
+    /// `depth > 0`, since the real robot cannot declare a guess.
+    fn actions(&self, s: &Self::State, depth: u32, out: &mut Vec<Self::Action>);
 
     /// The generative step: advances `s` in place to `s'`.
     fn step<R: Rng + ?Sized>(
@@ -58,14 +67,17 @@ pub trait Pomdp: Sync {
 
     /// The actions a rollout or tree expansion should prefer in `s`
     /// (POMCP's "preferred actions" knowledge level). Appends to `out`; the
-    /// default prefers nothing, meaning all legal actions are used.
-    fn preferred_actions(&self, _s: &Self::State, _out: &mut Vec<Self::Action>) {}
+    /// default prefers nothing, meaning all legal actions are used. `depth`
+    /// as in [`Pomdp::actions`].
+    fn preferred_actions(&self, _s: &Self::State, _depth: u32, _out: &mut Vec<Self::Action>) {}
 
     /// The rollout policy (Algorithm 6 uses uniform random). `legal` holds the
-    /// legal actions of `s`, never empty.
+    /// legal actions of `s` at `depth` (as in [`Pomdp::actions`]), never
+    /// empty.
     fn rollout_action<R: Rng + ?Sized>(
         &self,
         _s: &Self::State,
+        _depth: u32,
         legal: &[Self::Action],
         rng: &mut R,
     ) -> Self::Action {

@@ -13,11 +13,10 @@
 //! re-rooted and regrown on its own. `threads = 1` calls the search directly.
 
 use crate::config::{Budget, ConfigError, PlannerConfig};
+use crate::mcts::SearchTree;
 use crate::model::{GrowingPomdp, Pomdp};
-use crate::search::SearchTree;
-use crate::tree::{NONE, ROOT};
+use crate::tree::{NONE, ROOT, Tree};
 use crate::util::rng_from_seed;
-use core::fmt;
 use rand::Rng;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -68,25 +67,17 @@ pub struct GrowStats {
     pub differs_share: f64,
 }
 
-/// Why `plan` could not decide.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// Why `plan` could not decide: the caller handed it a belief it cannot
+/// search from (the planner itself has no failure mode).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum PlanError {
-    /// The belief holds no particle.
+    /// The belief holds no particle: there is no state to simulate from.
+    #[error("cannot plan from an empty belief")]
     EmptyBelief,
-    /// The root state has no legal action.
+    /// The root state has no legal action, so there is nothing to choose.
+    #[error("the root belief has no legal action")]
     NoActions,
 }
-
-impl fmt::Display for PlanError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::EmptyBelief => write!(f, "cannot plan from an empty belief"),
-            Self::NoActions => write!(f, "the root belief has no legal action"),
-        }
-    }
-}
-
-impl std::error::Error for PlanError {}
 
 /// A canonical, comparable picture of a tree: one entry per observation
 /// node, keyed by its path of `(action position, observation id)` from the
@@ -100,10 +91,13 @@ pub struct TreeSnapshot {
 }
 
 /// One observation node of a [`TreeSnapshot`]: `(path, N(h), [(N(h,a),
-/// Q(h,a) bits, n_replay_differs)])`.
+/// Q(h,a) bits, n_replay_differs)])`. A tuple, so that snapshots compare
+/// and sort without the tree's private node types.
 pub type SnapshotNode = (Vec<(u32, u32)>, u32, Vec<(u32, u64, u32)>);
 
-/// POMCP with GPOMCP tree reuse, over `P`.
+/// POMCP with GPOMCP tree reuse, over `P`: the one object a user drives
+/// (plan, advance after the real step, grow when sub-states appear); the
+/// trees inside it stay private so their invariants cannot be broken.
 pub struct Planner<P: Pomdp> {
     problem: Arc<P>,
     cfg: PlannerConfig,
@@ -128,12 +122,12 @@ impl<P: Pomdp> Planner<P> {
         })
     }
 
-    /// The configuration.
+    /// The validated configuration it was built with.
     pub fn config(&self) -> &PlannerConfig {
         &self.cfg
     }
 
-    /// The problem.
+    /// The problem, shared so a caller can step the real state with it.
     pub fn problem(&self) -> &Arc<P> {
         &self.problem
     }
@@ -269,6 +263,38 @@ impl<P: Pomdp> Planner<P> {
         }
     }
 
+    /// Re-rooting on a partially known observation. Some problems branch on
+    /// observation parts that the real world never reports (the object
+    /// search's guessed target object: simulated observations say whether
+    /// the guess was seen, real ones cannot). After the real action `a` such
+    /// a problem re-roots every tree on the most visited child `(a, o)` with
+    /// `matches(o)` (`o` agrees with the real observation where that says
+    /// something), and returns the particles of *all*
+    /// matching children over all trees (they all agree with the real
+    /// observation). `None` when no tree holds a matching child (the trees
+    /// then start fresh).
+    pub fn advance_where(
+        &mut self,
+        a: P::Action,
+        matches: impl Fn(&P::Obs) -> bool,
+    ) -> Option<Vec<P::State>> {
+        let mut particles = Vec::new();
+        let best_per_tree: Vec<Option<P::Obs>> = self
+            .trees
+            .iter()
+            .map(|t| t.best_matching_child(a, &matches, &mut particles))
+            .collect();
+        let p = &*self.problem;
+        let mut any = false;
+        for (t, best) in self.trees.iter_mut().zip(best_per_tree) {
+            match best {
+                Some(o) => any |= t.reroot(p, a, &o),
+                None => t.clear(),
+            }
+        }
+        any.then_some(particles)
+    }
+
     /// The particles `B(root)` of all trees (after `advance` or `grow`).
     pub fn root_particles(&self) -> Vec<P::State> {
         self.trees
@@ -287,13 +313,23 @@ impl<P: Pomdp> Planner<P> {
         self.trees.iter().map(|t| t.hist.len()).sum()
     }
 
-    /// A canonical picture of tree `k` (for tests and diagnostics).
+    /// A canonical picture of tree `k` (for tests and diagnostics: two
+    /// runs that should build the same tree compare equal).
+    ///
+    /// # Panics
+    ///
+    /// If `k >= config().threads` (there is one tree per thread).
     pub fn snapshot(&self, k: usize) -> TreeSnapshot {
         snapshot_from(&self.trees[k].tree, ROOT)
     }
 
     /// The largest `n_replay_differs` and the largest belief-difference
-    /// share `n_replay_differs / N(h,a)` over tree `k`'s action nodes.
+    /// share `n_replay_differs / N(h,a)` over tree `k`'s action nodes: how
+    /// much Algorithm 4's term can move the UCB after a grow.
+    ///
+    /// # Panics
+    ///
+    /// If `k >= config().threads`.
     pub fn max_belief_difference(&self, k: usize) -> (u32, f64) {
         let t = &self.trees[k].tree;
         t.action_nodes.iter().fold((0, 0.0), |(m, s), an| {
@@ -357,10 +393,7 @@ impl<P: GrowingPomdp> Planner<P> {
 }
 
 /// The canonical picture of the subtree under `h` (paths relative to `h`).
-pub(crate) fn snapshot_from<S: Clone, A: Copy + Eq>(
-    t: &crate::tree::Tree<S, A>,
-    h: u32,
-) -> TreeSnapshot {
+pub(crate) fn snapshot_from<S: Clone, A: Copy + Eq>(t: &Tree<S, A>, h: u32) -> TreeSnapshot {
     let mut nodes = Vec::new();
     let mut stack = vec![(h, Vec::new())];
     while let Some((h, path)) = stack.pop() {
@@ -396,3 +429,6 @@ fn greedy<A: Copy>(root: &[ActionValue<A>]) -> Option<A> {
     };
     best(true).or_else(|| best(false))
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,29 +1,32 @@
 //! A generic episode runner for classic POMDPs: plan, step a "true" state
-//! with the problem, re-root, and take the belief from the child node's
-//! particles plus reinvigoration ([`crate::belief`]).
+//! with the problem, re-root, and update the belief through a
+//! [`BeliefUpdater`] (by default [`ParticleFilter`]: the child node's
+//! particles plus reinvigoration).
 //!
 //! One `seed` fixes an episode: the true state and its transitions use one
 //! generator, the planner another, both derived from the seed.
 
-use crate::belief::{Belief, BeliefTarget, BeliefUpdate};
+use crate::belief::{BeliefUpdate, BeliefUpdater, ParticleFilter};
 use crate::config::{Budget, ConfigError, PlannerConfig};
 use crate::model::Pomdp;
 use crate::planner::{PlanError, Planner};
 use crate::util::{mix_seed, rng_from_seed, uniform_index};
-use core::fmt;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Episode settings.
+/// Episode settings: what one real run may spend, and the default belief
+/// filter's size.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeConfig {
     /// Planning budget per real step.
     pub budget: Budget,
     /// The episode stops after this many real steps if not terminal.
     pub max_steps: usize,
-    /// Particles of the root belief.
+    /// Particles of the root belief ([`run_episode`]'s [`ParticleFilter`];
+    /// [`run_episode_with`] takes its updater as given).
     pub belief_particles: usize,
-    /// Bound on rejection-sampling tries when the node's particles are short.
+    /// Bound on rejection-sampling tries when the node's particles are
+    /// short (of the same default filter).
     pub rejection_tries: usize,
 }
 
@@ -38,7 +41,8 @@ impl Default for EpisodeConfig {
     }
 }
 
-/// What one episode earned and cost.
+/// What one episode earned and cost, for comparing against published
+/// returns and for throughput.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct EpisodeResult {
     /// `sum_t gamma^t r_t`.
@@ -72,43 +76,41 @@ impl EpisodeResult {
     }
 }
 
-/// Why an episode could not run.
-#[derive(Clone, Debug, PartialEq)]
+/// Why an episode could not run; the planner's own error is kept as the
+/// source.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EpisodeError {
     /// The planner refused the configuration.
-    Config(ConfigError),
+    #[error("invalid planner config")]
+    Config(#[from] ConfigError),
     /// Planning failed.
-    Plan(PlanError),
+    #[error("planning failed")]
+    Plan(#[from] PlanError),
 }
 
-impl fmt::Display for EpisodeError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Config(e) => write!(f, "invalid planner config: {e}"),
-            Self::Plan(e) => write!(f, "planning failed: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for EpisodeError {}
-
-impl From<ConfigError> for EpisodeError {
-    fn from(e: ConfigError) -> Self {
-        Self::Config(e)
-    }
-}
-
-impl From<PlanError> for EpisodeError {
-    fn from(e: PlanError) -> Self {
-        Self::Plan(e)
-    }
-}
-
-/// Runs one POMCP episode on `problem` with `cfg`; `seed` fixes it.
+/// Runs one POMCP episode on `problem` with `cfg` and the default
+/// [`ParticleFilter`] of `ep.belief_particles` particles; `seed` fixes it.
 pub fn run_episode<P: Pomdp>(
     problem: Arc<P>,
     cfg: &PlannerConfig,
     ep: &EpisodeConfig,
+    seed: u64,
+) -> Result<EpisodeResult, EpisodeError> {
+    let mut filter = ParticleFilter {
+        particles: ep.belief_particles,
+        rejection_tries: ep.rejection_tries,
+    };
+    run_episode_with(problem, cfg, ep, &mut filter, seed)
+}
+
+/// Runs one POMCP episode whose belief `updater` keeps; `seed` fixes it
+/// (the true state and its transitions, the planner and the updater each
+/// draw from their own generator derived from it).
+pub fn run_episode_with<P: Pomdp, U: BeliefUpdater<P>>(
+    problem: Arc<P>,
+    cfg: &PlannerConfig,
+    ep: &EpisodeConfig,
+    updater: &mut U,
     seed: u64,
 ) -> Result<EpisodeResult, EpisodeError> {
     let started = Instant::now();
@@ -117,7 +119,7 @@ pub fn run_episode<P: Pomdp>(
     let mut belief_rng = rng_from_seed(mix_seed(seed, 3));
     let mut planner = Planner::new(problem.clone(), cfg.clone())?;
     let mut state = problem.sample_initial(&mut world_rng);
-    let mut belief = Belief::from_prior(&*problem, ep.belief_particles, &mut belief_rng);
+    let mut belief = updater.initial(&*problem, &mut belief_rng);
     let gamma = problem.discount();
     let mut out = EpisodeResult::default();
     let mut discount = 1.0;
@@ -130,15 +132,12 @@ pub fn run_episode<P: Pomdp>(
             break;
         }
         let survivors = planner.advance(plan.action, &step.obs).unwrap_or(&[]);
-        let (next, stats) = belief.updated(
+        let (next, stats) = updater.update(
             &*problem,
+            &belief,
             survivors,
             plan.action,
             &step.obs,
-            BeliefTarget {
-                particles: ep.belief_particles,
-                rejection_tries: ep.rejection_tries,
-            },
             &mut belief_rng,
         );
         out.belief.accumulate(&stats);
@@ -160,7 +159,7 @@ pub fn run_random_episode<P: Pomdp>(problem: &P, max_steps: usize, seed: u64) ->
     let mut legal = Vec::new();
     while out.steps < max_steps {
         legal.clear();
-        problem.actions(&state, &mut legal);
+        problem.actions(&state, 0, &mut legal);
         if legal.is_empty() {
             break;
         }

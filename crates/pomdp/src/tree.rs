@@ -19,11 +19,11 @@ use core::hash::Hash;
 use rustc_hash::FxHashMap;
 
 /// "No node" in the arena.
-pub const NONE: u32 = u32::MAX;
+pub(crate) const NONE: u32 = u32::MAX;
 
 /// The two observation tables of appendix G.
 #[derive(Clone, Debug)]
-pub struct ObsTable<O> {
+pub(crate) struct ObsTable<O> {
     ids: FxHashMap<O, u32>,
     obs: Vec<O>,
 }
@@ -40,7 +40,7 @@ impl<O: Clone + Eq + Hash> Default for ObsTable<O> {
 impl<O: Clone + Eq + Hash> ObsTable<O> {
     /// The id of `o`, interning it on first sight.
     #[inline]
-    pub fn intern(&mut self, o: &O) -> u32 {
+    pub(crate) fn intern(&mut self, o: &O) -> u32 {
         if let Some(&id) = self.ids.get(o) {
             return id;
         }
@@ -51,27 +51,17 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
     }
 
     /// The id of `o` if it was ever seen.
-    pub fn get(&self, o: &O) -> Option<u32> {
+    pub(crate) fn get(&self, o: &O) -> Option<u32> {
         self.ids.get(o).copied()
     }
 
     /// The observation with id `id`.
-    pub fn obs(&self, id: u32) -> &O {
+    pub(crate) fn obs(&self, id: u32) -> &O {
         &self.obs[id as usize]
     }
 
-    /// Number of distinct observations seen.
-    pub fn len(&self) -> usize {
-        self.obs.len()
-    }
-
-    /// Whether nothing was interned yet.
-    pub fn is_empty(&self) -> bool {
-        self.obs.is_empty()
-    }
-
     /// Forgets everything.
-    pub fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.ids.clear();
         self.obs.clear();
     }
@@ -80,19 +70,19 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
 /// An observation node `h`: visit count `N(h)`, its action nodes, its
 /// particles `B(h)`.
 #[derive(Clone, Debug)]
-pub struct ObsNode<S> {
+pub(crate) struct ObsNode<S> {
     /// `N(h)`.
-    pub visits: u32,
+    pub(crate) visits: u32,
     /// First of the contiguous action nodes; `NONE` until expanded.
-    pub first_action: u32,
+    pub(crate) first_action: u32,
     /// Number of action nodes.
-    pub n_actions: u32,
+    pub(crate) n_actions: u32,
     /// Interned observation on the edge from the parent action node.
-    pub obs_id: u32,
+    pub(crate) obs_id: u32,
     /// Next child of the same parent action node.
-    pub next_sibling: u32,
+    pub(crate) next_sibling: u32,
     /// `B(h)`: states that reached this node (bounded).
-    pub particles: Vec<S>,
+    pub(crate) particles: Vec<S>,
 }
 
 impl<S> ObsNode<S> {
@@ -109,44 +99,44 @@ impl<S> ObsNode<S> {
 
     /// Whether the action nodes exist (Algorithm 4, "if Not Node(ha)").
     #[inline]
-    pub fn is_expanded(&self) -> bool {
+    pub(crate) fn is_expanded(&self) -> bool {
         self.first_action != NONE
     }
 }
 
 /// An action node `ha`: `N(h,a)`, `Q(h,a)` and the belief-difference count.
 #[derive(Clone, Debug)]
-pub struct ActionNode<A> {
+pub(crate) struct ActionNode<A> {
     /// The action.
-    pub action: A,
+    pub(crate) action: A,
     /// `N(h,a)`, including a smart-initialisation prior.
-    pub visits: u32,
+    pub(crate) visits: u32,
     /// `Q(h,a)`, the running mean of returns (prior included).
-    pub value: f64,
+    pub(crate) value: f64,
     /// Prior visits put in at creation (smart initialisation).
-    pub prior_visits: u32,
+    pub(crate) prior_visits: u32,
     /// Replayed visits whose two-way replay would have observed differently
     /// (Algorithm 4's belief-difference estimate).
-    pub n_replay_differs: u32,
+    pub(crate) n_replay_differs: u32,
     /// First observation child; `NONE` if none.
-    pub first_child: u32,
+    pub(crate) first_child: u32,
 }
 
 impl<A> ActionNode<A> {
     /// Visits by simulations (fresh or replayed), prior excluded.
     #[inline]
-    pub fn real_visits(&self) -> u32 {
+    pub(crate) fn real_visits(&self) -> u32 {
         self.visits - self.prior_visits
     }
 }
 
 /// The arena.
 #[derive(Clone, Debug)]
-pub struct Tree<S, A> {
+pub(crate) struct Tree<S, A> {
     /// Observation nodes; index 0 is the root.
-    pub obs_nodes: Vec<ObsNode<S>>,
+    pub(crate) obs_nodes: Vec<ObsNode<S>>,
     /// Action nodes.
-    pub action_nodes: Vec<ActionNode<A>>,
+    pub(crate) action_nodes: Vec<ActionNode<A>>,
     /// Most nodes.
     max_nodes: usize,
     /// Most particles kept in all `B(h)` (from `max_nodes`, see [`Tree::set_max_nodes`]).
@@ -161,7 +151,7 @@ pub struct Tree<S, A> {
 }
 
 /// The root's index.
-pub const ROOT: u32 = 0;
+pub(crate) const ROOT: u32 = 0;
 
 /// Particles of type `S` that fill half the memory budget of a tree of
 /// `max_nodes` nodes.
@@ -177,7 +167,7 @@ impl<S: Clone, A: Copy + Eq> Default for Tree<S, A> {
 
 impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// A tree with a bare root, capped at [`crate::config::DEFAULT_MAX_NODES`].
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             obs_nodes: vec![ObsNode::new(NONE)],
             action_nodes: Vec::new(),
@@ -189,7 +179,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     }
 
     /// Back to a bare root, keeping the arenas' capacity and the cap.
-    pub fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.obs_nodes.clear();
         self.action_nodes.clear();
         self.obs_nodes.push(ObsNode::new(NONE));
@@ -201,18 +191,13 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// cap on particles kept: as many as fill half of `max_nodes *
     /// BYTES_PER_NODE` bytes. Lowering it below the current size creates
     /// nothing more; nothing is freed.
-    pub fn set_max_nodes(&mut self, max_nodes: usize) {
+    pub(crate) fn set_max_nodes(&mut self, max_nodes: usize) {
         self.max_nodes = max_nodes.max(1);
         self.max_held = held_cap::<S>(self.max_nodes);
     }
 
-    /// The cap on nodes.
-    pub fn max_nodes(&self) -> usize {
-        self.max_nodes
-    }
-
     /// Whether the cap is reached: no more nodes are created.
-    pub fn is_full(&self) -> bool {
+    pub(crate) fn is_full(&self) -> bool {
         self.len() >= self.max_nodes
     }
 
@@ -226,18 +211,13 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     }
 
     /// Observation plus action nodes.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.obs_nodes.len() + self.action_nodes.len()
-    }
-
-    /// Whether the tree is a bare, unexpanded root.
-    pub fn is_empty(&self) -> bool {
-        self.obs_nodes.len() == 1 && self.action_nodes.is_empty()
     }
 
     /// The action nodes of `h` as an index range.
     #[inline]
-    pub fn actions_of(&self, h: u32) -> core::ops::Range<u32> {
+    pub(crate) fn actions_of(&self, h: u32) -> core::ops::Range<u32> {
         let n = &self.obs_nodes[h as usize];
         if n.first_action == NONE {
             0..0
@@ -260,7 +240,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// at any new leaf. The root is always expanded and re-expansions (the
     /// root's legal actions refreshed once per plan) always happen, so the
     /// planner can always choose among the right actions.
-    pub fn expand(
+    pub(crate) fn expand(
         &mut self,
         h: u32,
         legal: &[A],
@@ -303,14 +283,14 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     }
 
     /// The action node of `h` for action `a`, if `h` has one.
-    pub fn find_action(&self, h: u32, a: A) -> Option<u32> {
+    pub(crate) fn find_action(&self, h: u32, a: A) -> Option<u32> {
         self.actions_of(h)
             .find(|&i| self.action_nodes[i as usize].action == a)
     }
 
     /// The child of action node `ha` for observation id `obs_id`, if any.
     #[inline]
-    pub fn find_child(&self, ha: u32, obs_id: u32) -> Option<u32> {
+    pub(crate) fn find_child(&self, ha: u32, obs_id: u32) -> Option<u32> {
         let mut c = self.action_nodes[ha as usize].first_child;
         while c != NONE {
             let n = &self.obs_nodes[c as usize];
@@ -328,7 +308,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// out from it and backs its return up through `ha` as usual (the
     /// leaf's own visit count means nothing).
     #[inline]
-    pub fn child_or_insert(&mut self, ha: u32, obs_id: u32) -> u32 {
+    pub(crate) fn child_or_insert(&mut self, ha: u32, obs_id: u32) -> u32 {
         if let Some(c) = self.find_child(ha, obs_id) {
             return c;
         }
@@ -350,7 +330,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// leaf. Nodes visited early, near the root (the next roots), fill
     /// first; only a root's particles are ever read (after a re-root).
     #[inline]
-    pub fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
+    pub(crate) fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
         if h == self.sink || self.held >= self.max_held {
             return;
         }
@@ -366,7 +346,13 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// the simulation stopped (or `NONE` after a terminal step) with the
     /// value `leaf_value` estimated there. Fresh and replayed simulations
     /// share this function so that a replay reproduces values bit for bit.
-    pub fn backup(&mut self, path: &[(u32, u32, f64)], leaf: u32, leaf_value: f64, gamma: f64) {
+    pub(crate) fn backup(
+        &mut self,
+        path: &[(u32, u32, f64)],
+        leaf: u32,
+        leaf_value: f64,
+        gamma: f64,
+    ) {
         if leaf != NONE {
             self.obs_nodes[leaf as usize].visits += 1;
         }
@@ -382,7 +368,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
 
     /// A copy of the subtree under `h` as a new tree rooted at `h`; the
     /// particles are moved out of `self` (which is about to be dropped).
-    pub fn take_subtree(&mut self, h: u32) -> Self {
+    pub(crate) fn take_subtree(&mut self, h: u32) -> Self {
         let mut out = Tree {
             obs_nodes: Vec::new(),
             action_nodes: Vec::new(),
@@ -439,12 +425,6 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::belief::Belief;
-    use crate::config::{Budget, PlannerConfig};
-    use crate::planner::Planner;
-    use crate::toy::{AddLamps, LampsProblem};
-    use crate::util::rng_from_seed;
-    use std::sync::Arc;
 
     #[test]
     fn a_full_tree_creates_no_node_and_hands_out_the_frontier_leaf() {
@@ -475,7 +455,7 @@ mod tests {
         assert_eq!(t.actions_of(ROOT).len(), 4);
         // A re-root keeps the cap and drops the frontier leaf.
         let sub = t.take_subtree(c0);
-        assert_eq!((sub.max_nodes(), sub.len()), (6, 1));
+        assert_eq!((sub.max_nodes, sub.len()), (6, 1));
     }
 
     #[test]
@@ -493,55 +473,5 @@ mod tests {
         let mut sub = t.take_subtree(c);
         sub.add_particle(ROOT, &[0; 1024], 1000);
         assert_eq!(sub.obs_nodes[0].particles.len(), 2);
-    }
-
-    /// `max_nodes` bounds what a planner grows under a budget far above it,
-    /// and the planner goes on simulating (rollouts from the frontier).
-    #[test]
-    fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
-        let belief = Belief::from_prior(&LampsProblem, 200, &mut rng_from_seed(1)).particles;
-        let plan = |max_nodes: usize, reuse: bool| {
-            let cfg = PlannerConfig {
-                exploration: 20.0,
-                max_depth: 20,
-                reuse,
-                max_nodes,
-                ..Default::default()
-            };
-            let mut p = Planner::new(Arc::new(LampsProblem), cfg).expect("valid");
-            let out = p
-                .plan(&belief, Budget::Sims(20_000), &mut rng_from_seed(2))
-                .expect("plans");
-            (p, out)
-        };
-        let (_, free) = plan(crate::config::DEFAULT_MAX_NODES, false);
-        assert!(free.tree_nodes > 3_000, "uncapped: {}", free.tree_nodes);
-        for reuse in [false, true] {
-            let (mut p, out) = plan(500, reuse);
-            assert_eq!(out.sims, 20_000);
-            // The cap, the frontier leaf and one refresh of the root's actions.
-            assert!(out.tree_nodes <= 500 + 1 + 16, "{}", out.tree_nodes);
-            let root_visits: u64 = out.root.iter().map(|a| a.visits).sum();
-            // Every simulation but the first (which expands the root and
-            // rolls out) backs up through a root action.
-            assert_eq!(root_visits, 19_999);
-            if reuse {
-                // Replaying the stored histories into a new tree respects the cap too.
-                p.grow(&AddLamps {
-                    count: 1,
-                    blockers: None,
-                });
-                assert!(p.tree_nodes() <= 500 + 1 + 16, "{}", p.tree_nodes());
-            }
-        }
-    }
-
-    #[test]
-    fn zero_max_nodes_is_refused() {
-        let cfg = PlannerConfig {
-            max_nodes: 0,
-            ..Default::default()
-        };
-        assert_eq!(cfg.validate(), Err(crate::config::ConfigError::MaxNodes));
     }
 }

@@ -1,14 +1,21 @@
-//! Small helpers shared by the solver: uniform draws and seed derivation.
+//! Draws and seeds for problem implementations and their runners: a uniform
+//! index, an allocation-free candidate set for rollout policies
+//! ([`Preferred`]), and the seed derivation the solver itself uses, so that
+//! a caller's generators are as independent as the solver's.
 //!
-//! GPOMCP's replay needs every tree step of a stored simulation to be
-//! re-runnable on its own, so the rng of the step at depth `d` of a simulation
-//! with seed `seed` is a fresh generator seeded from `(seed, d)` alone
-//! ([`tree_step_rng`]).
+//! (Inside the crate: GPOMCP's replay needs every tree step of a stored
+//! simulation to be re-runnable on its own, so the rng of the step at depth
+//! `d` of a simulation with seed `seed` is a fresh generator seeded from
+//! `(seed, d)` alone.)
 
 use rand::{Rng, RngExt};
 use rand_pcg::Pcg64Mcg;
 
-/// A uniform index in `0..n` (`n > 0`).
+/// A uniform index in `0..n`, the draw a rollout policy makes most.
+///
+/// # Panics
+///
+/// If `n == 0` (there is nothing to choose from).
 #[inline]
 pub fn uniform_index<R: Rng + ?Sized>(rng: &mut R, n: usize) -> usize {
     rng.random_range(0..n)
@@ -52,7 +59,8 @@ impl<A: Copy, const N: usize> Preferred<A, N> {
     }
 }
 
-/// SplitMix64's finaliser: a bijective, well-mixing map on `u64`.
+/// SplitMix64's finaliser: a bijective, well-mixing map on `u64`, for
+/// deriving fixed pseudo-random layouts (e.g. RockSample's 15x15 rocks).
 #[inline]
 pub fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -61,13 +69,15 @@ pub fn splitmix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Mixes a seed with a tag (a depth, a thread index) into a new seed.
+/// Mixes a seed with a tag (a depth, a thread index, a trial number) into a
+/// new seed, so that one master seed gives independent streams.
 #[inline]
 pub fn mix_seed(seed: u64, tag: u64) -> u64 {
     splitmix64(seed ^ splitmix64(tag.wrapping_add(0x632B_E59B_D9B4_E019)))
 }
 
-/// A generator whose whole 128-bit state is derived from `seed`.
+/// A generator whose whole 128-bit state is derived from `seed` (the
+/// solver's own choice, PCG64 MCG: fast and small).
 #[inline]
 pub fn rng_from_seed(seed: u64) -> Pcg64Mcg {
     let hi = splitmix64(seed);
@@ -79,7 +89,7 @@ pub fn rng_from_seed(seed: u64) -> Pcg64Mcg {
 /// seed `seed` (Algorithms 2-3: a stored step is replayed with exactly this
 /// generator).
 #[inline]
-pub fn tree_step_rng(seed: u64, depth: u32) -> Pcg64Mcg {
+pub(crate) fn tree_step_rng(seed: u64, depth: u32) -> Pcg64Mcg {
     rng_from_seed(mix_seed(seed, u64::from(depth)))
 }
 
@@ -87,7 +97,7 @@ pub fn tree_step_rng(seed: u64, depth: u32) -> Pcg64Mcg {
 /// simulation with seed `seed` (`GrowingPomdp::add_substates` during a grow);
 /// `round` tells successive grows apart.
 #[inline]
-pub fn addition_rng(seed: u64, round: u32) -> Pcg64Mcg {
+pub(crate) fn addition_rng(seed: u64, round: u32) -> Pcg64Mcg {
     rng_from_seed(mix_seed(seed ^ 0xA5A5_5A5A_F00D_CAFE, u64::from(round)))
 }
 

@@ -252,7 +252,6 @@ impl Belief {
 fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
     s.conf = known.conf;
     s.step = known.step;
-    s.depth = 0;
     s.grasp_failed_here = known.grasp_failed_here;
     for (i, k) in known.objects.iter().take(n.min(MAX_OBJECTS)).enumerate() {
         let o = &mut s.objects[i];
@@ -444,11 +443,7 @@ mod tests {
         b.update(&[], &p, &known, 0, &g, &seen, ts, &mut rng);
         assert_eq!(b.particles.len(), 300, "no survivor: all drawn afresh");
         assert_eq!(b.reinvigorated, 300);
-        assert!(
-            b.particles
-                .iter()
-                .all(|s| s.n == 1 && s.step == 3 && s.depth == 0)
-        );
+        assert!(b.particles.iter().all(|s| s.n == 1 && s.step == 3));
     }
 
     #[test]
@@ -462,7 +457,6 @@ mod tests {
         for s in &mut survivors {
             s.objects[0].log_odds = [-4.0; 8]; // simulated values, to be overwritten
             s.conf.waypoint = 2;
-            s.depth = 3;
         }
         known.objects[0].log_odds = [1.5; 8];
         known.conf.waypoint = 1;
@@ -473,7 +467,7 @@ mod tests {
         for s in &b.particles {
             assert_eq!(s.n, 2);
             assert_eq!(s.objects[0].log_odds, [1.5; 8]);
-            assert_eq!((s.conf.waypoint, s.depth, s.n_old), (1, 0, 2));
+            assert_eq!((s.conf.waypoint, s.n_old), (1, 2));
         }
     }
 

@@ -232,7 +232,6 @@ impl EpisodeConfig {
             // Fair budgets (issue 12): replayed histories and grow time count
             // against the budget of the next plan, for every planner.
             count_replayed: true,
-            seed: self.seed,
             ..PlannerConfig::default()
         }
     }

@@ -309,7 +309,6 @@ impl ObjectSearch {
         rng: &mut R,
     ) -> (Step<ObsKey>, bool) {
         s.step += 1;
-        s.depth += 1;
         let (reward, declared) = self.act(s, a);
         if declared {
             return (
@@ -333,12 +332,13 @@ impl ObjectSearch {
         )
     }
 
-    /// Appends the legal actions of a configuration and detection state.
+    /// Appends the legal actions of a configuration and detection state
+    /// `depth` steps below the planning root (`DeclareGuess` only below it).
     ///
     /// Every particle of one tree node shares the configuration, the detected
     /// boxes and the depth, so every particle of a node gets the same list
     /// (POMCP expands a node from whichever particle arrives first).
-    fn legal(&self, s: &SearchState, out: &mut Vec<Action>) {
+    fn legal(&self, s: &SearchState, depth: u32, out: &mut Vec<Action>) {
         let c = s.conf;
         out.extend(
             (0..self.n_waypoints)
@@ -374,7 +374,7 @@ impl ObjectSearch {
                 out.push(Action::DeclareObject(i as u8));
             }
         }
-        if s.has_guess && s.depth > 0 && self.declarable(&s.guess) {
+        if s.has_guess && depth > 0 && self.declarable(&s.guess) {
             out.push(Action::DeclareGuess);
         }
     }
@@ -447,8 +447,8 @@ fn footprint_contains(obox: &OBox, guess: &OBox) -> bool {
 
 impl ObjectSearch {
     /// The rollout's declare: the guess or the first object whose rule holds.
-    fn declare_if_possible(&self, s: &SearchState) -> Option<Action> {
-        if s.has_guess && s.depth > 0 && self.declarable(&s.guess) {
+    fn declare_if_possible(&self, s: &SearchState, depth: u32) -> Option<Action> {
+        if s.has_guess && depth > 0 && self.declarable(&s.guess) {
             return Some(Action::DeclareGuess);
         }
         s.objects()
@@ -534,8 +534,8 @@ impl Pomdp for ObjectSearch {
         self.params.gamma
     }
 
-    fn actions(&self, s: &SearchState, out: &mut Vec<Action>) {
-        self.legal(s, out);
+    fn actions(&self, s: &SearchState, depth: u32, out: &mut Vec<Action>) {
+        self.legal(s, depth, out);
     }
 
     fn step<R: Rng + ?Sized>(&self, s: &mut SearchState, a: Action, rng: &mut R) -> Step<ObsKey> {
@@ -549,13 +549,14 @@ impl Pomdp for ObjectSearch {
     fn rollout_action<R: Rng + ?Sized>(
         &self,
         s: &SearchState,
+        depth: u32,
         legal: &[Action],
         rng: &mut R,
     ) -> Action {
         match self.rollout {
             RolloutPolicy::Random => legal[rng.random_range(0..legal.len())],
             RolloutPolicy::TargetSeeking => {
-                if let Some(a) = self.declare_if_possible(s) {
+                if let Some(a) = self.declare_if_possible(s, depth) {
                     return a;
                 }
                 if rng.random::<f32>() < 0.7
@@ -566,10 +567,10 @@ impl Pomdp for ObjectSearch {
                 self.random_move(legal, rng)
             }
             RolloutPolicy::SeekDetected if s.target == Target::Guess => self
-                .declare_if_possible(s)
+                .declare_if_possible(s, depth)
                 .unwrap_or_else(|| self.random_move(legal, rng)),
             RolloutPolicy::Seek | RolloutPolicy::SeekDetected => {
-                self.declare_if_possible(s).unwrap_or_else(|| {
+                self.declare_if_possible(s, depth).unwrap_or_else(|| {
                     self.seeker()
                         .action(s, rng)
                         .filter(|a| legal.contains(a))
@@ -578,7 +579,7 @@ impl Pomdp for ObjectSearch {
             }
             // Declares that cannot succeed are skipped: they only burn R_min.
             RolloutPolicy::DeclareOrMove => self
-                .declare_if_possible(s)
+                .declare_if_possible(s, depth)
                 .unwrap_or_else(|| self.random_move(legal, rng)),
         }
     }
@@ -662,7 +663,6 @@ impl ObjectSearch {
                 Target::Unknown
             },
             step: 0,
-            depth: 0,
             grasp_failed_here: 0,
         };
         Ok(Self {
@@ -813,15 +813,14 @@ mod tests {
         let mut s = p.prior;
         s.guess.log_odds = [3.0; 8];
         let mut out = Vec::new();
-        p.actions(&s, &mut out);
+        p.actions(&s, 0, &mut out);
         assert!(!out.contains(&Action::DeclareGuess));
-        s.depth = 1;
         out.clear();
-        p.actions(&s, &mut out);
+        p.actions(&s, 1, &mut out);
         assert!(out.contains(&Action::DeclareGuess));
         s.guess.log_odds = [1.0; 8];
         out.clear();
-        p.actions(&s, &mut out);
+        p.actions(&s, 1, &mut out);
         assert!(
             !out.contains(&Action::DeclareGuess),
             "offered only when the rule holds"
@@ -874,10 +873,10 @@ mod tests {
         p.step(&mut t, Action::RemoveObject(1), &mut rng);
         assert!(t.objects[1].removed);
         let mut out = Vec::new();
-        p.actions(&s, &mut out);
+        p.actions(&s, 0, &mut out);
         assert!(out.contains(&Action::RemoveObject(1)) && !out.contains(&Action::RemoveObject(0)));
         out.clear();
-        p.actions(&t, &mut out);
+        p.actions(&t, 1, &mut out);
         assert!(!out.contains(&Action::RemoveObject(1)), "already removed");
         if let Some(far) = far {
             let mut t = s;
@@ -905,12 +904,11 @@ mod tests {
         let w = (0..64).find(|w| obj.grasp_from & (1 << w) != 0).unwrap() as u8;
         let mut s = with_objects(&p, &[obj]);
         s.conf.waypoint = w;
-        s.depth = 1;
         s.target = Target::Object(0);
         s.objects[0].movable = true;
         s.objects[0].log_odds = [3.0; 8];
         let mut out = Vec::new();
-        p.actions(&s, &mut out);
+        p.actions(&s, 1, &mut out);
         assert!(
             out.contains(&Action::DeclareObject(0)),
             "declarable while present"
@@ -920,7 +918,7 @@ mod tests {
         p.step(&mut t, Action::RemoveObject(0), &mut rng);
         assert!(t.objects[0].removed);
         out.clear();
-        p.actions(&t, &mut out);
+        p.actions(&t, 2, &mut out);
         assert!(
             !out.contains(&Action::DeclareObject(0)),
             "a removed object is not offered for declaring: {out:?}"
@@ -933,7 +931,7 @@ mod tests {
         );
         let legal: Vec<Action> = out.clone();
         for _ in 0..50 {
-            let a = p.rollout_action(&t, &legal, &mut rng);
+            let a = p.rollout_action(&t, 2, &legal, &mut rng);
             assert_ne!(
                 a,
                 Action::DeclareObject(0),
@@ -953,7 +951,7 @@ mod tests {
         s.conf.waypoint = w;
         s.grasp_failed_here = 1;
         let mut out = Vec::new();
-        p.actions(&s, &mut out);
+        p.actions(&s, 0, &mut out);
         assert!(
             !out.contains(&Action::RemoveObject(0)),
             "failed from this pose: {out:?}"
@@ -964,7 +962,7 @@ mod tests {
         p.step(&mut s, Action::MoveBase(w), &mut rng);
         assert_eq!(s.grasp_failed_here, 0, "moving the base clears it");
         out.clear();
-        p.actions(&s, &mut out);
+        p.actions(&s, 2, &mut out);
         assert!(out.contains(&Action::RemoveObject(0)));
     }
 
@@ -1021,7 +1019,6 @@ mod tests {
         let t = &scene.objects[scene.target];
         let mut s = with_objects(&p, &[new_object(&scene, &t.name)]);
         s.target = Target::Object(0);
-        s.depth = 1;
         let sees = |s: &SearchState| {
             p.sight.cells(
                 p.conf_index(s.conf),
@@ -1052,10 +1049,10 @@ mod tests {
         let mut reached = 0;
         for _ in 0..20 {
             let mut x = s;
-            for _ in 0..3 {
+            for k in 0..3 {
                 let mut legal = Vec::new();
-                p.actions(&x, &mut legal);
-                let a = p.rollout_action(&x, &legal, &mut rng);
+                p.actions(&x, 1 + k, &mut legal);
+                let a = p.rollout_action(&x, 1 + k, &legal, &mut rng);
                 p.step(&mut x, a, &mut rng);
             }
             reached += u32::from(sees(&x) != 0);
@@ -1065,9 +1062,9 @@ mod tests {
         let mut g = s;
         g.target = Target::Guess;
         let mut legal = Vec::new();
-        p.actions(&g, &mut legal);
+        p.actions(&g, 1, &mut legal);
         let picks: std::collections::HashSet<_> = (0..200)
-            .map(|_| p.rollout_action(&g, &legal, &mut rng))
+            .map(|_| p.rollout_action(&g, 1, &legal, &mut rng))
             .collect();
         assert!(picks.len() > 5, "random moves for the guess, got {picks:?}");
     }

@@ -115,8 +115,6 @@ pub struct SearchState {
     pub target: Target,
     /// Episode step count (the real steps taken plus the simulated ones).
     pub step: u32,
-    /// Depth below the planning root: `DeclareGuess` is legal only below it.
-    pub depth: u32,
     /// Objects whose real grasp failed from the current base pose (bit `i`):
     /// the base's localization error that made it fail stays until the base
     /// moves again, so retrying from the same pose only spends steps. A

@@ -28,6 +28,10 @@ fn no_noise() -> LocalizationNoise {
     }
 }
 
+/// The depth the model lists actions at: inside the tree, where every
+/// declare (the guess's too) may be offered.
+const IN_TREE: u32 = 1;
+
 /// A particle that knows every scene object as the real loop does (through
 /// `KnownObject`, with the move-ability perception reports: 0 for an object
 /// too big for the gripper, else certain), the true target its target, every
@@ -56,7 +60,6 @@ fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
         p.add_object(&mut s, &k.as_new_object(), &mut rng);
     }
     s.n_old = s.n;
-    s.depth = 1;
     s.target = Target::Object(scene.target as u8);
     s.objects[scene.target].log_odds = [3.0; 8];
     s
@@ -117,7 +120,7 @@ fn a_removed_target_cannot_be_declared_in_the_model_or_the_world() {
     s.conf.waypoint = w as u8;
     let mut rng = Pcg64Mcg::seed_from_u64(2);
     let mut legal = Vec::new();
-    pomdp::Pomdp::actions(&p, &s, &mut legal);
+    pomdp::Pomdp::actions(&p, &s, IN_TREE, &mut legal);
     assert!(legal.contains(&Action::RemoveObject(t as u8)));
     assert!(legal.contains(&Action::DeclareObject(t as u8)));
     pomdp::Pomdp::step(&p, &mut s, Action::RemoveObject(t as u8), &mut rng);
@@ -126,7 +129,7 @@ fn a_removed_target_cannot_be_declared_in_the_model_or_the_world() {
         "the movable target comes away in the model too"
     );
     legal.clear();
-    pomdp::Pomdp::actions(&p, &s, &mut legal);
+    pomdp::Pomdp::actions(&p, &s, IN_TREE, &mut legal);
     assert!(
         !legal.contains(&Action::DeclareObject(t as u8)),
         "the model no longer offers the declare"
@@ -179,7 +182,7 @@ fn objects_the_arm_cannot_take_are_not_offered_and_do_not_come_away() {
         let mut t = s;
         t.conf.waypoint = w as u8;
         let mut legal = Vec::new();
-        pomdp::Pomdp::actions(&p, &t, &mut legal);
+        pomdp::Pomdp::actions(&p, &t, IN_TREE, &mut legal);
         assert!(
             !legal.contains(&Action::RemoveObject(i as u8)),
             "{} from {w}",

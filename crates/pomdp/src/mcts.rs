@@ -17,7 +17,7 @@ use std::time::Instant;
 /// `n_differs / N(h,a)` estimates the share of the node's visits whose
 /// two-way replay would have observed differently (fresh visits dilute it).
 #[inline]
-pub fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b: f64) -> f64 {
+pub(crate) fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b: f64) -> f64 {
     let n = f64::from(n);
     q + c * (log_nh / n).sqrt() + c_b * f64::from(n_differs) / n
 }
@@ -28,20 +28,20 @@ pub fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b: f64) 
 #[derive(Clone, Debug)]
 pub(crate) struct Histories<S, A> {
     /// The root particle the simulation began from.
-    pub start: Vec<S>,
+    pub(crate) start: Vec<S>,
     /// The simulation's seed: tree step `i` used `tree_step_rng(seed, offset + i)`.
-    pub seed: Vec<u64>,
+    pub(crate) seed: Vec<u64>,
     /// Depth of the current root in the simulation's original tree.
-    pub offset: Vec<u32>,
+    pub(crate) offset: Vec<u32>,
     /// Discounted return of the rollout after the tree part (0 after a
     /// terminal step or at the depth limit).
-    pub rollout: Vec<f64>,
+    pub(crate) rollout: Vec<f64>,
     /// `(first step, number of steps)` in `actions`/`obs`.
-    pub span: Vec<(u32, u32)>,
+    pub(crate) span: Vec<(u32, u32)>,
     /// Actions of the tree parts.
-    pub actions: Vec<A>,
+    pub(crate) actions: Vec<A>,
     /// Interned observations of the tree parts.
-    pub obs: Vec<u32>,
+    pub(crate) obs: Vec<u32>,
 }
 
 impl<S, A> Default for Histories<S, A> {
@@ -59,7 +59,7 @@ impl<S, A> Default for Histories<S, A> {
 }
 
 impl<S, A: Copy> Histories<S, A> {
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.start.len()
     }
 
@@ -113,18 +113,18 @@ struct ReplayedStep<A> {
 /// What one tree's rebuild did.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct RebuildCounts {
-    pub replayed: u64,
-    pub truncated: u64,
-    pub steps: u64,
-    pub differing_steps: u64,
+    pub(crate) replayed: u64,
+    pub(crate) truncated: u64,
+    pub(crate) steps: u64,
+    pub(crate) differing_steps: u64,
 }
 
 /// A search tree with its observation tables, its history list and scratch
 /// buffers reused across simulations.
 pub(crate) struct SearchTree<P: Pomdp> {
-    pub tree: Tree<P::State, P::Action>,
-    pub table: ObsTable<P::Obs>,
-    pub hist: Histories<P::State, P::Action>,
+    pub(crate) tree: Tree<P::State, P::Action>,
+    pub(crate) table: ObsTable<P::Obs>,
+    pub(crate) hist: Histories<P::State, P::Action>,
     grow_round: u32,
     path: Vec<(u32, u32, f64)>,
     legal: Vec<P::Action>,
@@ -134,7 +134,7 @@ pub(crate) struct SearchTree<P: Pomdp> {
 }
 
 impl<P: Pomdp> SearchTree<P> {
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             tree: Tree::new(),
             table: ObsTable::default(),
@@ -149,7 +149,7 @@ impl<P: Pomdp> SearchTree<P> {
     }
 
     /// Forgets tree, observations and histories.
-    pub fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.tree.clear();
         self.table.clear();
         self.hist.clear();
@@ -158,7 +158,7 @@ impl<P: Pomdp> SearchTree<P> {
     /// Runs fresh simulations from particles of `belief` until `budget` is
     /// spent (`Budget::Sims` counts simulations, `Budget::Time` a deadline);
     /// returns how many ran. Each simulation's seed is drawn from `rng`.
-    pub fn search(
+    pub(crate) fn search(
         &mut self,
         p: &P,
         cfg: &PlannerConfig,
@@ -206,7 +206,7 @@ impl<P: Pomdp> SearchTree<P> {
     /// per-depth rng of `seed`, create the first unseen observation node,
     /// expand it and roll out (Algorithm 6), then back up. With reuse on,
     /// the simulation is appended to the history list.
-    pub fn simulate(
+    pub(crate) fn simulate(
         &mut self,
         p: &P,
         cfg: &PlannerConfig,
@@ -229,7 +229,7 @@ impl<P: Pomdp> SearchTree<P> {
                 break (h, 0.0);
             }
             if !self.tree.obs_nodes[h as usize].is_expanded() {
-                self.expand(p, cfg, h, &s);
+                self.expand(p, cfg, h, &s, depth);
                 let v = self.rollout(p, cfg, &mut s, depth, rng);
                 break (h, v);
             }
@@ -263,14 +263,15 @@ impl<P: Pomdp> SearchTree<P> {
         self.tree.backup(&self.path, leaf, leaf_value, gamma);
     }
 
-    /// Creates the action nodes of `h` from the legal actions of `s`, with
+    /// Creates the action nodes of `h` from the legal actions of `s`, which
+    /// is `depth` steps from a real belief (see [`Pomdp::actions`]), with
     /// POMCP's smart initialisation at the `Preferred` level.
-    fn expand(&mut self, p: &P, cfg: &PlannerConfig, h: u32, s: &P::State) {
+    fn expand(&mut self, p: &P, cfg: &PlannerConfig, h: u32, s: &P::State, depth: u32) {
         self.legal.clear();
-        p.actions(s, &mut self.legal);
+        p.actions(s, depth, &mut self.legal);
         self.preferred.clear();
         if cfg.knowledge == Knowledge::Preferred {
-            p.preferred_actions(s, &mut self.preferred);
+            p.preferred_actions(s, depth, &mut self.preferred);
         }
         self.tree.expand(
             h,
@@ -286,20 +287,21 @@ impl<P: Pomdp> SearchTree<P> {
     /// fixed (in the object search: which objects are removed, which log-odds
     /// allow a declare). The root's actions become those of the real belief
     /// (`s`, one of its particles: [`Pomdp::actions`] depends only on what
-    /// they share), keeping the statistics of every action still legal.
+    /// they share, at depth 0), keeping the statistics of every action still
+    /// legal.
     fn refresh_root_actions(&mut self, p: &P, cfg: &PlannerConfig, s: &P::State) {
         if !self.tree.obs_nodes[ROOT as usize].is_expanded() {
             return;
         }
         self.legal.clear();
-        p.actions(s, &mut self.legal);
+        p.actions(s, 0, &mut self.legal);
         let current = self.tree.actions_of(ROOT);
         let unchanged = current.len() == self.legal.len()
             && current
                 .zip(&self.legal)
                 .all(|(ha, a)| self.tree.action_nodes[ha as usize].action == *a);
         if !unchanged {
-            self.expand(p, cfg, ROOT, s);
+            self.expand(p, cfg, ROOT, s, 0);
         }
     }
 
@@ -349,13 +351,13 @@ impl<P: Pomdp> SearchTree<P> {
         let mut d = depth;
         while gamma_d >= cfg.rollout_cutoff && d <= cfg.max_depth {
             self.legal.clear();
-            p.actions(s, &mut self.legal);
+            p.actions(s, d, &mut self.legal);
             if self.legal.is_empty() {
                 break;
             }
             let a = match cfg.knowledge {
                 Knowledge::Legal => self.legal[uniform_index(rng, self.legal.len())],
-                Knowledge::Preferred => p.rollout_action(s, &self.legal, rng),
+                Knowledge::Preferred => p.rollout_action(s, d, &self.legal, rng),
             };
             let step = p.step(s, a, rng);
             total += discount * step.reward;
@@ -373,7 +375,7 @@ impl<P: Pomdp> SearchTree<P> {
     /// (counts, values, particles) and the histories that went through it,
     /// minus their first step. `false` (and a cleared tree) if the branch
     /// does not exist.
-    pub fn reroot(&mut self, p: &P, a: P::Action, o: &P::Obs) -> bool {
+    pub(crate) fn reroot(&mut self, p: &P, a: P::Action, o: &P::Obs) -> bool {
         let child = self.table.get(o).and_then(|oid| {
             self.tree
                 .find_action(ROOT, a)
@@ -407,8 +409,33 @@ impl<P: Pomdp> SearchTree<P> {
         }
     }
 
+    /// The most visited child `(a, o)` of the root with `matches(o)`, if any;
+    /// appends the particles of every matching child to `particles`.
+    pub(crate) fn best_matching_child(
+        &self,
+        a: P::Action,
+        matches: impl Fn(&P::Obs) -> bool,
+        particles: &mut Vec<P::State>,
+    ) -> Option<P::Obs> {
+        let ha = self.tree.find_action(ROOT, a)?;
+        let mut best: Option<(u32, &P::Obs)> = None;
+        let mut c = self.tree.action_nodes[ha as usize].first_child;
+        while c != NONE {
+            let node = &self.tree.obs_nodes[c as usize];
+            let o = self.table.obs(node.obs_id);
+            if matches(o) {
+                particles.extend_from_slice(&node.particles);
+                if best.is_none_or(|(v, _)| node.visits > v) {
+                    best = Some((node.visits, o));
+                }
+            }
+            c = node.next_sibling;
+        }
+        best.map(|(_, o)| o.clone())
+    }
+
     /// Greedy statistics of the root's actions: `(action, real visits, Q)`.
-    pub fn root_stats(&self, out: &mut Vec<(P::Action, u32, f64)>) {
+    pub(crate) fn root_stats(&self, out: &mut Vec<(P::Action, u32, f64)>) {
         for ha in self.tree.actions_of(ROOT) {
             let an = &self.tree.action_nodes[ha as usize];
             out.push((an.action, an.real_visits(), an.value));
@@ -426,7 +453,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
     /// new ones included). Backups use the replayed rewards plus
     /// `gamma^len` times the stored rollout return (ROLLOUT_NEW_OBJECTS).
     /// With `add = None` nothing is added: the replay reproduces the tree.
-    pub fn rebuild(
+    pub(crate) fn rebuild(
         &mut self,
         p: &P,
         cfg: &PlannerConfig,
@@ -502,19 +529,23 @@ impl<P: GrowingPomdp> SearchTree<P> {
         p.settle(&mut start);
         self.tree.add_particle(ROOT, &start, cfg.node_particles);
         let n = self.replay_steps.len();
+        // Depths count from the root the simulation was first run at (the
+        // replayed states are that far from a real belief), so a replay lists
+        // the actions its fresh run saw.
+        let depth_of = |j: usize| old.offset[i] + j as u32;
         let mut h = ROOT;
         let mut j = 0usize;
         let (leaf, leaf_value, kept) = loop {
             if j == n {
                 if (j as u32) < cfg.max_depth && !self.tree.obs_nodes[h as usize].is_expanded() {
                     let s = self.replay_states[j].clone();
-                    self.expand(p, cfg, h, &s);
+                    self.expand(p, cfg, h, &s, depth_of(j));
                 }
                 break (h, old.rollout[i], j);
             }
             if !self.tree.obs_nodes[h as usize].is_expanded() {
                 let s = self.replay_states[j].clone();
-                self.expand(p, cfg, h, &s);
+                self.expand(p, cfg, h, &s, depth_of(j));
             }
             let st = self.replay_steps[j];
             let Some(ha) = self.tree.find_action(h, st.action) else {
@@ -566,4 +597,17 @@ impl<P: GrowingPomdp> SearchTree<P> {
 /// history as its start state plus about 64 bytes of seeds, spans and steps.
 pub(crate) fn history_cap<S>(max_nodes: usize) -> usize {
     max_nodes.saturating_mul(crate::config::BYTES_PER_NODE) / 4 / (core::mem::size_of::<S>() + 64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ucb_score_matches_the_formula() {
+        let s = ucb_score(2.0, 4, 1, (16.0f64).ln(), 3.0, 8.0);
+        let expected = 2.0 + 3.0 * ((16.0f64).ln() / 4.0).sqrt() + 8.0 * 0.25;
+        assert!((s - expected).abs() < 1e-12);
+        assert_eq!(ucb_score(2.0, 4, 0, 0.0, 3.0, 8.0), 2.0);
+    }
 }
