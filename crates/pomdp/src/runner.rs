@@ -172,3 +172,89 @@ pub fn run_random_episode<P: Pomdp>(problem: &P, max_steps: usize, seed: u64) ->
     out.elapsed = started.elapsed();
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::Belief;
+    use crate::lamps::LampsProblem;
+    use rand::Rng;
+
+    /// The particle filter, counting how often the runner calls it.
+    struct Counting {
+        inner: ParticleFilter,
+        initial: usize,
+        updates: usize,
+    }
+
+    impl<P: Pomdp> BeliefUpdater<P> for Counting {
+        fn initial<R: Rng + ?Sized>(&mut self, problem: &P, rng: &mut R) -> Belief<P::State> {
+            self.initial += 1;
+            BeliefUpdater::<P>::initial(&mut self.inner, problem, rng)
+        }
+
+        fn update<R: Rng + ?Sized>(
+            &mut self,
+            problem: &P,
+            belief: &Belief<P::State>,
+            survivors: &[P::State],
+            a: P::Action,
+            o: &P::Obs,
+            rng: &mut R,
+        ) -> (Belief<P::State>, BeliefUpdate) {
+            self.updates += 1;
+            self.inner.update(problem, belief, survivors, a, o, rng)
+        }
+    }
+
+    fn lamps_episode() -> (PlannerConfig, EpisodeConfig) {
+        let cfg = PlannerConfig {
+            exploration: 20.0,
+            max_depth: 20,
+            ..Default::default()
+        };
+        let ep = EpisodeConfig {
+            budget: Budget::Sims(200),
+            max_steps: 12,
+            belief_particles: 100,
+            rejection_tries: 500,
+        };
+        (cfg, ep)
+    }
+
+    #[test]
+    fn the_runner_keeps_its_belief_through_the_updater() {
+        let (cfg, ep) = lamps_episode();
+        let mut updates = 0;
+        for seed in 0..4 {
+            let plain = run_episode(Arc::new(LampsProblem), &cfg, &ep, seed).unwrap();
+            let mut counting = Counting {
+                inner: ParticleFilter {
+                    particles: ep.belief_particles,
+                    rejection_tries: ep.rejection_tries,
+                },
+                initial: 0,
+                updates: 0,
+            };
+            let with =
+                run_episode_with(Arc::new(LampsProblem), &cfg, &ep, &mut counting, seed).unwrap();
+            let summary = |r: &EpisodeResult| (r.discounted_return, r.steps, r.sims, r.belief);
+            assert_eq!(summary(&with), summary(&plain), "seed {seed}");
+            assert_eq!(counting.initial, 1);
+            // One update after every real step but a terminal one.
+            assert_eq!(counting.updates, with.steps - usize::from(with.terminal));
+            updates += counting.updates;
+        }
+        assert!(updates > 0, "no episode went past its first step");
+    }
+
+    #[test]
+    fn episode_errors_keep_their_cause() {
+        let (cfg, ep) = lamps_episode();
+        let bad = PlannerConfig { threads: 0, ..cfg };
+        let err = run_episode(Arc::new(LampsProblem), &bad, &ep, 1).unwrap_err();
+        assert_eq!(err, EpisodeError::Config(ConfigError::Threads));
+        let source = std::error::Error::source(&err).map(ToString::to_string);
+        assert_eq!(source.as_deref(), Some("threads must be at least 1"));
+    }
+}

@@ -461,3 +461,41 @@ fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
         }
     }
 }
+
+/// Re-rooting on a partial observation: the particles of every matching
+/// child come back, and the tree keeps the busiest matching child's subtree.
+#[test]
+fn advance_where_keeps_the_busiest_match_and_every_matching_particle() {
+    let mut planner = Planner::new(Arc::new(LampsProblem), reuse_cfg()).unwrap();
+    planner
+        .plan(&belief(200, 3), Budget::Sims(800), &mut rng_from_seed(4))
+        .unwrap();
+    let (a, o, _) = busiest_child(&planner);
+    // "Lamp 0 read as in o": lamp 1's reading is what the real world hides.
+    let matches = |x: &u8| x & 1 == o & 1;
+    let t = &planner.trees[0];
+    let ha = t.tree.find_action(ROOT, a).unwrap();
+    let (mut expected_particles, mut best) = (0, (0u32, NONE));
+    let mut c = t.tree.action_nodes[ha as usize].first_child;
+    while c != NONE {
+        let n = &t.tree.obs_nodes[c as usize];
+        if matches(t.table.obs(n.obs_id)) {
+            expected_particles += n.particles.len();
+            if n.visits > best.0 {
+                best = (n.visits, c);
+            }
+        }
+        c = n.next_sibling;
+    }
+    let expected = snapshot_from(&t.tree, best.1);
+    let particles = planner.advance_where(a, matches).expect("a match exists");
+    assert_eq!(particles.len(), expected_particles);
+    assert!(
+        particles.len() > planner.root_particles().len(),
+        "two matches or more"
+    );
+    assert_eq!(planner.snapshot(0), expected);
+    // Nothing matches: the trees start fresh.
+    assert!(planner.advance_where(a, |_| false).is_none());
+    assert_eq!(planner.tree_nodes(), 1);
+}
