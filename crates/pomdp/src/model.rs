@@ -13,7 +13,8 @@ use core::fmt::Debug;
 use core::hash::Hash;
 use rand::Rng;
 
-/// The outcome of one generative step.
+/// The outcome of one generative step: what the tree branches on and
+/// backs up.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Step<O> {
     /// The observation received after the step (the tree branches on it).

@@ -22,7 +22,8 @@ use rayon::prelude::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Root statistics of one action, merged over trees.
+/// Root statistics of one action, merged over trees: how sure the greedy
+/// choice was, and what a caller may want to log or act on instead.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActionValue<A> {
     /// The action.
@@ -33,7 +34,8 @@ pub struct ActionValue<A> {
     pub value: f64,
 }
 
-/// What one `plan` call decided and spent.
+/// What one `plan` call decided and spent (the spending is what a caller
+/// logs and compares planners by).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanOutcome<A> {
     /// `argmax_a Q(b, a)` over the root's visited actions.
@@ -51,7 +53,8 @@ pub struct PlanOutcome<A> {
     pub root: Vec<ActionValue<A>>,
 }
 
-/// What one `grow` did.
+/// What one `grow` did: the price of tree reuse (replays, time) and how
+/// much the added sub-states changed what was observed.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GrowStats {
     /// Stored histories replayed into the new tree(s).
