@@ -18,43 +18,37 @@
 //! # Example: Tiger
 //!
 //! ```
-//! use pomdp::{Belief, BeliefUpdater, Budget, ParticleFilter, Planner, PlannerConfig, Pomdp, Step};
-//! use pomdp::util::rng_from_seed;
+//! use pomdp::{BeliefUpdater, Budget, ParticleFilter, Planner, PlannerConfig, Pomdp, Step};
 //! use rand::{Rng, RngExt};
 //!
 //! #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 //! enum A { Listen, OpenLeft, OpenRight }
-//! struct Tiger; // the state: whether the tiger is behind the left door
+//! struct Tiger; // state: the tiger is on the left; observation: it was heard on the left
 //! impl Pomdp for Tiger {
 //!     type State = bool;
 //!     type Action = A;
-//!     type Obs = bool; // heard it on the left
+//!     type Obs = bool;
 //!     fn discount(&self) -> f64 { 0.95 }
 //!     fn actions(&self, _: &bool, _depth: u32, out: &mut Vec<A>) {
 //!         out.extend([A::Listen, A::OpenLeft, A::OpenRight]);
 //!     }
-//!     fn step<R: Rng + ?Sized>(&self, left: &mut bool, a: A, rng: &mut R) -> Step<bool> {
-//!         let (obs, reward) = match a {
-//!             A::Listen => (*left == rng.random_bool(0.85), -1.0),
-//!             open => {
-//!                 let eaten = (open == A::OpenLeft) == *left;
-//!                 *left = rng.random_bool(0.5);
-//!                 (rng.random_bool(0.5), if eaten { -100.0 } else { 10.0 })
-//!             }
-//!         };
-//!         Step { obs, reward, terminal: false }
-//!     }
 //!     fn sample_initial<R: Rng + ?Sized>(&self, rng: &mut R) -> bool { rng.random_bool(0.5) }
+//!     fn step<R: Rng + ?Sized>(&self, left: &mut bool, a: A, rng: &mut R) -> Step<bool> {
+//!         if a == A::Listen { // right with probability 0.85
+//!             return Step { obs: *left == rng.random_bool(0.85), reward: -1.0, terminal: false };
+//!         }
+//!         let eaten = (a == A::OpenLeft) == *left;
+//!         *left = rng.random_bool(0.5); // the problem resets
+//!         Step { obs: rng.random_bool(0.5), reward: if eaten { -100.0 } else { 10.0 }, terminal: false }
+//!     }
 //! }
 //!
-//! let cfg = PlannerConfig { exploration: 110.0, ..Default::default() };
-//! let mut planner = Planner::new(std::sync::Arc::new(Tiger), cfg)?;
+//! let mut planner = Planner::new(std::sync::Arc::new(Tiger), PlannerConfig { exploration: 110.0, ..Default::default() })?;
 //! let mut filter = ParticleFilter { particles: 1000, rejection_tries: 4000 };
-//! let mut rng = rng_from_seed(7);
-//! let mut belief: Belief<bool> = filter.initial(&Tiger, &mut rng);
-//! for _ in 0..2 {
+//! let mut rng = pomdp::util::rng_from_seed(7);
+//! let mut belief = filter.initial(&Tiger, &mut rng);
+//! for _ in 0..2 { // plan, then listen and hear the tiger on the left
 //!     planner.plan(&belief.particles, Budget::Sims(2000), &mut rng)?;
-//!     // We listen and hear the tiger on the left, twice.
 //!     let survivors = planner.advance(A::Listen, &true).unwrap_or(&[]).to_vec();
 //!     belief = filter.update(&Tiger, &belief, &survivors, A::Listen, &true, &mut rng).0;
 //! }
