@@ -45,6 +45,9 @@ pub struct SensorModelArgs {
     /// Write the table (markdown) and the counts (JSON) into this folder as well.
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
+    /// Tours run at once (default: every core); 1 for per-frame timings on one core.
+    #[arg(long)]
+    pub jobs: Option<usize>,
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
@@ -138,7 +141,7 @@ impl Agreement {
     }
 }
 
-const HEAD: &str = "| scene | frames | predicted & reported | predicted, not reported | reported, not predicted | disagreement | target: reported / predicted | target reported, not predicted | cell-count error (mean) |\n|---|---|---|---|---|---|---|---|---|";
+const HEAD: &str = "| scene | frames | predicted & reported | predicted, not reported | reported, not predicted | disagreement | target: reported / predicted | target reported, not predicted | cell-count error (mean) | pipeline ms per frame (median) |\n|---|---|---|---|---|---|---|---|---|---|";
 
 fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
@@ -147,6 +150,7 @@ fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
         a.min_cells_seen
     );
     anyhow::ensure!(a.seeds >= 1, "--seeds must be at least 1");
+    anyhow::ensure!(a.jobs != Some(0), "--jobs must be at least 1");
     let names = crate::experiment::expand_scenes(&a.scenes);
     let scenes: Vec<Scene> = names
         .iter()
@@ -156,30 +160,40 @@ fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
         .flat_map(|i| (0..a.seeds).map(move |s| (i, s)))
         .collect();
     eprintln!("touring {} scenes x {} seeds ...", scenes.len(), a.seeds);
-    let results: Vec<anyhow::Result<(usize, Agreement)>> = jobs
-        .par_iter()
-        .map(|&(i, seed)| {
-            let scene = &scenes[i];
-            tour(scene, seed, a.min_cells_seen)
-                .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
-                .map(|r| (i, r))
-        })
-        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs.unwrap_or(0))
+        .build()
+        .context("starting the tour threads")?;
+    let results: Vec<anyhow::Result<(usize, Agreement, Vec<f64>)>> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(i, seed)| {
+                let scene = &scenes[i];
+                tour(scene, seed, a.min_cells_seen)
+                    .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
+                    .map(|(g, ms)| (i, g, ms))
+            })
+            .collect()
+    });
     let mut per_scene = vec![Agreement::default(); scenes.len()];
+    let mut ms = vec![Vec::new(); scenes.len()];
     for r in results {
-        let (i, g) = r?;
+        let (i, g, t) = r?;
         per_scene[i].add(&g);
+        ms[i].extend(t);
     }
     let mut all = Agreement::default();
     let mut table = vec![format!(
-        "min_cells_seen {}, {} tour(s) per scene\n\n{HEAD}",
-        a.min_cells_seen, a.seeds
+        "min_cells_seen {}, {} tour(s) per scene, {} tour(s) at once\n\n{HEAD}",
+        a.min_cells_seen,
+        a.seeds,
+        pool.current_num_threads()
     )];
-    for (s, g) in scenes.iter().zip(&per_scene) {
+    for ((s, g), t) in scenes.iter().zip(&per_scene).zip(&ms) {
         all.add(g);
-        table.push(g.row(&s.name));
+        table.push(format!("{} {:.1} |", g.row(&s.name), median(t.clone())));
     }
-    table.push(all.row("**all**"));
+    let all_ms = median(ms.concat());
+    table.push(format!("{} {all_ms:.1} |", all.row("**all**")));
     table.push(format!("\nAll scenes, by the cells the planner predicts:\n\n{}", all.cells_table()));
     let text = table.join("\n") + "\n";
     print!("{text}");
@@ -214,7 +228,8 @@ fn tour_commands(scene: &Scene) -> Vec<Command> {
     out
 }
 
-fn tour(scene: &Scene, seed: u64, min_cells: u32) -> anyhow::Result<Agreement> {
+/// One tour's agreement counts and the pipeline's time per frame (ms).
+fn tour(scene: &Scene, seed: u64, min_cells: u32) -> anyhow::Result<(Agreement, Vec<f64>)> {
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
@@ -230,7 +245,13 @@ fn tour(scene: &Scene, seed: u64, min_cells: u32) -> anyhow::Result<Agreement> {
         let f = robot.execute(c)?;
         score_frame(scene, &occ, &f, &mut perc, min_cells, &mut g)?;
     }
-    Ok(g)
+    Ok((g, perc.timings.iter().map(|t| t.total_ms).collect()))
+}
+
+/// The median of `v` (0 when empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
 /// Whether report box `r` stands for the true box `t` (overlap as the tour
