@@ -60,7 +60,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 10)]
     prior_count: u32,
     /// Smart initialisation: prior value of preferred actions (default: the
-    /// problem's, see docs/results.md (section 1)).
+    /// problem's, see docs/results.md, "Settings" in section 1).
     #[arg(long)]
     prior_value: Option<f64>,
     /// Particles of the root belief.

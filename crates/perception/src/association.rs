@@ -32,10 +32,10 @@ pub struct AssociationConfig {
     /// Points needed on an octant's patches for it to count as seen. One:
     /// the planner predicts a cell seen when any of a few sample points of its
     /// patches is visible (`world::visibility::visible_cells`), and a patch
-    /// seen at a grazing angle or past an occluder gives only a point or two.
-    /// With 3, a fifth of the cells the planner predicted seen were not
-    /// reported on hidden_2/hidden_3 episodes, and the planner repeated views
-    /// (lift up, lift down) that it expected to complete a target's cells.
+    /// seen at a grazing angle or past an occluder gives only a point or two;
+    /// with more, cells the planner predicted seen went unreported and it
+    /// repeated views it expected to complete a target's cells (see
+    /// docs/results.md, "Sensor model").
     pub min_cell_points: usize,
     /// Margin by which boxes are grown when collecting their frame points (m).
     pub box_margin: f32,

@@ -148,7 +148,8 @@ pub fn split_target(
     // the candidate's other colours (a cup's less target-like patches and
     // shading) lie inside its box: objects do not interpenetrate, so they are
     // the candidate's, and left in the rest they would stretch the rest's
-    // box over the candidate (hidden_4: 98 % overlap, no split)
+    // box over the candidate, and the split's overlap guard would refuse it
+    // (hidden_4's cup behind the bottles)
     let grown = cand_box.half + Vector3::repeat(cfg.absorb_margin);
     let (inside, rest): (Vec<usize>, Vec<usize>) = members
         .iter()

@@ -66,8 +66,9 @@ pub fn frame_points(
 /// `max(tol_k z^2, min_tol)` of its own.
 ///
 /// Why: the sensor's noise grows as `z^2` (sigma 1.8 cm at 3.5 m), and fused
-/// far views made object clouds 4 cm thicker than the object on each side:
-/// boxes too deep to grasp (hidden_3's book, 5 cm deep, measured 13 cm).
+/// far views made object clouds thicker than the object on each side:
+/// boxes too deep to grasp (hidden_3's book; see docs/results.md, "Depth
+/// smoothing and the grasp approach").
 /// Neighbours across a depth edge (another surface) are left out, so edges
 /// stay sharp. Inverse depth is linear in the pixel coordinates on any plane,
 /// so the fit is exact for planes seen at any angle and with a one-sided

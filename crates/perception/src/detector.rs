@@ -87,24 +87,24 @@ pub struct DetectorConfig {
     pub unmatched_semantic: f32,
     /// Calibration of the combined score `c = (s^d + s^y) / 2` (a sub-image
     /// with SIFT features) into the reported probability, clamped to
-    /// `[score_min, 1 - score_min]`: the raw combination of the target lies at
-    /// 0.26-0.51 and that of other objects below 0.14 (objects_2..10 tours,
-    /// 3 episodes each), so the raw value is rarely above 0.5 and the
-    /// belief's logit would count every sighting of the target as evidence
-    /// against it. See docs/results.md (section 4).
+    /// `[score_min, 1 - score_min]`: the raw combination of the target is
+    /// rarely above 0.5, so without it the belief's logit would count every
+    /// sighting of the target as evidence against it. Fitted class-balanced
+    /// on the objects_* episodes: see docs/results.md, "Scores and their
+    /// calibration".
     pub calib_combined: Calibration,
     /// Calibration of `s^y` alone (a sub-image with fewer than `min_features`
-    /// features): there the target's `s^y` lies at 0.62-0.90 and the others'
-    /// below 0.21, on another scale than the combination. Class-balanced
-    /// logistic fits on the objects_* episodes, checked on hidden_*.
+    /// features): `s^y` alone lies on another scale than the combination, so
+    /// one calibration for both made partial views of other objects look like
+    /// the target. Class-balanced logistic fits on the objects_* episodes,
+    /// checked on hidden_*: see docs/results.md, "Scores and their calibration".
     pub calib_semantic: Calibration,
     pub score_min: f32,
-    /// Width of the size prior's log-ratio Gaussian ([`size_prior`]). 0.4:
-    /// a fused box is often a centimetre or three larger than its object
-    /// (points just behind a can seen from afar made hidden_2's can 10 cm deep
-    /// instead of 6.6), and at 0.3 that alone scored the target 0.2 and made
-    /// it an obstacle. Tour scores are the same at 0.3 and 0.4 (ROC area 1.000);
-    /// 40 hidden_2 episodes succeeded in 70 % at 0.3 and 88 % at 0.4.
+    /// Width of the size prior's log-ratio Gaussian ([`size_prior`]). Wide
+    /// enough that a fused box a few centimetres larger than its object
+    /// (points just behind a can seen from afar) does not by itself score the
+    /// target low and make it an obstacle, without hurting the tour scores:
+    /// see docs/results.md, "Scores and their calibration".
     pub size_sigma: f32,
 }
 

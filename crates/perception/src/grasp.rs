@@ -90,7 +90,9 @@ pub struct GraspConfig {
     /// as wide as the opening (hidden_2's 0.10 m box_front, 0.10 m gripper) got
     /// no antipodal pair at all and r_move 0.
     pub opening_tolerance: f32,
-    /// Also try a level approach across the closing axis (off: measured no gain).
+    /// Also try a level approach across the closing axis (off: more accurate
+    /// r_move but no better episodes; see docs/results.md, "Depth smoothing
+    /// and the grasp approach").
     pub level_approach: bool,
 }
 
@@ -342,8 +344,9 @@ pub fn kmeans_representatives<R: Rng + ?Sized>(
 /// Reach and a free approach from base configuration `pose`. Reach is that
 /// of the object's box centre `target`, as the robot model's `can_grasp`
 /// (and so the planner's reach mask and the simulator) judge it: testing
-/// each grasp's own centre made a book at the edge of the reach sphere 40 %
-/// movable to the planner, which had already checked its reach (hidden_3).
+/// each grasp's own centre made an object at the edge of the reach sphere
+/// look partly immovable to a planner that had already checked its reach
+/// (see docs/results.md, "Tour accuracy").
 fn grasp_feasible(
     g: &Grasp,
     target: &Point3<f32>,

@@ -81,7 +81,7 @@ impl PointIndex {
 
     /// Whether any point lies within `radius` of `p`. A radius query, not
     /// a nearest-neighbour one: for points far from the cloud the bounded
-    /// ball prunes at once (measured: 0.17 us against 12 us per query).
+    /// ball prunes at once, far cheaper than a nearest-neighbour search.
     #[inline]
     pub fn any_within(&self, p: &Point3<f32>, radius: f32) -> bool {
         let mut hit = false;

@@ -305,8 +305,8 @@ impl Pipeline {
     /// judges from the visited poses only; but the planner's
     /// `remove_object_i` checks reach separately (MODEL.md section 2) and
     /// reads `r_move` as "graspable once within reach", so an object seen
-    /// from afar only would otherwise be reported immovable (measured: median
-    /// r_move 0.00 for objects of true move-ability 0.9 on the built-in tours).
+    /// from afar only would otherwise be reported immovable (as movable
+    /// objects on the built-in tours were).
     pub fn set_grasp_poses(&mut self, poses: Vec<BasePose>) {
         self.grasp_poses = poses;
     }

@@ -1,5 +1,5 @@
 //! Timing of the whole pipeline on synthetic frames of the demo scene, for
-//! `docs/results.md (section 4)`, the benches and (later) `gpomcp bench`.
+//! docs/results.md ("Time per frame"), the benches and (later) `gpomcp bench`.
 
 use nalgebra::{Point3, Vector3};
 

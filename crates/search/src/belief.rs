@@ -39,9 +39,9 @@ pub struct KnownObject {
 
 /// Chance that a grasp of a movable object fails anyway: the arm's reach is
 /// checked from the waypoint, but the base lands with localization error
-/// (hidden_3's book sits 2.6 cm inside reach: about 15 % of its grasps fail
-/// on reach alone), so one failure must not make an object immovable for
-/// good.
+/// (an object just inside reach is sometimes out of it), so one failure must
+/// not make an object immovable for good: see docs/results.md, "Grasp
+/// failures".
 pub const GRASP_FAILS_IF_MOVABLE: f32 = 0.25;
 
 impl KnownObject {

@@ -71,7 +71,8 @@ impl PlannerKind {
 }
 
 /// A set of model choices: ours, or the appendix's where they differ
-/// (MODEL.md sections 3 and 6; measured in docs/results.md).
+/// (MODEL.md sections 3 and 6; measured in docs/results.md, "gpomcp_m on
+/// every built-in scene").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
@@ -127,15 +128,17 @@ pub struct EpisodeConfig {
     pub delta_g: f32,
     /// UCB1 exploration constant: 5000, a twentieth of `R_max - R_wrong`,
     /// fitted on the held-out tuning scenes (`scenarios/tuning/`), not on the
-    /// built-in ones it is reported on (docs/results.md, section 3).
+    /// built-in ones it is reported on (docs/results.md, "Tuning, on held-out
+    /// scenes only").
     pub exploration: f64,
     /// Belief-difference weight `C_b` (used by `gpomcp_m` only).
     pub c_b: f64,
     pub rollout: RolloutPolicy,
     /// Rollouts stop once `gamma^depth` falls below this (Algorithm 6's `C_r`).
-    /// 0.3 (depth 23 at gamma 0.95) rather than 0.01 (depth 90): equal success
-    /// per simulation on hidden_2/3 at 1.75x the simulations per second
-    /// (docs/results.md), which is what a time budget buys.
+    /// 0.3 (depth 23 at gamma 0.95) rather than 0.01 (depth 90): the longer
+    /// rollouts bought no success per simulation, and shorter ones buy more
+    /// simulations in a time budget (docs/results.md, "Rollout cut-off and
+    /// rollout policy").
     pub rollout_cutoff: f64,
     /// Root-parallel trees.
     pub threads: usize,

@@ -16,17 +16,17 @@ use crate::robot::SensorFrame;
 /// Spacing of the prior-map cloud (m).
 pub const MAP_SPACING: f32 = 0.02;
 /// [`crate::SearchParams::min_cells_seen`] when planning with this
-/// perception: on the built-in tours (`eval_tables`) views showing 1-2 of an
-/// object's cells found it 26 % of the time, views showing 3 or more 97 %.
-/// Over 160 hidden_3 episodes per setting: 95 successes with 1 (the
-/// oracle's model), 93 with 2, 103 with 3, 92 with 4 (docs/results.md
-/// section 4, fifth session).
+/// perception: the fewest of an object's cells a view must show for the
+/// planner to count the object seen, since the pipeline rarely detects an
+/// object from a sliver of one or two cells (the oracle reports any sliver,
+/// and keeps 1): see docs/results.md, "Sensor model".
 pub const MIN_CELLS_SEEN: u32 = 3;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
-/// Their size: at 160x120 (40 deg hfov, 0.6 m) the target covers about 30 px
-/// and SIFT on rendered frames is at chance (ROC area 0.53-0.62); at 480x360 it
-/// covers about 90 px (see docs/results.md (section 4)).
+/// Their size: large enough that the target covers enough pixels in the
+/// reference views for SIFT to find features on it (at a third of this size
+/// SIFT on rendered frames was at chance; measured in docs/results.md as it
+/// was before commit 9edbba8).
 pub const REFERENCE_SIZE: (u32, u32) = (480, 360);
 
 /// What the user tells the robot the target is: its class with the nominal

@@ -24,8 +24,9 @@ pub enum RolloutPolicy {
     /// the one whose resulting view sees the most of the particle's target
     /// cells still below `C_t` (an informed rollout that uses the particle's
     /// hidden target, as QMDP-style rollouts do); otherwise at random.
-    /// Measured: no better than `DeclareOrMove` per simulation on hidden_2/3
-    /// and 3x slower (docs/results.md), so not the default.
+    /// Measured no better than `DeclareOrMove` per simulation and several
+    /// times slower, so not the default (docs/results.md, "Rollout cut-off
+    /// and rollout policy").
     TargetSeeking,
     /// Declare when the rule holds, else drive towards the configuration
     /// that sees the most of the particle's target cells still below `C_t`

@@ -18,9 +18,7 @@ pub const MAX_SCENE_BYTES: u64 = 1 << 20;
 
 /// Largest room side (m). The point-cloud pipeline samples the prior map's
 /// floor and walls every 2 cm, so its memory and time grow with the floor
-/// area: measured on hidden_1 with `--perception pointcloud --sims 100` and
-/// two steps, a 6 m room took 1.4 s and 39 MB, 20 m 4.0 s and 95 MB, 50 m
-/// 27 s and 358 MB, 100 m did not finish a step in 100 s (1.2 GB). Rooms of
+/// area (measured: docs/results.md, section 5, the "room" row). Rooms of
 /// the paper's kind are under 10 m, so the bound costs nothing real.
 pub const MAX_ROOM_SIDE: f32 = 20.0;
 /// Tallest room (m); walls are sampled like the floor.
@@ -51,14 +49,15 @@ pub const MAX_FURNITURE: usize = 64;
 /// Most boards of one shelf.
 pub const MAX_SHELF_BOARDS: usize = 16;
 /// Most camera pixels (width x height): a 2048 x 2048 frame, 55 times the
-/// default 320 x 240 (which the point-cloud pipeline takes 43 ms for).
+/// default 320 x 240 (the pipeline's cost per frame: docs/results.md, "Time
+/// per frame").
 pub const MAX_CAMERA_PIXELS: u64 = 2048 * 2048;
 /// Largest camera side (pixels).
 pub const MAX_CAMERA_SIDE: u32 = 4096;
 
-/// Most simulations per planning step. At about 50k object-search
-/// simulations per second this is a few minutes per step; the paper's 60 s
-/// budget is a few million.
+/// Most simulations per planning step: minutes per step at the object
+/// search's rate (docs/results.md, "Does reuse pay?", the time-budget table);
+/// the paper's 60 s budget is a few million.
 pub const MAX_SIMS: u64 = 10_000_000;
 /// Longest planning time per step (ms): ten minutes, ten times the paper's.
 pub const MAX_TIME_MS: u64 = 600_000;

@@ -866,8 +866,8 @@ fn build_target_size(src: &Src, t: &RawTarget) -> Result<crate::classes::ClassSi
 /// MODEL.md section 8's fairness rule: every one of the target's 8 cells
 /// must be seen from some configuration, after removing the objects the
 /// robot can grasp where needed; otherwise no episode can ever declare the
-/// target and each would fail after `max_steps`. Costs about 0.1 ms on the
-/// built-in scenes (162 configurations).
+/// target and each would fail after `max_steps`. Cheap against loading a
+/// scene (docs/results.md, section 5).
 fn check_target_coverage(src: &Src, scene: &Scene, raw: &RawObject) -> Result<(), SceneError> {
     let cov = crate::analysis::target_coverage(scene);
     let unseen = crate::analysis::unseen_cells(&cov);
