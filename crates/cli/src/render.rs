@@ -146,6 +146,26 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `render --view reference`: the reference views into the folder `dir`.
+fn write_references(scene: &Scene, dir: &std::path::Path) -> anyhow::Result<()> {
+    let views = search::pointcloud::reference_views(scene)
+        .with_context(|| format!("reference views of scene '{}'", scene.name))?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    for (k, v) in views.iter().enumerate() {
+        let p = dir.join(format!("reference_{k}.png"));
+        v.save_png(&p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    println!(
+        "wrote {} reference views of the target ({} '{}') to {}",
+        views.len(),
+        scene.target_class,
+        scene.target_object().name,
+        dir.display()
+    );
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,24 +190,4 @@ mod tests {
         let e = check_scale(1000.0, &big).expect_err("too big").to_string();
         assert!(e.contains("at most 67108864 pixels"), "{e}");
     }
-}
-
-/// `render --view reference`: the reference views into the folder `dir`.
-fn write_references(scene: &Scene, dir: &std::path::Path) -> anyhow::Result<()> {
-    let views = search::pointcloud::reference_views(scene)
-        .with_context(|| format!("reference views of scene '{}'", scene.name))?;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    for (k, v) in views.iter().enumerate() {
-        let p = dir.join(format!("reference_{k}.png"));
-        v.save_png(&p)
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    println!(
-        "wrote {} reference views of the target ({} '{}') to {}",
-        views.len(),
-        scene.target_class,
-        scene.target_object().name,
-        dir.display()
-    );
-    Ok(())
 }

@@ -109,6 +109,9 @@ pub fn remove_map_explained(
 /// whenever localization is off by more than about 6 mm. `d` grows with the
 /// squared distance from `camera` as `noise_k r^2` where that is larger
 /// (depth noise; board tops 3 m away otherwise leave specks that join objects).
+// Each argument is one of the stage's inputs (cloud, kept set, map, normals,
+// camera, thresholds); a struct would only rename them at the one caller.
+#[allow(clippy::too_many_arguments)]
 pub fn remove_map_explained_planes(
     points: &[Point3<f32>],
     idx: &mut Vec<usize>,

@@ -103,8 +103,8 @@ impl VoxelCloud {
             }
             c.sum += p.coords;
             if with_color {
-                for k in 0..3 {
-                    c.rgb[k] += colors[i][k] as u32;
+                for (acc, &ch) in c.rgb.iter_mut().zip(&colors[i]) {
+                    *acc += ch as u32;
                 }
             }
             c.count += 1;

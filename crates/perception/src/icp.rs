@@ -430,7 +430,8 @@ fn p2l_planar(p: &Pairs) -> Option<Isometry3<f32>> {
     // the least-squares step along the others is noise (measured on rendered
     // frames: 2.8 cm -> 4.9 cm). Directions whose eigenvalue is below
     // `DEGENERATE_RATIO` of the largest are left unchanged.
-    if !(a.trace() > 0.0) {
+    // also refuses a NaN trace
+    if a.trace().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let eig = nalgebra::SymmetricEigen::new(a);

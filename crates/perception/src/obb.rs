@@ -176,10 +176,10 @@ pub fn fit_obox(
         return Err(PerceptionError::EmptyCloud("obb: non-finite cluster"));
     }
     let probe = Point3::new(r.center.x, r.center.y, zlo);
-    if let Some(s) = ws.and_then(|w| w.support_below(&probe, cfg.support_margin, 0.0)) {
-        if zlo - s.z <= cfg.support_tolerance {
-            zlo = s.z;
-        }
+    if let Some(s) = ws.and_then(|w| w.support_below(&probe, cfg.support_margin, 0.0))
+        && zlo - s.z <= cfg.support_tolerance
+    {
+        zlo = s.z;
     }
     let half = Vector3::new(r.half.x, r.half.y, (zhi - zlo) / 2.0).map(|h| h.max(cfg.min_half));
     Ok(OBox {

@@ -13,14 +13,14 @@ pub fn write_ply(
     points: &[Point3<f32>],
     colors: Option<&[[u8; 3]]>,
 ) -> Result<(), PerceptionError> {
-    if let Some(c) = colors {
-        if c.len() != points.len() {
-            return Err(PerceptionError::InvalidConfig(format!(
-                "{} colours for {} points",
-                c.len(),
-                points.len()
-            )));
-        }
+    if let Some(c) = colors
+        && c.len() != points.len()
+    {
+        return Err(PerceptionError::InvalidConfig(format!(
+            "{} colours for {} points",
+            c.len(),
+            points.len()
+        )));
     }
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     write_ply_to(&mut w, points, colors)?;

@@ -1463,6 +1463,9 @@ impl Perceiver for Recording<'_> {
 /// Class-balanced logistic regression of the label on one score (Newton's
 /// method with a weak ridge so that separable data stay finite): slope,
 /// centre, and the two class counts.
+/// One detection of `diag_scores`: (on the target, SIFT features, s^d, s^y, calibrated score).
+type ScoreRow = (bool, usize, f32, f32, f32);
+
 fn balanced_logistic_fit(raw: &[(f64, bool)]) -> (f64, f64, usize, usize) {
     let (np, nn) = (
         raw.iter().filter(|r| r.1).count(),
@@ -1507,7 +1510,7 @@ fn diag_scores() {
         .split(',')
         .flat_map(|s| (0..seeds).map(move |k| (s.to_string(), 1 + k)))
         .collect();
-    let rows: Vec<(String, Vec<(bool, usize, f32, f32, f32)>)> = jobs
+    let rows: Vec<(String, Vec<ScoreRow>)> = jobs
         .par_iter()
         .map(|(name, seed)| {
             let scene = Scene::builtin(name).unwrap();

@@ -46,6 +46,11 @@ pub fn class_color(class: &str) -> [u8; 3] {
     [c.0, c.1, c.2]
 }
 
+/// A pixel position `(column, row)`.
+type Px = (i32, i32);
+/// A closed outline in pixels.
+type Outline = Vec<Px>;
+
 /// A top-down canvas over a scene's room: world metres -> pixels, y up.
 pub struct TopDown {
     width: u32,
@@ -127,7 +132,7 @@ impl TopDown {
             self.to_px(scene.room.max.x, scene.room.max.y),
             self.to_px(scene.room.min.x, scene.room.max.y),
         ];
-        let mut furn: Vec<(Vec<(i32, i32)>, String, (i32, i32))> = Vec::new();
+        let mut furn: Vec<(Outline, String, Px)> = Vec::new();
         for f in &scene.furniture {
             let hull = f.hull();
             let c = self.to_px(hull.center.x, hull.center.y);
@@ -307,7 +312,7 @@ impl TopDown {
         cell: f32,
     ) -> Result<(), PictureError> {
         let half = cell.max(0.001) / 2.0;
-        let rects: Vec<((i32, i32), (i32, i32), RGBColor)> = cells
+        let rects: Vec<(Px, Px, RGBColor)> = cells
             .iter()
             .filter(|(p, v)| p.x.is_finite() && p.y.is_finite() && v.is_finite())
             .map(|(p, v)| {

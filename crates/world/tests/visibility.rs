@@ -194,7 +194,7 @@ fn grid_queries_agree() {
     let mut out2 = Vec::new();
     let mut seen_any = 0;
     for (k, v) in s.robot.all_views().iter().enumerate() {
-        let active = if k % 2 == 0 { ALL } else { 0b1010_1010_10 };
+        let active = if k % 2 == 0 { ALL } else { 0b10_1010_1010 };
         visible_grid_cells(v, &g, &occ, &boxes, active, &mut out);
         let brute: Vec<u32> = (0..g.len() as u32)
             .filter(|&i| grid_cell_visible(v, &g, i as usize, &occ, &boxes, active))
