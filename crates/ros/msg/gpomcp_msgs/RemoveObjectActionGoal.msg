@@ -1,0 +1,3 @@
+Header header
+actionlib_msgs/GoalID goal_id
+RemoveObjectGoal goal

@@ -1,0 +1,3 @@
+Header header
+actionlib_msgs/GoalStatus status
+RemoveObjectResult result
