@@ -11,6 +11,7 @@ mod folder;
 mod merge;
 mod render;
 mod report;
+mod ros;
 mod run;
 mod table;
 mod trials;
@@ -39,6 +40,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Draw a scene: top-down map, camera colour or depth image.
     Render(render::RenderArgs),
+    /// A simulated Fetch on a ROS 1 master, serving a real Fetch's topics and actions.
+    SimRos(ros::SimRosArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,6 +51,7 @@ fn main() -> std::process::ExitCode {
         Command::Experiment(args) => experiment::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Render(args) => render::run(args),
+        Command::SimRos(args) => ros::sim_ros(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -265,6 +265,11 @@ pub struct RunArgs {
     /// Print only the final summary.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Robot: `sim` (in process) or `ros` (a ROS 1 robot; needs the `ros` feature).
+    #[arg(long, value_enum, default_value = "sim")]
+    pub robot: crate::ros::RobotKind,
+    #[command(flatten)]
+    pub ros: crate::ros::RosArgs,
 }
 
 pub fn parse_planner(s: &str) -> Result<PlannerKind, String> {
@@ -287,6 +292,9 @@ pub fn slug(s: &str) -> String {
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    if args.robot == crate::ros::RobotKind::Ros {
+        return crate::ros::run(args);
+    }
     anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
     let scene = load_scene(&args.scenario)?;
     let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;

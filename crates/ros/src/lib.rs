@@ -16,5 +16,12 @@ pub mod msgs;
 pub mod profile;
 pub mod tf;
 
+#[cfg(feature = "ros")]
+pub mod bridge;
+#[cfg(feature = "ros")]
+pub mod node;
+#[cfg(feature = "ros")]
+pub mod simfetch;
+
 
 pub use profile::{ProfileError, RobotProfile};

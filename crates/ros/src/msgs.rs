@@ -32,6 +32,27 @@ macro_rules! ros_message {
     };
 }
 
+/// Decodes one TCPROS message (4-byte little-endian length, then the
+/// fields). The length must match the bytes given: the deserialiser trusts
+/// it to bound every array it allocates, so a forged length must never
+/// reach it (roslibrust's transport reads exactly that many bytes; this
+/// check makes the same true of bytes from anywhere else).
+pub fn from_wire<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
+    let Some(head) = bytes.get(..4) else {
+        return Err(format!("{} bytes: shorter than the 4-byte length", bytes.len()));
+    };
+    let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+    if n != bytes.len() - 4 {
+        return Err(format!("length field says {n} bytes, {} follow", bytes.len() - 4));
+    }
+    roslibrust_serde_rosmsg::from_slice(bytes).map_err(|e| e.to_string())
+}
+
+/// Encodes one message as TCPROS sends it.
+pub fn to_wire<T: Serialize>(m: &T) -> Result<Vec<u8>, String> {
+    roslibrust_serde_rosmsg::to_vec(m).map_err(|e| e.to_string())
+}
+
 /// A message type's ROS identity, available without roslibrust.
 pub trait RosType {
     const NAME: &'static str;

@@ -91,8 +91,10 @@ impl Rigid {
 struct Link {
     parent: String,
     is_static: bool,
-    /// Oldest first.
-    history: VecDeque<(Time, Rigid)>,
+    /// Oldest first: (first stamp, last stamp, transform). Repeats of one
+    /// transform extend its entry, so a robot standing still for minutes
+    /// (republishing the same pose) keeps its whole history in one entry.
+    history: VecDeque<(Time, Time, Rigid)>,
 }
 
 /// Stamped transforms by child frame.
@@ -155,8 +157,15 @@ impl TfBuffer {
         }
         // Keep the history sorted by stamp; out-of-order arrivals are inserted in place.
         let stamp = t.header.stamp;
-        let pos = link.history.partition_point(|(s, _)| *s <= stamp);
-        link.history.insert(pos, (stamp, rigid));
+        if let Some(last) = link.history.back_mut()
+            && last.2 == rigid
+            && stamp >= last.1
+        {
+            last.1 = stamp;
+            return Ok(());
+        }
+        let pos = link.history.partition_point(|(s, _, _)| *s <= stamp);
+        link.history.insert(pos, (stamp, stamp, rigid));
         while link.history.len() > HISTORY {
             link.history.pop_front();
         }
@@ -210,15 +219,15 @@ impl TfBuffer {
             });
         };
         match at {
-            _ if link.is_static => Ok(last.1),
-            None => Ok(last.1),
+            _ if link.is_static => Ok(last.2),
+            None => Ok(last.2),
             Some(at) => {
-                if last.0 < at {
+                if last.1 < at {
                     return Err(TfError::NotYet {
                         parent: link.parent.clone(),
                         child: child.into(),
                         at: at.as_secs_f64(),
-                        latest: last.0.as_secs_f64(),
+                        latest: last.1.as_secs_f64(),
                     });
                 }
                 if first.0 > at {
@@ -229,8 +238,8 @@ impl TfBuffer {
                         oldest: first.0.as_secs_f64(),
                     });
                 }
-                let i = link.history.partition_point(|(s, _)| *s <= at);
-                Ok(link.history[i - 1].1)
+                let i = link.history.partition_point(|(s, _, _)| *s <= at);
+                Ok(link.history[i - 1].2)
             }
         }
     }
@@ -238,10 +247,23 @@ impl TfBuffer {
     /// `target <- source` composed in f32, left to right from the target,
     /// the order in which `world::robot::camera_pose` composes the chain.
     pub fn lookup_f32(&self, target: &str, source: &str, at: Option<Time>) -> Result<Isometry3<f32>, TfError> {
+        self.lookup_from(Isometry3::identity(), target, source, at)
+    }
+
+    /// `start * (target <- source)`, multiplied link by link onto `start`
+    /// (float products do not associate: this is the order that reproduces
+    /// `world::robot::camera_pose` bit for bit from the base pose).
+    pub fn lookup_from(
+        &self,
+        start: Isometry3<f32>,
+        target: &str,
+        source: &str,
+        at: Option<Time>,
+    ) -> Result<Isometry3<f32>, TfError> {
         Ok(self
             .chain(target, source, at)?
             .iter()
-            .fold(Isometry3::identity(), |acc, r| acc * r.to_f32()))
+            .fold(start, |acc, r| acc * r.to_f32()))
     }
 
     /// The floor projection `(x, y, yaw)` of `target <- source` (the base's
