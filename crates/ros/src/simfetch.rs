@@ -548,18 +548,18 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
                     - std::f64::consts::PI;
                 d / 0.5 + dyaw.abs() / 1.0 + 0.5
             });
-            finish(
+            let (h, st) = finish(
                 sim,
                 pubs,
                 &p.move_base_action,
                 &id,
                 ordinal,
                 target.map(|i| (Command::MoveBase(i), secs)),
-                |h, s| MoveBaseActionResult::new(h, s, MoveBaseResult {}),
-                |pubs, r| Box::pin(async move { pubs.mb_result.publish(&r).await.map_err(|e| e.to_string()) }),
                 Some(g.goal.target_pose.clone()),
             )
-            .await
+            .await?;
+            let r = MoveBaseActionResult::new(h, st, MoveBaseResult {});
+            pubs.mb_result.publish(&r).await.map_err(|e| e.to_string())
         }
         Job::Torso(g) => {
             let id = g.goal_id.clone();
@@ -570,18 +570,9 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
                     let cur = m.lifts[sim.lock().robot.conf.lift];
                     (Command::MoveLift(k), ((m.lifts[k] - cur).abs() / 0.1) as f64 + 0.3)
                 });
-            finish(
-                sim,
-                pubs,
-                &p.torso_action,
-                &id,
-                ordinal,
-                cmd,
-                |h, s| FollowJointTrajectoryActionResult::new(h, s, FollowJointTrajectoryResult::default()),
-                |pubs, r| Box::pin(async move { pubs.torso_result.publish(&r).await.map_err(|e| e.to_string()) }),
-                None,
-            )
-            .await
+            let (h, st) = finish(sim, pubs, &p.torso_action, &id, ordinal, cmd, None).await?;
+            let r = FollowJointTrajectoryActionResult::new(h, st, FollowJointTrajectoryResult::default());
+            pubs.torso_result.publish(&r).await.map_err(|e| e.to_string())
         }
         Job::Head(g) => {
             let id = g.goal_id.clone();
@@ -593,39 +584,19 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
                     let h = m.heads[j];
                     (Command::MoveHead(j), ((h.pan - cur.pan).abs().max((h.tilt - cur.tilt).abs()) / 1.5) as f64 + 0.3)
                 });
-            finish(
-                sim,
-                pubs,
-                &p.head_action,
-                &id,
-                ordinal,
-                cmd,
-                |h, s| FollowJointTrajectoryActionResult::new(h, s, FollowJointTrajectoryResult::default()),
-                |pubs, r| Box::pin(async move { pubs.head_result.publish(&r).await.map_err(|e| e.to_string()) }),
-                None,
-            )
-            .await
+            let (h, st) = finish(sim, pubs, &p.head_action, &id, ordinal, cmd, None).await?;
+            let r = FollowJointTrajectoryActionResult::new(h, st, FollowJointTrajectoryResult::default());
+            pubs.head_result.publish(&r).await.map_err(|e| e.to_string())
         }
         Job::Remove(g) => {
             let id = g.goal_id.clone();
             let ordinal = next_goal(sim);
             let cmd = action::goal_box(&g.goal.pose, &g.goal.size, &p.map_frame).map(|b| (Command::Remove(b), 8.0));
-            finish(
-                sim,
-                pubs,
-                &p.remove_action,
-                &id,
-                ordinal,
-                cmd,
-                |h, s| {
-                    let removed = s.status == msgs::status::SUCCEEDED;
-                    let message = if removed { String::new() } else { s.text.clone() };
-                    RemoveObjectActionResult::new(h, s, RemoveObjectResult { removed, message })
-                },
-                |pubs, r| Box::pin(async move { pubs.remove_result.publish(&r).await.map_err(|e| e.to_string()) }),
-                None,
-            )
-            .await
+            let (h, st) = finish(sim, pubs, &p.remove_action, &id, ordinal, cmd, None).await?;
+            let removed = st.status == msgs::status::SUCCEEDED;
+            let message = if removed { String::new() } else { st.text.clone() };
+            let r = RemoveObjectActionResult::new(h, st, RemoveObjectResult { removed, message });
+            pubs.remove_result.publish(&r).await.map_err(|e| e.to_string())
         }
     }
 }
@@ -644,26 +615,24 @@ fn next_goal(sim: &Sim) -> u64 {
     st.goals
 }
 
-type SendFut<'a> = std::pin::Pin<Box<dyn std::future::Future<Output = Result<(), String>> + std::marker::Send + 'a>>;
-
-#[allow(clippy::too_many_arguments)]
-async fn finish<R: ActionResult>(
+/// Runs one goal to its end: rejected at once when `cmd` is `Err`, else
+/// active for its duration, then aborted (fault injection, failed grasp)
+/// or succeeded. Publishes the new TF; returns the result's header and
+/// status for the caller to publish with its payload.
+async fn finish(
     sim: &Arc<Sim>,
     pubs: &Arc<Pubs>,
     ns: &str,
     id: &GoalID,
     ordinal: u64,
     cmd: Result<(Command, f64), String>,
-    make: impl Fn(Header, GoalStatus) -> R,
-    send: impl for<'a> Fn(&'a Pubs, R) -> SendFut<'a>,
     feedback: Option<PoseStamped>,
-) -> Result<(), String> {
+) -> Result<(Header, GoalStatus), String> {
     let (cmd, secs) = match cmd {
         Ok(c) => c,
         Err(why) => {
             delay(sim).await;
-            let r = make(action::header("", Time::now()), status(id, msgs::status::REJECTED, why));
-            return send(pubs, r).await;
+            return Ok((action::header("", Time::now()), status(id, msgs::status::REJECTED, why)));
         }
     };
     sim.lock().active.push((ns.to_string(), status(id, msgs::status::ACTIVE, "")));
@@ -678,19 +647,19 @@ async fn finish<R: ActionResult>(
     tokio::time::sleep(pace(sim, secs)).await;
     let abort = sim.opts.abort_goals.contains(&ordinal);
     let step = if abort { Step::Idle } else { Step::Command(cmd) };
-    // A failed grasp is an aborted goal, as a real grasping stack reports it.
     let (stamp, frame, tf) = complete(sim, step);
     sim.lock().active.retain(|(_, s)| s.goal_id.id != id.id);
+    // A failed grasp is an aborted goal, as a real grasping stack reports it.
     let st = if abort {
         status(id, msgs::status::ABORTED, format!("goal {ordinal} aborted (fault injection)"))
     } else if frame.as_ref().and_then(|f| f.removed) == Some(false) {
         status(id, msgs::status::ABORTED, "grasp failed")
-    } else if frame.is_none() || abort {
+    } else if frame.is_none() {
         status(id, msgs::status::ABORTED, "the simulator refused the command")
     } else {
         status(id, msgs::status::SUCCEEDED, "")
     };
     delay(sim).await;
     pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
-    send(pubs, make(action::header("", stamp), st)).await
+    Ok((action::header("", stamp), st))
 }
