@@ -167,16 +167,22 @@ impl Ros {
         while child.try_wait().ok().flatten().is_none() && t.elapsed() < Duration::from_secs(secs) {
             std::thread::sleep(Duration::from_millis(50));
         }
-        let _ = signal(&child, "INT");
-        std::thread::sleep(Duration::from_millis(300));
-        let _ = child.kill();
+        if child.try_wait().ok().flatten().is_none() {
+            // rostopic hz prints its figures on SIGINT, as on Ctrl-C
+            let _ = signal(&child, "INT");
+            std::thread::sleep(Duration::from_millis(300));
+            let _ = child.kill();
+        }
         let o = child.wait_with_output().expect("tool output");
         format!("{}{}", text(&o.stdout), text(&o.stderr))
     }
 }
 
 fn signal(c: &Child, sig: &str) -> std::io::Result<std::process::ExitStatus> {
-    Command::new("kill").args([&format!("-{sig}"), &c.id().to_string()]).status()
+    Command::new("kill")
+        .args([&format!("-{sig}"), &c.id().to_string()])
+        .stderr(Stdio::null())
+        .status()
 }
 
 fn episode(dir: &Path) -> serde_json::Value {
