@@ -470,6 +470,11 @@ impl RosRobot {
             self.profile.camera_frame.clone(),
         );
         let (near, far) = (self.model.camera.near, self.model.camera.far);
+        let ref_yaw = self
+            .model
+            .waypoints
+            .get(self.conf.waypoint as usize)
+            .map_or(0.0, |w| w.yaw as f64);
         let mut last_problem: Option<String> = None;
         let mut timing = FrameTiming::default();
         let frame = self
@@ -497,6 +502,9 @@ impl RosRobot {
                     .tf
                     .planar(&map, &base, Some(stamp))
                     .and_then(|[x, y, yaw]| {
+                        // The yaw in the branch of the waypoint's (a scene may
+                        // say 3.1416 where TF's quaternion gives -3.14158).
+                        let yaw = yaw + std::f64::consts::TAU * ((ref_yaw - yaw) / std::f64::consts::TAU).round();
                         let b = world::robot::planar(x as f32, y as f32, yaw as f32);
                         Ok(([x as f32, y as f32, yaw as f32], st.tf.lookup_from(b, &base, &cam, Some(stamp))?))
                     });
