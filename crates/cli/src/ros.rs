@@ -178,7 +178,7 @@ mod with_ros {
         let (rejected, last) = robot.rejected();
         if rejected > 0 {
             println!(
-                "bridge: {rejected} received messages refused (last: {})",
+                "bridge: {rejected} received messages refused or skipped (malformed, or dropped by a full queue; last: {})",
                 last.as_deref().unwrap_or("?")
             );
         }
