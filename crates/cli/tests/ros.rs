@@ -264,6 +264,18 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     for topic in ["/gpomcp/markers", "/move_base/goal", "/move_base/result", "/tf", "/head_camera/rgb/camera_info", "visualization_msgs/MarkerArray"] {
         assert!(info.contains(topic), "rosbag info lacks {topic}: {info}");
     }
+    // The markers of every step, read back from the bag by rosbag's Python API:
+    // boxes (CUBE), the guess grid (CUBE_LIST with one colour per cell), the action (TEXT).
+    let read = format!(
+        "import rosbag\nb = rosbag.Bag('{}')\nn = 0\nfor _, m, _ in b.read_messages(topics=['/gpomcp/markers']):\n    n += 1\n    kinds = sorted(set(x.type for x in m.markers))\n    grid = [x for x in m.markers if x.ns == 'guess_grid'][0]\n    text = [x.text for x in m.markers if x.ns == 'action'][0]\n    assert len(grid.points) == len(grid.colors) > 100, len(grid.points)\n    assert text.startswith('step '), text\nprint('markers', n, kinds, text)\n",
+        bag.display()
+    );
+    let out = ros.tool(&["/usr/bin/python3", "-c", &read], 60);
+    let n_steps = a["n_steps"].as_u64().unwrap();
+    let line = out.lines().find(|l| l.starts_with("markers ")).unwrap_or_else(|| panic!("bag markers: {out}"));
+    let n: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert_eq!(n, n_steps, "one MarkerArray per step: {line}");
+    assert!(line.contains("[1, 6, 9]") && line.contains(&format!("step {n_steps}: declare_object")), "{line}");
     // A rospy actionlib client drives the base to W0, and a goal off the
     // roadmap is rejected, not a crash.
     let scene_w0 = waypoint0("hidden_1");
@@ -349,6 +361,7 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     let rest: Vec<String> = lines.map_while(Result::ok).collect();
     let status = child.wait().expect("run ends");
     let took = killed.elapsed();
+    println!("killed robot noticed after {:.1} s", took.as_secs_f64());
     let mut err = String::new();
     use std::io::Read;
     let _ = child.stderr.take().unwrap().read_to_string(&mut err);
