@@ -108,7 +108,7 @@ mod with_ros {
     pub fn run(args: RunArgs) -> anyhow::Result<()> {
         anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
         anyhow::ensure!(
-            args.solver.perception == PerceptionKind::Pointcloud,
+            args.solver.perception_kind() == PerceptionKind::Pointcloud,
             "--robot ros needs --perception pointcloud: the oracle reads simulator truth, which a ROS robot does not send"
         );
         let scene = load_scene(&args.scenario)?;
@@ -128,21 +128,21 @@ mod with_ros {
             &scene,
             &args.scenario,
             &cfg,
-            args.solver.perception,
+            args.solver.perception_kind(),
             !args.no_pictures,
         )?;
         println!(
             "scene {} | planner {} | robot ros at {uri} | perception {} | seed {} | report {}",
             scene.name,
             cfg.planner.name(),
-            args.solver.perception.name(),
+            args.solver.perception_kind().name(),
             cfg.seed,
             dir.display()
         );
         let mut robot = RosRobot::connect(&uri, prof, scene.robot.clone(), scene.robot.start)
             .with_context(|| format!("cannot reach the robot through ROS master {uri}"))?;
         let sink = robot.marker_sink();
-        let mut perceiver = make_perceiver(args.solver.perception, &scene, perception_seed(cfg.seed))?;
+        let mut perceiver = make_perceiver(args.solver.perception_kind(), &scene, perception_seed(cfg.seed))?;
         let quiet = args.quiet;
         let mut marker_errors = 0usize;
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

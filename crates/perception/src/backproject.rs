@@ -63,6 +63,7 @@ impl Default for BackprojectionConfig {
 #[derive(Clone, Copy, Debug)]
 pub struct TargetModel<'a> {
     pub colors: &'a ColorHistogram,
+    /// The largest size the target class allows ([`crate::TargetClass::largest_size`]).
     pub nominal_size: Vector3<f32>,
     pub size_sigma: f32,
 }
@@ -147,7 +148,8 @@ pub fn split_target(
     // the candidate's other colours (a cup's less target-like patches and
     // shading) lie inside its box: objects do not interpenetrate, so they are
     // the candidate's, and left in the rest they would stretch the rest's
-    // box over the candidate (hidden_4: 98 % overlap, no split)
+    // box over the candidate, and the split's overlap guard would refuse it
+    // (hidden_4's cup behind the bottles)
     let grown = cand_box.half + Vector3::repeat(cfg.absorb_margin);
     let (inside, rest): (Vec<usize>, Vec<usize>) = members
         .iter()

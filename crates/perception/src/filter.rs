@@ -109,6 +109,9 @@ pub fn remove_map_explained(
 /// whenever localization is off by more than about 6 mm. `d` grows with the
 /// squared distance from `camera` as `noise_k r^2` where that is larger
 /// (depth noise; board tops 3 m away otherwise leave specks that join objects).
+// Each argument is one of the stage's inputs (cloud, kept set, map, normals,
+// camera, thresholds); a struct would only rename them at the one caller.
+#[allow(clippy::too_many_arguments)]
 pub fn remove_map_explained_planes(
     points: &[Point3<f32>],
     idx: &mut Vec<usize>,
@@ -136,7 +139,8 @@ pub fn remove_map_explained_planes(
                 } else {
                     // the noise runs along the ray: off a plane it moves a point by
                     // its share along the normal, small for a board seen at a grazing
-                    // angle (a whole 4 cm at 3 m cut the lower 40 % off hidden_3's cup)
+                    // angle (the whole noise as the bound cut the bottom off a cup seen
+                    // past a board from across the room)
                     let along_normal = noise * (ray.dot(&n).abs() / r2.sqrt().max(1e-6));
                     (p - map_points[j]).dot(&n).abs() > d.max(along_normal)
                 }

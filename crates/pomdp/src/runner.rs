@@ -1,29 +1,32 @@
 //! A generic episode runner for classic POMDPs: plan, step a "true" state
-//! with the problem, re-root, and take the belief from the child node's
-//! particles plus reinvigoration ([`crate::belief`]).
+//! with the problem, re-root, and update the belief through a
+//! [`BeliefUpdater`] (by default [`ParticleFilter`]: the child node's
+//! particles plus reinvigoration).
 //!
 //! One `seed` fixes an episode: the true state and its transitions use one
 //! generator, the planner another, both derived from the seed.
 
-use crate::belief::{Belief, BeliefTarget, BeliefUpdate};
+use crate::belief::{BeliefUpdate, BeliefUpdater, ParticleFilter};
 use crate::config::{Budget, ConfigError, PlannerConfig};
 use crate::model::Pomdp;
 use crate::planner::{PlanError, Planner};
 use crate::util::{mix_seed, rng_from_seed, uniform_index};
-use core::fmt;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Episode settings.
+/// Episode settings: what one real run may spend, and the default belief
+/// filter's size.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeConfig {
     /// Planning budget per real step.
     pub budget: Budget,
     /// The episode stops after this many real steps if not terminal.
     pub max_steps: usize,
-    /// Particles of the root belief.
+    /// Particles of the root belief ([`run_episode`]'s [`ParticleFilter`];
+    /// [`run_episode_with`] takes its updater as given).
     pub belief_particles: usize,
-    /// Bound on rejection-sampling tries when the node's particles are short.
+    /// Bound on rejection-sampling tries when the node's particles are
+    /// short (of the same default filter).
     pub rejection_tries: usize,
 }
 
@@ -38,7 +41,8 @@ impl Default for EpisodeConfig {
     }
 }
 
-/// What one episode earned and cost.
+/// What one episode earned and cost, for comparing against published
+/// returns and for throughput.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct EpisodeResult {
     /// `sum_t gamma^t r_t`.
@@ -72,43 +76,41 @@ impl EpisodeResult {
     }
 }
 
-/// Why an episode could not run.
-#[derive(Clone, Debug, PartialEq)]
+/// Why an episode could not run; the planner's own error is kept as the
+/// source.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EpisodeError {
     /// The planner refused the configuration.
-    Config(ConfigError),
+    #[error("invalid planner config")]
+    Config(#[from] ConfigError),
     /// Planning failed.
-    Plan(PlanError),
+    #[error("planning failed")]
+    Plan(#[from] PlanError),
 }
 
-impl fmt::Display for EpisodeError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Config(e) => write!(f, "invalid planner config: {e}"),
-            Self::Plan(e) => write!(f, "planning failed: {e}"),
-        }
-    }
-}
-
-impl std::error::Error for EpisodeError {}
-
-impl From<ConfigError> for EpisodeError {
-    fn from(e: ConfigError) -> Self {
-        Self::Config(e)
-    }
-}
-
-impl From<PlanError> for EpisodeError {
-    fn from(e: PlanError) -> Self {
-        Self::Plan(e)
-    }
-}
-
-/// Runs one POMCP episode on `problem` with `cfg`; `seed` fixes it.
+/// Runs one POMCP episode on `problem` with `cfg` and the default
+/// [`ParticleFilter`] of `ep.belief_particles` particles; `seed` fixes it.
 pub fn run_episode<P: Pomdp>(
     problem: Arc<P>,
     cfg: &PlannerConfig,
     ep: &EpisodeConfig,
+    seed: u64,
+) -> Result<EpisodeResult, EpisodeError> {
+    let mut filter = ParticleFilter {
+        particles: ep.belief_particles,
+        rejection_tries: ep.rejection_tries,
+    };
+    run_episode_with(problem, cfg, ep, &mut filter, seed)
+}
+
+/// Runs one POMCP episode whose belief `updater` keeps; `seed` fixes it
+/// (the true state and its transitions, the planner and the updater each
+/// draw from their own generator derived from it).
+pub fn run_episode_with<P: Pomdp, U: BeliefUpdater<P>>(
+    problem: Arc<P>,
+    cfg: &PlannerConfig,
+    ep: &EpisodeConfig,
+    updater: &mut U,
     seed: u64,
 ) -> Result<EpisodeResult, EpisodeError> {
     let started = Instant::now();
@@ -117,7 +119,7 @@ pub fn run_episode<P: Pomdp>(
     let mut belief_rng = rng_from_seed(mix_seed(seed, 3));
     let mut planner = Planner::new(problem.clone(), cfg.clone())?;
     let mut state = problem.sample_initial(&mut world_rng);
-    let mut belief = Belief::from_prior(&*problem, ep.belief_particles, &mut belief_rng);
+    let mut belief = updater.initial(&*problem, &mut belief_rng);
     let gamma = problem.discount();
     let mut out = EpisodeResult::default();
     let mut discount = 1.0;
@@ -130,15 +132,12 @@ pub fn run_episode<P: Pomdp>(
             break;
         }
         let survivors = planner.advance(plan.action, &step.obs).unwrap_or(&[]);
-        let (next, stats) = belief.updated(
+        let (next, stats) = updater.update(
             &*problem,
+            &belief,
             survivors,
             plan.action,
             &step.obs,
-            BeliefTarget {
-                particles: ep.belief_particles,
-                rejection_tries: ep.rejection_tries,
-            },
             &mut belief_rng,
         );
         out.belief.accumulate(&stats);
@@ -160,7 +159,7 @@ pub fn run_random_episode<P: Pomdp>(problem: &P, max_steps: usize, seed: u64) ->
     let mut legal = Vec::new();
     while out.steps < max_steps {
         legal.clear();
-        problem.actions(&state, &mut legal);
+        problem.actions(&state, 0, &mut legal);
         if legal.is_empty() {
             break;
         }
@@ -172,4 +171,90 @@ pub fn run_random_episode<P: Pomdp>(problem: &P, max_steps: usize, seed: u64) ->
     }
     out.elapsed = started.elapsed();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::Belief;
+    use crate::lamps::LampsProblem;
+    use rand::Rng;
+
+    /// The particle filter, counting how often the runner calls it.
+    struct Counting {
+        inner: ParticleFilter,
+        initial: usize,
+        updates: usize,
+    }
+
+    impl<P: Pomdp> BeliefUpdater<P> for Counting {
+        fn initial<R: Rng + ?Sized>(&mut self, problem: &P, rng: &mut R) -> Belief<P::State> {
+            self.initial += 1;
+            BeliefUpdater::<P>::initial(&mut self.inner, problem, rng)
+        }
+
+        fn update<R: Rng + ?Sized>(
+            &mut self,
+            problem: &P,
+            belief: &Belief<P::State>,
+            survivors: &[P::State],
+            a: P::Action,
+            o: &P::Obs,
+            rng: &mut R,
+        ) -> (Belief<P::State>, BeliefUpdate) {
+            self.updates += 1;
+            self.inner.update(problem, belief, survivors, a, o, rng)
+        }
+    }
+
+    fn lamps_episode() -> (PlannerConfig, EpisodeConfig) {
+        let cfg = PlannerConfig {
+            exploration: 20.0,
+            max_depth: 20,
+            ..Default::default()
+        };
+        let ep = EpisodeConfig {
+            budget: Budget::Sims(200),
+            max_steps: 12,
+            belief_particles: 100,
+            rejection_tries: 500,
+        };
+        (cfg, ep)
+    }
+
+    #[test]
+    fn the_runner_keeps_its_belief_through_the_updater() {
+        let (cfg, ep) = lamps_episode();
+        let mut updates = 0;
+        for seed in 0..4 {
+            let plain = run_episode(Arc::new(LampsProblem), &cfg, &ep, seed).unwrap();
+            let mut counting = Counting {
+                inner: ParticleFilter {
+                    particles: ep.belief_particles,
+                    rejection_tries: ep.rejection_tries,
+                },
+                initial: 0,
+                updates: 0,
+            };
+            let with =
+                run_episode_with(Arc::new(LampsProblem), &cfg, &ep, &mut counting, seed).unwrap();
+            let summary = |r: &EpisodeResult| (r.discounted_return, r.steps, r.sims, r.belief);
+            assert_eq!(summary(&with), summary(&plain), "seed {seed}");
+            assert_eq!(counting.initial, 1);
+            // One update after every real step but a terminal one.
+            assert_eq!(counting.updates, with.steps - usize::from(with.terminal));
+            updates += counting.updates;
+        }
+        assert!(updates > 0, "no episode went past its first step");
+    }
+
+    #[test]
+    fn episode_errors_keep_their_cause() {
+        let (cfg, ep) = lamps_episode();
+        let bad = PlannerConfig { threads: 0, ..cfg };
+        let err = run_episode(Arc::new(LampsProblem), &bad, &ep, 1).unwrap_err();
+        assert_eq!(err, EpisodeError::Config(ConfigError::Threads));
+        let source = std::error::Error::source(&err).map(ToString::to_string);
+        assert_eq!(source.as_deref(), Some("threads must be at least 1"));
+    }
 }

@@ -16,18 +16,60 @@ use crate::robot::SensorFrame;
 /// Spacing of the prior-map cloud (m).
 pub const MAP_SPACING: f32 = 0.02;
 /// [`crate::SearchParams::min_cells_seen`] when planning with this
-/// perception: on the built-in tours (`eval_tables`) views showing 1-2 of an
-/// object's cells found it 26 % of the time, views showing 3 or more 97 %.
-/// Over 160 hidden_3 episodes per setting: 95 successes with 1 (the
-/// oracle's model), 93 with 2, 103 with 3, 92 with 4 (docs/results.md
-/// section 4, fifth session).
+/// perception: the fewest of an object's cells a view must show for the
+/// planner to count the object seen, since the pipeline rarely detects an
+/// object from a sliver of one or two cells (the oracle reports any sliver,
+/// and keeps 1): see docs/results.md, "Sensor model".
 pub const MIN_CELLS_SEEN: u32 = 3;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
-/// Their size: at 160x120 (40 deg hfov, 0.6 m) the target covers about 30 px
-/// and SIFT on rendered frames is at chance (ROC area 0.53-0.62); at 480x360 it
-/// covers about 90 px (see docs/results.md (section 4)).
+/// Their size: large enough that the target covers enough pixels in the
+/// reference views for SIFT to find features on it (at a third of this size
+/// SIFT on rendered frames was at chance; measured in docs/results.md as it
+/// was before commit 9edbba8).
 pub const REFERENCE_SIZE: (u32, u32) = (480, 360);
+
+/// What the user tells the robot the target is: its class with the nominal
+/// size and tolerance the scene states (or the class catalogue's), never the
+/// instance's size.
+pub fn target_class(scene: &Scene) -> TargetClass {
+    TargetClass {
+        name: scene.target_class.clone(),
+        nominal_size: scene.target_size,
+        tolerance: scene.target_tolerance,
+    }
+}
+
+/// The target's reference views: the scene's `[target] images` when it
+/// names any (PNG photographs, alpha as matte), else [`REFERENCE_VIEWS`]
+/// studio renders of the target object ([`world::render_reference_views`]),
+/// which know its look but not where it stands or how it is turned.
+pub fn reference_views(scene: &Scene) -> Result<Vec<ReferenceView>, PerceiveError> {
+    let paths = scene.target_image_paths();
+    if !paths.is_empty() {
+        return paths
+            .iter()
+            .map(|p| ReferenceView::load_png(p).map_err(|e| PerceiveError::Pipeline(e.to_string())))
+            .collect();
+    }
+    world::render::render_target_reference(
+        scene,
+        REFERENCE_VIEWS,
+        REFERENCE_SIZE.0,
+        REFERENCE_SIZE.1,
+    )
+    .into_iter()
+    .map(|f| {
+        // the rendered view's depth is the target's matte
+        let mask = f.depth.iter().map(|&d| d > 0.0).collect();
+        RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).map(|image| ReferenceView {
+            image,
+            mask: Some(mask),
+        })
+    })
+    .collect::<Result<Vec<_>, _>>()
+    .map_err(|e| PerceiveError::Pipeline(e.to_string()))
+}
 
 /// The point-cloud pipeline behind the [`Perceiver`] interface.
 pub struct PointCloudPerception {
@@ -66,29 +108,8 @@ impl PointCloudPerception {
             (scene.room.min.x, scene.room.min.y),
             (scene.room.max.x, scene.room.max.y),
         );
-        let refs = world::render::render_target_reference(
-            scene,
-            REFERENCE_VIEWS,
-            REFERENCE_SIZE.0,
-            REFERENCE_SIZE.1,
-        )
-        .into_iter()
-        .map(|f| {
-            // the rendered view's depth is the target's matte
-            let mask = f.depth.iter().map(|&d| d > 0.0).collect();
-            RgbImage::new(f.intrinsics.width, f.intrinsics.height, f.color).map(|image| {
-                ReferenceView {
-                    image,
-                    mask: Some(mask),
-                }
-            })
-        })
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
-        let class = TargetClass {
-            name: scene.target_class.clone(),
-            nominal_size: scene.target_size,
-        };
+        let refs = reference_views(scene)?;
+        let class = target_class(scene);
         let arm = &scene.robot.arm;
         let reach = ReachModel {
             shoulder_height: arm.shoulder_height,
