@@ -12,6 +12,7 @@ mod folder;
 mod merge;
 mod render;
 mod report;
+mod ros;
 mod run;
 mod table;
 mod trials;
@@ -42,6 +43,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Evaluations that score a part against the simulator's truth (`eval sensor-model`).
     Eval(eval::EvalArgs),
+    /// A simulated Fetch on a ROS 1 master, serving a real Fetch's topics and actions.
+    SimRos(ros::SimRosArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -52,6 +55,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(args) => bench::run(args),
         Command::Render(args) => render::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::SimRos(args) => ros::sim_ros(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
