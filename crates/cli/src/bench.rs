@@ -498,7 +498,7 @@ fn peak_mib() -> f64 {
 /// (replays and grow time are paid from the budget), medians over repeats.
 fn search_time_budget(args: &BenchArgs, name: &str) -> anyhow::Result<()> {
     use search::episode::PlannerKind;
-    let scene = crate::run::load_scene(name)?;
+    let scene = crate::settings::load_scene(name)?;
     let time_ms = args.time_ms.unwrap_or(100);
     let repeats = args.episodes as usize;
     let kinds = [

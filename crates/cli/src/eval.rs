@@ -154,7 +154,7 @@ fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
     let names = crate::experiment::expand_scenes(&a.scenes);
     let scenes: Vec<Scene> = names
         .iter()
-        .map(|n| crate::run::load_scene(n))
+        .map(|n| crate::settings::load_scene(n))
         .collect::<anyhow::Result<_>>()?;
     let jobs: Vec<(usize, u64)> = (0..scenes.len())
         .flat_map(|i| (0..a.seeds).map(move |s| (i, s)))
@@ -234,9 +234,9 @@ fn tour(scene: &Scene, seed: u64, min_cells: u32) -> anyhow::Result<(Agreement, 
         scene.clone(),
         LocalizationNoise::default(),
         true,
-        crate::run::robot_seed(seed),
+        crate::settings::robot_seed(seed),
     );
-    let mut perc = PointCloudPerception::new(scene, crate::run::perception_seed(seed))?;
+    let mut perc = PointCloudPerception::new(scene, crate::settings::perception_seed(seed))?;
     let occ = Occluders::from_scene(scene);
     let mut g = Agreement::default();
     let first = robot.sense()?;

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use world::Scene;
 
 use crate::folder::{self, Configuration, VERSION};
-use crate::run::{
+use crate::settings::{
     PerceptionKind, SolverArgs, episode_config, load_scene, panic_message, parse_planner, simulate,
 };
 use crate::table;
@@ -309,7 +309,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     let planners = unique_planners(&args.planners);
 
     // A perception that cannot be built fails here, not once per trial.
-    crate::run::make_perceiver(args.solver.perception_kind(), &scenes.list[0].1, 0)?;
+    crate::settings::make_perceiver(args.solver.perception_kind(), &scenes.list[0].1, 0)?;
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let (existing, warnings) = trials::read_rows(&jsonl)?;
     print_warnings(&warnings);
@@ -742,8 +742,8 @@ fn run_trial(
             row.objects_detected = log.objects_detected;
             row.step_planning_ms = log.steps.iter().map(|s| s.planning_ms).collect();
             row.step_sims = log.steps.iter().map(|s| s.sims).collect();
-            row.planning_ms_per_step = crate::run::mean(row.step_planning_ms.iter().copied());
-            row.sims_per_step = crate::run::mean(row.step_sims.iter().map(|&s| s as f64));
+            row.planning_ms_per_step = crate::settings::mean(row.step_planning_ms.iter().copied());
+            row.sims_per_step = crate::settings::mean(row.step_sims.iter().map(|&s| s as f64));
             row.error = log.error;
         }
         Ok(Err(e)) => row.error = Some(format!("{e:#}")),

@@ -9,11 +9,13 @@ mod bench;
 mod eval;
 mod experiment;
 mod folder;
+mod lines;
 mod merge;
 mod render;
 mod report;
 mod ros;
 mod run;
+mod settings;
 mod table;
 mod trials;
 

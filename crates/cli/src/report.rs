@@ -12,7 +12,8 @@ use search::state::Target;
 use serde::Serialize;
 use world::{OBox, Scene, TopDown, View};
 
-use crate::run::{PerceptionKind, step_line, top_beliefs};
+use crate::lines::{step_line, top_beliefs};
+use crate::settings::PerceptionKind;
 
 /// What `episode.json` holds.
 #[derive(Clone, Debug, Serialize)]

@@ -92,9 +92,11 @@ mod with_ros {
     use search::episode::{StepView, run_episode};
 
     use crate::report::{EpisodeReport, ReportWriter};
-    use crate::run::{
-        PerceptionKind, RunArgs, episode_config, load_scene, make_perceiver, mean, panic_message,
-        perception_seed, robot_seed, slug, step_line,
+    use crate::lines::step_line;
+    use crate::run::RunArgs;
+    use crate::settings::{
+        PerceptionKind, episode_config, load_scene, make_perceiver, mean, panic_message,
+        perception_seed, robot_seed, slug,
     };
 
     fn profile(arg: Option<&str>) -> anyhow::Result<RobotProfile> {

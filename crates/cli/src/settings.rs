@@ -1,0 +1,277 @@
+//! Settings shared by `run`, `experiment`, `eval` and the ROS bridge: the
+//! solver and perception flags ([`SolverArgs`], [`PerceptionKind`]), the
+//! episode configuration they make ([`episode_config`]), the seeds of robot and
+//! perception, the perceiver and simulated robot they build, and small helpers.
+
+use anyhow::Context;
+use search::episode::{EpisodeConfig, EpisodeLog, PlannerKind, StepView, run_episode};
+use search::perceive::{OracleNoise, OraclePerception, Perceiver};
+use search::sim::{LocalizationNoise, SimRobot};
+use world::Scene;
+
+/// Which perception turns the robot's frames into observations.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum PerceptionKind {
+    /// Simulator truth with noisy scores and boxes (no rendering).
+    Oracle,
+    /// Algorithm 7 on rendered RGB-D frames.
+    Pointcloud,
+}
+
+impl PerceptionKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            PerceptionKind::Oracle => "oracle",
+            PerceptionKind::Pointcloud => "pointcloud",
+        }
+    }
+}
+
+impl SolverArgs {
+    /// The perception chosen, `oracle` when none was (each command fills in
+    /// its own default first: see [`SolverArgs::perception`]).
+    pub fn perception_kind(&self) -> PerceptionKind {
+        self.perception.unwrap_or(PerceptionKind::Oracle)
+    }
+}
+
+/// Solver and perception settings shared by `run` and `experiment`. Each flag
+/// left out keeps the scene's `[solver]`/`[reward]` override, else the default.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SolverArgs {
+    /// Simulations per planning step (default 2000, or the scene's `[solver] sims`).
+    #[arg(long, conflicts_with = "time_ms")]
+    pub sims: Option<u64>,
+    /// Planning time per step in milliseconds instead of a simulation count.
+    #[arg(long = "time-ms")]
+    pub time_ms: Option<u64>,
+    /// Perception: `oracle` (simulator truth, noisy) or `pointcloud` (the
+    /// RGB-D pipeline, what a real robot runs). Default: `pointcloud` for
+    /// `run`, `oracle` (fast) for `experiment`.
+    #[arg(long, value_enum)]
+    pub perception: Option<PerceptionKind>,
+    /// Particles in the belief (default 1000).
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// `n_odds`: how many of an object's 8 log-odds the declare/obstacle rules average (default 2).
+    #[arg(long = "n-odds")]
+    pub n_odds: Option<usize>,
+    /// Guess-grid resolution in metres (default 0.02).
+    #[arg(long = "grid-resolution")]
+    pub grid_resolution: Option<f32>,
+    /// Fewest of an object's 8 cells a view must show for the planner to
+    /// count it as seen (default 1 with the oracle, 3 with `pointcloud`,
+    /// which cannot detect slivers).
+    #[arg(long = "min-cells-seen")]
+    pub min_cells_seen: Option<u32>,
+    /// Rollout policy beyond the tree: `random` (Algorithm 6),
+    /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
+    /// of the particle's target that sees the most cells still needed).
+    #[arg(long, value_parser = parse_rollout)]
+    pub rollout: Option<search::RolloutPolicy>,
+    /// Model choices: `default` (ours) or `paper` (the appendix's: per-object
+    /// detection probability in the tree, its obstacle rule, uniform
+    /// rollouts). Flags such as `--rollout` override the profile.
+    #[arg(long, value_parser = search::episode::Profile::from_name, default_value = "default")]
+    pub profile: search::episode::Profile,
+    /// UCB1 exploration constant (default 5000, or the scene's `[solver] exploration`).
+    #[arg(long)]
+    pub exploration: Option<f64>,
+    /// Belief-difference weight `C_b` of gpomcp_m (default 50000, or the scene's `[solver] c_b`).
+    #[arg(long = "c-b")]
+    pub c_b: Option<f64>,
+    /// Guess-grid log-odds step `Delta_g` of every seen cell (default 0.85).
+    #[arg(long = "delta-g")]
+    pub delta_g: Option<f32>,
+}
+
+fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking, seek or seek_detected")
+    })
+}
+
+/// The episode configuration: defaults, then the scene's overrides, then the flags.
+pub fn episode_config(
+    scene: &Scene,
+    planner: PlannerKind,
+    s: &SolverArgs,
+    seed: u64,
+    threads: usize,
+) -> anyhow::Result<EpisodeConfig> {
+    let mut cfg = EpisodeConfig {
+        planner,
+        seed,
+        threads: threads.max(1),
+        ..EpisodeConfig::default()
+    }
+    .with_scene_overrides(scene);
+    if let Some(n) = s.sims {
+        anyhow::ensure!(n >= 1, "--sims must be at least 1");
+        cfg.sims = n;
+        cfg.time_ms = None;
+    }
+    if let Some(t) = s.time_ms {
+        anyhow::ensure!(t >= 1, "--time-ms must be at least 1");
+        cfg.time_ms = Some(t);
+    }
+    if let Some(p) = s.particles {
+        anyhow::ensure!(p >= 1, "--particles must be at least 1");
+        cfg.particles = p;
+    }
+    if let Some(k) = s.n_odds {
+        anyhow::ensure!(
+            (1..=8).contains(&k),
+            "--n-odds must be in 1..=8 (an object has 8 log-odds), got {k}"
+        );
+        cfg.params.n_odds = k;
+    }
+    if let Some(r) = s.grid_resolution {
+        anyhow::ensure!(
+            r.is_finite() && (0.005..=1.0).contains(&r),
+            "--grid-resolution must be in [0.005, 1] m, got {r}"
+        );
+        cfg.grid_resolution = r;
+    }
+    s.profile.apply(&mut cfg);
+    if let Some(r) = s.rollout {
+        cfg.rollout = r;
+    }
+    if let Some(c) = s.exploration {
+        anyhow::ensure!(
+            c.is_finite() && c >= 0.0,
+            "--exploration must be finite and >= 0, got {c}"
+        );
+        cfg.exploration = c;
+    }
+    if let Some(d) = s.delta_g {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0 && d <= 10.0,
+            "--delta-g must be in (0, 10], got {d}"
+        );
+        cfg.delta_g = d;
+    }
+    if let Some(c) = s.c_b {
+        anyhow::ensure!(
+            c.is_finite() && c >= 0.0,
+            "--c-b must be finite and >= 0, got {c}"
+        );
+        cfg.c_b = c;
+    }
+    cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception_kind()) {
+        (Some(k), _) => {
+            anyhow::ensure!(
+                (1..=8).contains(&k),
+                "--min-cells-seen must be in 1..=8 (an object has 8 cells), got {k}"
+            );
+            k
+        }
+        (None, PerceptionKind::Pointcloud) => search::pointcloud::MIN_CELLS_SEEN,
+        (None, PerceptionKind::Oracle) => cfg.params.min_cells_seen,
+    };
+    search::params::check_limits(&cfg, scene)
+        .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
+    cfg.params
+        .validate()
+        .map_err(|e| anyhow::anyhow!("invalid search parameters for scene {}: {e}", scene.name))?;
+    Ok(cfg)
+}
+
+/// Seeds of the robot and the perception, derived from the episode seed.
+pub fn robot_seed(seed: u64) -> u64 {
+    pomdp::util::mix_seed(seed, 0x0b07)
+}
+
+pub fn perception_seed(seed: u64) -> u64 {
+    pomdp::util::mix_seed(seed, 0x0e7e)
+}
+
+/// The perceiver of that kind for this scene.
+pub fn make_perceiver(
+    kind: PerceptionKind,
+    scene: &Scene,
+    seed: u64,
+) -> anyhow::Result<Box<dyn Perceiver>> {
+    match kind {
+        PerceptionKind::Oracle => Ok(Box::new(OraclePerception::new(
+            scene.clone(),
+            OracleNoise::default(),
+            seed,
+        ))),
+        PerceptionKind::Pointcloud => Ok(Box::new(
+            search::pointcloud::PointCloudPerception::new(scene, seed).map_err(|e| {
+                anyhow::anyhow!("pointcloud perception for scene '{}': {e}", scene.name)
+            })?,
+        )),
+    }
+}
+
+/// One episode on the simulated robot. `Err` only when it could not start.
+pub fn simulate(
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    perception: PerceptionKind,
+    observer: &mut dyn FnMut(&StepView),
+) -> anyhow::Result<EpisodeLog> {
+    let mut perceiver = make_perceiver(perception, scene, perception_seed(cfg.seed))?;
+    let render = perception == PerceptionKind::Pointcloud;
+    let mut robot = SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        render,
+        robot_seed(cfg.seed),
+    );
+    run_episode(scene, cfg, &mut robot, perceiver.as_mut(), observer).with_context(|| {
+        format!(
+            "episode on scene {} ({}) could not start",
+            scene.name, scene.origin
+        )
+    })
+}
+
+/// Loads a scene by built-in name or path, naming it in the error.
+pub fn load_scene(name_or_path: &str) -> anyhow::Result<Scene> {
+    // The scene error's text already holds its cause: print it once.
+    Scene::load(name_or_path).map_err(|e| {
+        if Scene::builtin_names().contains(&name_or_path) || !name_or_path.contains(['/', '.']) {
+            anyhow::anyhow!("cannot load scenario `{name_or_path}`: {e}")
+        } else {
+            anyhow::anyhow!("cannot load scenario file {name_or_path}: {e}")
+        }
+    })
+}
+
+pub fn parse_planner(s: &str) -> Result<PlannerKind, String> {
+    PlannerKind::from_name(s.trim())
+}
+
+/// A name safe for a folder: letters, digits, `-`, `_`, `.`.
+pub fn slug(s: &str) -> String {
+    let out: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if out.is_empty() { "scene".into() } else { out }
+}
+
+pub fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { 0.0 } else { s / n as f64 }
+}
+
+/// The text of a caught panic.
+pub fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
