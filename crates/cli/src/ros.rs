@@ -142,7 +142,11 @@ mod with_ros {
         let mut robot = RosRobot::connect(&uri, prof, scene.robot.clone(), scene.robot.start)
             .with_context(|| format!("cannot reach the robot through ROS master {uri}"))?;
         let sink = robot.marker_sink();
-        let mut perceiver = make_perceiver(args.solver.perception_kind(), &scene, perception_seed(cfg.seed))?;
+        let mut perceiver = make_perceiver(
+            args.solver.perception_kind(),
+            &scene,
+            perception_seed(cfg.seed),
+        )?;
         let quiet = args.quiet;
         let mut marker_errors = 0usize;
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -169,7 +173,10 @@ mod with_ros {
         let report: EpisodeReport = match result {
             Ok(Ok(log)) => writer.finish(Ok(log)),
             Ok(Err(e)) => writer.finish(Err(format!("{e:#}"))),
-            Err(panic) => writer.finish(Err(format!("the episode panicked: {}", panic_message(&panic)))),
+            Err(panic) => writer.finish(Err(format!(
+                "the episode panicked: {}",
+                panic_message(&panic)
+            ))),
         };
         for w in &report.warnings {
             eprintln!("warning: {w}");
@@ -189,7 +196,8 @@ mod with_ros {
                 scene.name,
                 log.discounted_return,
                 log.n_steps,
-                log.declared.map_or("nothing".to_string(), |i| format!("object_{i}")),
+                log.declared
+                    .map_or("nothing".to_string(), |i| format!("object_{i}")),
                 log.objects_detected,
                 mean(log.steps.iter().map(|s| s.planning_ms)),
             );
@@ -257,7 +265,10 @@ mod with_ros {
         };
         opts.validate().map_err(|e| anyhow::anyhow!(e))?;
         if let Some(d) = args.duration_s {
-            anyhow::ensure!(d.is_finite() && d > 0.0, "--duration-s must be positive, got {d}");
+            anyhow::ensure!(
+                d.is_finite() && d > 0.0,
+                "--duration-s must be positive, got {d}"
+            );
         }
         let uri = master_uri(args.master_uri.as_deref());
         let stop = Arc::new(AtomicBool::new(false));

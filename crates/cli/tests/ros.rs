@@ -48,16 +48,27 @@ fn can_run() -> bool {
     let why = if !cfg!(feature = "ros") {
         "built without the `ros` feature (cargo test --features gpomcp/ros)".to_string()
     } else {
-        let missing: Vec<&str> = TOOLS.iter().copied().filter(|b| find(b).is_none()).collect();
+        let missing: Vec<&str> = TOOLS
+            .iter()
+            .copied()
+            .filter(|b| find(b).is_none())
+            .collect();
         let py = Command::new("/usr/bin/python3")
-            .args(["-c", "import rospy, actionlib, move_base_msgs.msg, sensor_msgs.msg"])
+            .args([
+                "-c",
+                "import rospy, actionlib, move_base_msgs.msg, sensor_msgs.msg",
+            ])
             .output()
             .is_ok_and(|o| o.status.success());
         if !missing.is_empty() || !py {
             format!(
                 "ROS 1 not installed (missing {}{}): see .ci/run for the apt-get line",
                 missing.join(", "),
-                if py { "" } else { " python3-rospy/actionlib/messages" }
+                if py {
+                    ""
+                } else {
+                    " python3-rospy/actionlib/messages"
+                }
             )
         } else {
             return true;
@@ -117,7 +128,10 @@ impl Ros {
         ros.procs.0.push(("rosmaster".into(), master));
         let t = Instant::now();
         while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(t.elapsed() < Duration::from_secs(20), "rosmaster did not listen on {port}");
+            assert!(
+                t.elapsed() < Duration::from_secs(20),
+                "rosmaster did not listen on {port}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
         ros
@@ -153,15 +167,29 @@ impl Ros {
             .stderr(Stdio::piped());
         let child = c.spawn().expect("sim-ros starts");
         self.procs.0.push(("sim-ros".into(), child));
-        let out = self.tool(&["rostopic", "echo", "-n", "1", "/head_camera/rgb/camera_info"], 30);
-        assert!(out.contains("width: 320") && out.contains("height: 240"), "camera_info: {out}");
+        let out = self.tool(
+            &[
+                "rostopic",
+                "echo",
+                "-n",
+                "1",
+                "/head_camera/rgb/camera_info",
+            ],
+            30,
+        );
+        assert!(
+            out.contains("width: 320") && out.contains("height: 240"),
+            "camera_info: {out}"
+        );
         self.procs.0.len() - 1
     }
 
     /// Runs a ROS tool with a time limit (killed after `secs`), returns stdout+stderr.
     fn tool(&self, args: &[&str], secs: u64) -> String {
         let mut c = self.cmd(args[0]);
-        c.args(&args[1..]).stdout(Stdio::piped()).stderr(Stdio::piped());
+        c.args(&args[1..])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
         let mut child = c.spawn().unwrap_or_else(|e| panic!("{}: {e}", args[0]));
         let t = Instant::now();
         while child.try_wait().ok().flatten().is_none() && t.elapsed() < Duration::from_secs(secs) {
@@ -193,7 +221,11 @@ fn episode(dir: &Path) -> serde_json::Value {
 fn actions(log: &serde_json::Value) -> Vec<String> {
     log["steps"]
         .as_array()
-        .map(|s| s.iter().map(|x| x["action"].as_str().unwrap_or("?").to_string()).collect())
+        .map(|s| {
+            s.iter()
+                .map(|x| x["action"].as_str().unwrap_or("?").to_string())
+                .collect()
+        })
         .unwrap_or_default()
 }
 
@@ -206,43 +238,117 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     ros.sim("hidden_1", 3, &["--time-scale", "0.02"]);
     // Our md5 sums are the ROS tools' (Debian's packages; control_msgs is
     // not packaged: its sums are checked against the published ones in the crate).
-    for t in ["sensor_msgs/Image", "sensor_msgs/CameraInfo", "tf2_msgs/TFMessage", "move_base_msgs/MoveBaseActionGoal", "move_base_msgs/MoveBaseActionResult", "visualization_msgs/MarkerArray", "geometry_msgs/PoseStamped"] {
+    for t in [
+        "sensor_msgs/Image",
+        "sensor_msgs/CameraInfo",
+        "tf2_msgs/TFMessage",
+        "move_base_msgs/MoveBaseActionGoal",
+        "move_base_msgs/MoveBaseActionResult",
+        "visualization_msgs/MarkerArray",
+        "geometry_msgs/PoseStamped",
+    ] {
         let out = ros.tool(&["rosmsg", "md5", t], 20);
         let ours = gpomcp_ros_md5(t);
         assert_eq!(out.trim(), ours, "rosmsg md5 {t}");
     }
-    let hz = ros.tool(&["rostopic", "hz", "/head_camera/depth_registered/image_raw"], 4);
+    let hz = ros.tool(
+        &["rostopic", "hz", "/head_camera/depth_registered/image_raw"],
+        4,
+    );
     let rate: f64 = hz
         .lines()
+        .rev()
         .filter_map(|l| l.trim().strip_prefix("average rate: "))
         .filter_map(|v| v.trim().parse().ok())
-        .last()
+        .next()
         .unwrap_or_else(|| panic!("rostopic hz printed no rate: {hz}"));
-    assert!((10.0..=20.0).contains(&rate), "depth at {rate} Hz, expected about 15: {hz}");
-    let echo = ros.tool(&["rostopic", "echo", "-n", "1", "--noarr", "/head_camera/depth_registered/image_raw"], 20);
-    assert!(echo.contains("encoding: \"32FC1\"") && echo.contains("frame_id: \"head_camera_rgb_optical_frame\""), "{echo}");
+    assert!(
+        (10.0..=20.0).contains(&rate),
+        "depth at {rate} Hz, expected about 15: {hz}"
+    );
+    let echo = ros.tool(
+        &[
+            "rostopic",
+            "echo",
+            "-n",
+            "1",
+            "--noarr",
+            "/head_camera/depth_registered/image_raw",
+        ],
+        20,
+    );
+    assert!(
+        echo.contains("encoding: \"32FC1\"")
+            && echo.contains("frame_id: \"head_camera_rgb_optical_frame\""),
+        "{echo}"
+    );
     // Record the episode.
     let bag = ros.home.join("episode.bag");
     let mut rec = ros.cmd("rosbag");
-    rec.args(["record", "-O", bag.to_str().unwrap(), "/tf", "/tf_static", "/head_camera/rgb/camera_info", "/move_base/goal", "/move_base/result", "/gpomcp/markers", "/gpomcp/declared_object"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null());
+    rec.args([
+        "record",
+        "-O",
+        bag.to_str().unwrap(),
+        "/tf",
+        "/tf_static",
+        "/head_camera/rgb/camera_info",
+        "/move_base/goal",
+        "/move_base/result",
+        "/gpomcp/markers",
+        "/gpomcp/declared_object",
+    ])
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
     let rec = rec.spawn().expect("rosbag record starts");
     ros.procs.0.push(("rosbag".into(), rec));
     std::thread::sleep(Duration::from_secs(2));
     let dir_ros = tmp("ros-episode-over-ros");
     let out = ros
         .gpomcp()
-        .args(["run", "--robot", "ros", "--robot-profile", "sim", "--master-uri", &ros.uri, "--scenario", "hidden_1", "--seed", "3", "--report", dir_ros.to_str().unwrap()])
+        .args([
+            "run",
+            "--robot",
+            "ros",
+            "--robot-profile",
+            "sim",
+            "--master-uri",
+            &ros.uri,
+            "--scenario",
+            "hidden_1",
+            "--seed",
+            "3",
+            "--report",
+            dir_ros.to_str().unwrap(),
+        ])
         .args(EPISODE)
         .output()
         .expect("run --robot ros");
     let stdout = text(&out.stdout);
-    assert!(out.status.success(), "run --robot ros failed: {stdout}{}", text(&out.stderr));
+    assert!(
+        out.status.success(),
+        "run --robot ros failed: {stdout}{}",
+        text(&out.stderr)
+    );
     assert!(stdout.contains("bridge-timing-json"), "{stdout}");
     // The same episode in process.
     let dir_sim = tmp("ros-episode-in-process");
-    ok(&["run", "--scenario", "hidden_1", "--seed", "3", "--report", dir_sim.to_str().unwrap(), "--perception", "pointcloud", "--sims", "60", "--particles", "200", "--no-pictures", "--quiet"]);
+    ok(&[
+        "run",
+        "--scenario",
+        "hidden_1",
+        "--seed",
+        "3",
+        "--report",
+        dir_sim.to_str().unwrap(),
+        "--perception",
+        "pointcloud",
+        "--sims",
+        "60",
+        "--particles",
+        "200",
+        "--no-pictures",
+        "--quiet",
+    ]);
     let (a, b) = (episode(&dir_ros), episode(&dir_sim));
     assert!(a["error"].is_null(), "over ROS: {}", a["error"]);
     assert_eq!(actions(&a), actions(&b), "actions over ROS vs in process");
@@ -261,7 +367,14 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     let _ = rec.kill();
     let _ = rec.wait();
     let info = ros.tool(&["rosbag", "info", bag.to_str().unwrap()], 30);
-    for topic in ["/gpomcp/markers", "/move_base/goal", "/move_base/result", "/tf", "/head_camera/rgb/camera_info", "visualization_msgs/MarkerArray"] {
+    for topic in [
+        "/gpomcp/markers",
+        "/move_base/goal",
+        "/move_base/result",
+        "/tf",
+        "/head_camera/rgb/camera_info",
+        "visualization_msgs/MarkerArray",
+    ] {
         assert!(info.contains(topic), "rosbag info lacks {topic}: {info}");
     }
     // The markers of every step, read back from the bag by rosbag's Python API:
@@ -272,18 +385,50 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     );
     let out = ros.tool(&["/usr/bin/python3", "-c", &read], 60);
     let n_steps = a["n_steps"].as_u64().unwrap();
-    let line = out.lines().find(|l| l.starts_with("markers ")).unwrap_or_else(|| panic!("bag markers: {out}"));
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("markers "))
+        .unwrap_or_else(|| panic!("bag markers: {out}"));
     let n: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
     assert_eq!(n, n_steps, "one MarkerArray per step: {line}");
-    assert!(line.contains("[1, 6, 9]") && line.contains(&format!("step {n_steps}: declare_object")), "{line}");
+    assert!(
+        line.contains("[1, 6, 9]") && line.contains(&format!("step {n_steps}: declare_object")),
+        "{line}"
+    );
     // A rospy actionlib client drives the base to W0, and a goal off the
     // roadmap is rejected, not a crash.
     let scene_w0 = waypoint0("hidden_1");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/ros_move_base_client.py");
-    let out = ros.tool(&["/usr/bin/python3", script.to_str().unwrap(), &scene_w0[0], &scene_w0[1], &scene_w0[2], "--timeout", "20"], 40);
+    let script =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/ros_move_base_client.py");
+    let out = ros.tool(
+        &[
+            "/usr/bin/python3",
+            script.to_str().unwrap(),
+            &scene_w0[0],
+            &scene_w0[1],
+            &scene_w0[2],
+            "--timeout",
+            "20",
+        ],
+        40,
+    );
     assert!(out.contains("result: SUCCEEDED"), "rospy client: {out}");
-    let out = ros.tool(&["/usr/bin/python3", script.to_str().unwrap(), "40.0", "40.0", "0.0", "--timeout", "20"], 40);
-    assert!(out.contains("result: REJECTED no waypoint at"), "rospy client off the roadmap: {out}");
+    let out = ros.tool(
+        &[
+            "/usr/bin/python3",
+            script.to_str().unwrap(),
+            "40.0",
+            "40.0",
+            "0.0",
+            "--timeout",
+            "20",
+        ],
+        40,
+    );
+    assert!(
+        out.contains("result: REJECTED no waypoint at"),
+        "rospy client off the roadmap: {out}"
+    );
 }
 
 /// Waypoint 0 of a scene (`[x, y, yaw]` in its file) as strings.
@@ -291,7 +436,9 @@ fn waypoint0(scene: &str) -> [String; 3] {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../scenarios/{scene}.toml"));
     let text = std::fs::read_to_string(&path).expect("scene file");
     let v: toml::Value = toml::from_str(&text).expect("scene toml");
-    let w = v["robot"]["waypoints"][0].as_array().expect("waypoints are [x, y, yaw]");
+    let w = v["robot"]["waypoints"][0]
+        .as_array()
+        .expect("waypoints are [x, y, yaw]");
     let f = |i: usize| {
         w[i].as_float()
             .or_else(|| w[i].as_integer().map(|x| x as f64))
@@ -304,8 +451,14 @@ fn gpomcp_ros_md5(t: &str) -> String {
     // The same table the crate publishes (crates/ros/src/msgs.rs `ALL`),
     // read from the generated definitions file.
     let defs = include_str!("../../ros/src/defs.rs");
-    let key = format!("pub const {}_MD5: &str = \"", t.replace('/', "_").to_uppercase());
-    let i = defs.find(&key).unwrap_or_else(|| panic!("{t} not in defs.rs")) + key.len();
+    let key = format!(
+        "pub const {}_MD5: &str = \"",
+        t.replace('/', "_").to_uppercase()
+    );
+    let i = defs
+        .find(&key)
+        .unwrap_or_else(|| panic!("{t} not in defs.rs"))
+        + key.len();
     defs[i..i + 32].to_string()
 }
 
@@ -319,17 +472,46 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     ros.sim(
         "hidden_1",
         1,
-        &["--time-scale", "0.02", "--abort-goals", "1,3", "--latency-ms", "200", "--drop-every", "5", "--depth-mm"],
+        &[
+            "--time-scale",
+            "0.02",
+            "--abort-goals",
+            "1,3",
+            "--latency-ms",
+            "200",
+            "--drop-every",
+            "5",
+            "--depth-mm",
+        ],
     );
     let dir = tmp("ros-faults");
     let out = ros
         .gpomcp()
-        .args(["run", "--robot", "ros", "--robot-profile", "sim", "--master-uri", &ros.uri, "--scenario", "hidden_1", "--seed", "1", "--report", dir.to_str().unwrap()])
+        .args([
+            "run",
+            "--robot",
+            "ros",
+            "--robot-profile",
+            "sim",
+            "--master-uri",
+            &ros.uri,
+            "--scenario",
+            "hidden_1",
+            "--seed",
+            "1",
+            "--report",
+            dir.to_str().unwrap(),
+        ])
         .args(EPISODE)
         .output()
         .expect("run --robot ros");
     let log = episode(&dir);
-    assert!(out.status.success(), "with faults: {}{}", text(&out.stdout), text(&out.stderr));
+    assert!(
+        out.status.success(),
+        "with faults: {}{}",
+        text(&out.stdout),
+        text(&out.stderr)
+    );
     assert!(log["error"].is_null(), "{}", log["error"]);
     assert!(log["n_steps"].as_u64().unwrap_or(0) >= 2, "{log}");
 
@@ -338,17 +520,34 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     let sim = ros.sim("hidden_2", 0, &["--time-scale", "1.0"]);
     let dir = tmp("ros-killed");
     let mut run = ros.gpomcp();
-    run.args(["run", "--robot", "ros", "--robot-profile", "sim", "--master-uri", &ros.uri, "--scenario", "hidden_2", "--seed", "0", "--report", dir.to_str().unwrap()])
-        .args(&EPISODE[..7])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
+    run.args([
+        "run",
+        "--robot",
+        "ros",
+        "--robot-profile",
+        "sim",
+        "--master-uri",
+        &ros.uri,
+        "--scenario",
+        "hidden_2",
+        "--seed",
+        "0",
+        "--report",
+        dir.to_str().unwrap(),
+    ])
+    .args(&EPISODE[..7])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
     let mut child = run.spawn().expect("run starts");
     let stdout = child.stdout.take().unwrap();
     let mut lines = BufReader::new(stdout).lines();
     // wait for the first step line
     let t = Instant::now();
     loop {
-        let l = lines.next().expect("a step line before the end").expect("utf-8");
+        let l = lines
+            .next()
+            .expect("a step line before the end")
+            .expect("utf-8");
         if l.starts_with("step  1") {
             break;
         }
@@ -374,5 +573,11 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     );
     let log = episode(&dir);
     assert!(log["n_steps"].as_u64().unwrap_or(0) >= 1, "{log}");
-    assert!(log["error"].as_str().unwrap_or("").contains("robot connection lost"), "{log}");
+    assert!(
+        log["error"]
+            .as_str()
+            .unwrap_or("")
+            .contains("robot connection lost"),
+        "{log}"
+    );
 }

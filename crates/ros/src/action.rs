@@ -59,17 +59,28 @@ pub fn waypoint_goal(w: &Waypoint, frame: &str, stamp: Time) -> PoseStamped {
 /// The waypoint a goal pose names: within 5 cm and 3 degrees, else `Err`
 /// saying how far the nearest one is (the simulated base drives only
 /// between the scene's waypoints).
-pub fn waypoint_of(goal: &PoseStamped, model: &RobotModel, map_frame: &str) -> Result<usize, String> {
+pub fn waypoint_of(
+    goal: &PoseStamped,
+    model: &RobotModel,
+    map_frame: &str,
+) -> Result<usize, String> {
     let frame = goal.header.frame_id.trim_start_matches('/');
     if frame != map_frame {
         return Err(format!("goal in frame {frame:?}, expected {map_frame:?}"));
     }
     let p = goal.pose.position;
     if ![p.x, p.y, p.z].iter().all(|v| v.is_finite()) {
-        return Err(format!("goal position ({}, {}, {}) is not finite", p.x, p.y, p.z));
+        return Err(format!(
+            "goal position ({}, {}, {}) is not finite",
+            p.x, p.y, p.z
+        ));
     }
-    let yaw = quaternion_yaw(&goal.pose.orientation)
-        .ok_or_else(|| format!("goal orientation {:?} is not a unit quaternion", goal.pose.orientation))?;
+    let yaw = quaternion_yaw(&goal.pose.orientation).ok_or_else(|| {
+        format!(
+            "goal orientation {:?} is not a unit quaternion",
+            goal.pose.orientation
+        )
+    })?;
     let best = model
         .waypoints
         .iter()
@@ -95,7 +106,12 @@ pub fn waypoint_of(goal: &PoseStamped, model: &RobotModel, map_frame: &str) -> R
 }
 
 /// A one-point trajectory to these joint positions, reached in `secs`.
-pub fn joint_goal(names: &[&str], positions: &[f64], secs: f64, stamp: Time) -> FollowJointTrajectoryGoal {
+pub fn joint_goal(
+    names: &[&str],
+    positions: &[f64],
+    secs: f64,
+    stamp: Time,
+) -> FollowJointTrajectoryGoal {
     FollowJointTrajectoryGoal {
         trajectory: JointTrajectory {
             header: header("", stamp),
@@ -115,7 +131,10 @@ pub fn joint_goal(names: &[&str], positions: &[f64], secs: f64, stamp: Time) -> 
 }
 
 /// The final positions of a trajectory goal's named joints, in `names` order.
-pub fn final_positions(goal: &FollowJointTrajectoryGoal, names: &[&str]) -> Result<Vec<f64>, String> {
+pub fn final_positions(
+    goal: &FollowJointTrajectoryGoal,
+    names: &[&str],
+) -> Result<Vec<f64>, String> {
     let t = &goal.trajectory;
     let last = t.points.last().ok_or("the trajectory has no points")?;
     if last.positions.len() != t.joint_names.len() {
@@ -134,7 +153,11 @@ pub fn final_positions(goal: &FollowJointTrajectoryGoal, names: &[&str]) -> Resu
                 .position(|j| j == n)
                 .ok_or_else(|| format!("joint {n:?} missing from {:?}", t.joint_names))?;
             let v = last.positions[i];
-            if v.is_finite() { Ok(v) } else { Err(format!("joint {n:?} position {v} is not finite")) }
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!("joint {n:?} position {v} is not finite"))
+            }
         })
         .collect()
 }
@@ -145,7 +168,12 @@ pub fn lift_of(model: &RobotModel, pos: f64, tol: f64) -> Result<usize, String> 
         .lifts
         .iter()
         .position(|&l| (l as f64 - pos).abs() <= tol)
-        .ok_or_else(|| format!("torso position {pos:.4} m is no lift preset of the scene ({:?})", model.lifts))
+        .ok_or_else(|| {
+            format!(
+                "torso position {pos:.4} m is no lift preset of the scene ({:?})",
+                model.lifts
+            )
+        })
 }
 
 /// The head preset within `tol` of pan and tilt.
@@ -153,7 +181,9 @@ pub fn head_of(model: &RobotModel, pan: f64, tilt: f64, tol: f64) -> Result<usiz
     model
         .heads
         .iter()
-        .position(|h: &Head| (h.pan as f64 - pan).abs() <= tol && (h.tilt as f64 - tilt).abs() <= tol)
+        .position(|h: &Head| {
+            (h.pan as f64 - pan).abs() <= tol && (h.tilt as f64 - tilt).abs() <= tol
+        })
         .ok_or_else(|| format!("head pan {pan:.4}, tilt {tilt:.4} is no head preset of the scene"))
 }
 
@@ -184,20 +214,29 @@ pub fn box_pose(b: &OBox, frame: &str, stamp: Time) -> PoseStamped {
 }
 
 /// The box of a remove goal (or a declared pose with a size), checked.
-pub fn goal_box(pose: &PoseStamped, size: &crate::msgs::Vector3, map_frame: &str) -> Result<OBox, String> {
+pub fn goal_box(
+    pose: &PoseStamped,
+    size: &crate::msgs::Vector3,
+    map_frame: &str,
+) -> Result<OBox, String> {
     let frame = pose.header.frame_id.trim_start_matches('/');
     if frame != map_frame {
         return Err(format!("box in frame {frame:?}, expected {map_frame:?}"));
     }
     let p = pose.pose.position;
     let s = [size.x, size.y, size.z];
-    if ![p.x, p.y, p.z].iter().chain(&s).all(|v| v.is_finite() && v.abs() < 1e4) {
+    if ![p.x, p.y, p.z]
+        .iter()
+        .chain(&s)
+        .all(|v| v.is_finite() && v.abs() < 1e4)
+    {
         return Err(format!("box centre {p:?} or size {s:?} not finite"));
     }
     if s.iter().any(|v| *v <= 0.0) {
         return Err(format!("box size {s:?} must be positive"));
     }
-    let yaw = quaternion_yaw(&pose.pose.orientation).ok_or("box orientation is not a unit quaternion")?;
+    let yaw =
+        quaternion_yaw(&pose.pose.orientation).ok_or("box orientation is not a unit quaternion")?;
     Ok(OBox::new(
         Point3::new(p.x as f32, p.y as f32, p.z as f32),
         yaw as f32,
@@ -219,16 +258,28 @@ mod tests {
         }
         let mut g = waypoint_goal(&m.waypoints[0], "map", Time::default());
         g.pose.position.x += 0.3;
-        assert!(waypoint_of(&g, m, "map").unwrap_err().contains("is 0.300 m"));
+        assert!(
+            waypoint_of(&g, m, "map")
+                .unwrap_err()
+                .contains("is 0.300 m")
+        );
         g.header.frame_id = "odom".into();
-        assert!(waypoint_of(&g, m, "map").unwrap_err().contains("frame \"odom\""));
+        assert!(
+            waypoint_of(&g, m, "map")
+                .unwrap_err()
+                .contains("frame \"odom\"")
+        );
         for (k, l) in m.lifts.iter().enumerate() {
             let goal = joint_goal(&["torso_lift_joint"], &[*l as f64], 1.0, Time::default());
             let p = final_positions(&goal, &["torso_lift_joint"]).unwrap();
             assert_eq!(lift_of(m, p[0], 0.01), Ok(k));
         }
         let goal = joint_goal(&["a"], &[0.1], 1.0, Time::default());
-        assert!(final_positions(&goal, &["b"]).unwrap_err().contains("joint \"b\" missing"));
+        assert!(
+            final_positions(&goal, &["b"])
+                .unwrap_err()
+                .contains("joint \"b\" missing")
+        );
         let obj = &scene.objects[0].obox;
         let rg = remove_goal(obj, "map", Time::default());
         let back = goal_box(&rg.pose, &rg.size, "map").unwrap();

@@ -251,7 +251,8 @@ impl RosRobot {
                                 let stamp = r.header().stamp;
                                 let payload = $remove(&r);
                                 s2.update(|st| {
-                                    st.results.insert(st_.goal_id.id.clone(), (st_, stamp, payload));
+                                    st.results
+                                        .insert(st_.goal_id.id.clone(), (st_, stamp, payload));
                                 })
                             },
                             bad(s.clone()),
@@ -260,12 +261,28 @@ impl RosRobot {
                     );
                 }};
             }
-            results!(MoveBaseActionResult, p.move_base_action, |_: &MoveBaseActionResult| None);
-            results!(FollowJointTrajectoryActionResult, p.torso_action, |_: &FollowJointTrajectoryActionResult| None);
+            results!(
+                MoveBaseActionResult,
+                p.move_base_action,
+                |_: &MoveBaseActionResult| None
+            );
+            results!(
+                FollowJointTrajectoryActionResult,
+                p.torso_action,
+                |_: &FollowJointTrajectoryActionResult| None
+            );
             if p.head_action != p.torso_action {
-                results!(FollowJointTrajectoryActionResult, p.head_action, |_: &FollowJointTrajectoryActionResult| None);
+                results!(
+                    FollowJointTrajectoryActionResult,
+                    p.head_action,
+                    |_: &FollowJointTrajectoryActionResult| None
+                );
             }
-            results!(RemoveObjectActionResult, p.remove_action, |r: &RemoveObjectActionResult| Some(r.result.clone()));
+            results!(
+                RemoveObjectActionResult,
+                p.remove_action,
+                |r: &RemoveObjectActionResult| Some(r.result.clone())
+            );
             if !p.sim_truth_topic.is_empty() {
                 let s2 = s.clone();
                 tasks.push(
@@ -279,21 +296,60 @@ impl RosRobot {
                     .await?,
                 );
             }
-            let mb = Arc::new(node::advertise::<MoveBaseActionGoal>(&nh, &format!("{}/goal", p.move_base_action), 4, false).await?);
-            let torso = Arc::new(node::advertise::<FollowJointTrajectoryActionGoal>(&nh, &format!("{}/goal", p.torso_action), 4, false).await?);
+            let mb = Arc::new(
+                node::advertise::<MoveBaseActionGoal>(
+                    &nh,
+                    &format!("{}/goal", p.move_base_action),
+                    4,
+                    false,
+                )
+                .await?,
+            );
+            let torso = Arc::new(
+                node::advertise::<FollowJointTrajectoryActionGoal>(
+                    &nh,
+                    &format!("{}/goal", p.torso_action),
+                    4,
+                    false,
+                )
+                .await?,
+            );
             let head = if p.head_action == p.torso_action {
                 torso.clone()
             } else {
-                Arc::new(node::advertise::<FollowJointTrajectoryActionGoal>(&nh, &format!("{}/goal", p.head_action), 4, false).await?)
+                Arc::new(
+                    node::advertise::<FollowJointTrajectoryActionGoal>(
+                        &nh,
+                        &format!("{}/goal", p.head_action),
+                        4,
+                        false,
+                    )
+                    .await?,
+                )
             };
-            let remove = Arc::new(node::advertise::<RemoveObjectActionGoal>(&nh, &format!("{}/goal", p.remove_action), 4, false).await?);
-            let declare = Arc::new(node::advertise::<PoseStamped>(&nh, &p.declare_topic, 4, true).await?);
-            let declare_box = Arc::new(node::advertise::<MarkerArray>(&nh, &format!("{}/box", p.declare_topic), 4, true).await?);
-            let markers = Arc::new(node::advertise::<MarkerArray>(&nh, &p.markers_topic, 2, true).await?);
+            let remove = Arc::new(
+                node::advertise::<RemoveObjectActionGoal>(
+                    &nh,
+                    &format!("{}/goal", p.remove_action),
+                    4,
+                    false,
+                )
+                .await?,
+            );
+            let declare =
+                Arc::new(node::advertise::<PoseStamped>(&nh, &p.declare_topic, 4, true).await?);
+            let declare_box = Arc::new(
+                node::advertise::<MarkerArray>(&nh, &format!("{}/box", p.declare_topic), 4, true)
+                    .await?,
+            );
+            let markers =
+                Arc::new(node::advertise::<MarkerArray>(&nh, &p.markers_topic, 2, true).await?);
             let capture = if p.capture_topic.is_empty() {
                 None
             } else {
-                Some(Arc::new(node::advertise::<Header>(&nh, &p.capture_topic, 4, false).await?))
+                Some(Arc::new(
+                    node::advertise::<Header>(&nh, &p.capture_topic, 4, false).await?,
+                ))
             };
             // Wait for the servers and the camera.
             let deadline = Instant::now() + Duration::from_secs_f64(p.connect_timeout_s);
@@ -310,7 +366,10 @@ impl RosRobot {
                     }
                 }
                 if !p.sim_truth_topic.is_empty() && !declare_box.has_connected_clients() {
-                    missing.push(format!("the simulator does not listen on {}/box", p.declare_topic));
+                    missing.push(format!(
+                        "the simulator does not listen on {}/box",
+                        p.declare_topic
+                    ));
                 }
                 if let Some(c) = &capture
                     && !c.has_connected_clients()
@@ -332,7 +391,20 @@ impl RosRobot {
                 }
                 tokio::time::sleep(Duration::from_millis(20)).await;
             }
-            Ok::<_, NodeError>((nh, (mb, torso, head, remove, declare, declare_box, markers, capture), tasks))
+            Ok::<_, NodeError>((
+                nh,
+                (
+                    mb,
+                    torso,
+                    head,
+                    remove,
+                    declare,
+                    declare_box,
+                    markers,
+                    capture,
+                ),
+                tasks,
+            ))
         })?;
         let (move_base, torso, head, remove, declare, declare_box, markers, capture) = pubs;
         Ok(Self {
@@ -380,7 +452,10 @@ impl RosRobot {
         self.goals_sent += 1;
         GoalID {
             stamp,
-            id: format!("{}-{}-{}.{:09}", self.name, self.goals_sent, stamp.secs, stamp.nsecs),
+            id: format!(
+                "{}-{}-{}.{:09}",
+                self.name, self.goals_sent, stamp.secs, stamp.nsecs
+            ),
         }
     }
 
@@ -462,7 +537,12 @@ impl RosRobot {
 
     /// The first RGB-D pair stamped at or after `after` (or, with `None`,
     /// arriving after `arrivals`), decoded, with its camera pose.
-    fn frame(&mut self, after: Option<Time>, arrivals: u64, started: Instant) -> Result<SensorFrame, RobotError> {
+    fn frame(
+        &mut self,
+        after: Option<Time>,
+        arrivals: u64,
+        started: Instant,
+    ) -> Result<SensorFrame, RobotError> {
         let tol = self.profile.sync_tolerance_s;
         let (map, base, cam) = (
             self.profile.map_frame.clone(),
@@ -492,7 +572,9 @@ impl RosRobot {
                     st.rgb
                         .iter()
                         .rev()
-                        .find(|(_, _, c)| node::secs_between(c.header.stamp, d.header.stamp).abs() <= tol)
+                        .find(|(_, _, c)| {
+                            node::secs_between(c.header.stamp, d.header.stamp).abs() <= tol
+                        })
                         .map(|(_, cdt, c)| (c.clone(), d.clone(), *cdt + *ddt))
                 })?;
                 let (rgb, depth, dt) = pick;
@@ -504,9 +586,14 @@ impl RosRobot {
                     .and_then(|[x, y, yaw]| {
                         // The yaw in the branch of the waypoint's (a scene may
                         // say 3.1416 where TF's quaternion gives -3.14158).
-                        let yaw = yaw + std::f64::consts::TAU * ((ref_yaw - yaw) / std::f64::consts::TAU).round();
+                        let yaw = yaw
+                            + std::f64::consts::TAU
+                                * ((ref_yaw - yaw) / std::f64::consts::TAU).round();
                         let b = world::robot::planar(x as f32, y as f32, yaw as f32);
-                        Ok(([x as f32, y as f32, yaw as f32], st.tf.lookup_from(b, &base, &cam, Some(stamp))?))
+                        Ok((
+                            [x as f32, y as f32, yaw as f32],
+                            st.tf.lookup_from(b, &base, &cam, Some(stamp))?,
+                        ))
                     });
                 let (believed_base, camera) = match pose {
                     Ok(p) => p,
@@ -519,7 +606,11 @@ impl RosRobot {
                 let t1 = Instant::now();
                 let intr = match decode::intrinsics(&info, near, far) {
                     Ok(i) => i,
-                    Err(e) => return Some(Err(RobotError::Disconnected(format!("unusable camera: {e}")))),
+                    Err(e) => {
+                        return Some(Err(RobotError::Disconnected(format!(
+                            "unusable camera: {e}"
+                        ))));
+                    }
                 };
                 let rgbd = match decode::decode_rgbd(&rgb, &depth, &intr, camera) {
                     Ok(f) => f,
@@ -543,9 +634,9 @@ impl RosRobot {
                 Some(Ok((believed_base, camera, rgbd)))
             })
             .map_err(|e| match (e, &last_problem) {
-                (RobotError::Timeout(s), Some(p)) => RobotError::Disconnected(format!(
-                    "no usable camera frame within {s:.1} s: {p}"
-                )),
+                (RobotError::Timeout(s), Some(p)) => {
+                    RobotError::Disconnected(format!("no usable camera frame within {s:.1} s: {p}"))
+                }
                 (e, _) => e,
             })?;
         self.timings.push(timing);
@@ -585,7 +676,11 @@ impl RosRobot {
                 vec![p.head_pan_joint.clone(), p.head_tilt_joint.clone()],
             )
         } else {
-            (self.torso.clone(), p.torso_action.clone(), vec![p.torso_joint.clone()])
+            (
+                self.torso.clone(),
+                p.torso_action.clone(),
+                vec![p.torso_joint.clone()],
+            )
         };
         let refs: Vec<&str> = names.iter().map(String::as_str).collect();
         let goal = action::joint_goal(&refs, &positions, p.joint_move_s, Time::now());
@@ -653,7 +748,12 @@ impl Robot for RosRobot {
                             y: 2.0 * b.half.y as f64,
                             z: 2.0 * b.half.z as f64,
                         },
-                        color: crate::msgs::ColorRGBA { r: 1.0, g: 0.8, b: 0.0, a: 0.9 },
+                        color: crate::msgs::ColorRGBA {
+                            r: 1.0,
+                            g: 0.8,
+                            b: 0.0,
+                            a: 0.9,
+                        },
                         ..Default::default()
                     }],
                 };
@@ -667,9 +767,11 @@ impl Robot for RosRobot {
                 let truth = if self.profile.sim_truth_topic.is_empty() {
                     None
                 } else {
-                    Some(self.wait(self.profile.frame_timeout_s, "the simulator's declare verdict", |st| {
-                        st.truth.pop_front().map(Ok)
-                    })?)
+                    Some(self.wait(
+                        self.profile.frame_timeout_s,
+                        "the simulator's declare verdict",
+                        |st| st.truth.pop_front().map(Ok),
+                    )?)
                 };
                 let mut f = if self.profile.sim_truth_topic.is_empty() {
                     self.frame(None, arrivals, started)?

@@ -118,13 +118,21 @@ pub fn decode_depth(img: &Image) -> Result<Vec<f32>, DecodeError> {
         if bpp == 4 {
             out.extend(row.chunks_exact(4).map(|p| {
                 let b = [p[0], p[1], p[2], p[3]];
-                let d = if big { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) };
+                let d = if big {
+                    f32::from_be_bytes(b)
+                } else {
+                    f32::from_le_bytes(b)
+                };
                 if d.is_finite() && d > 0.0 { d } else { 0.0 }
             }));
         } else {
             out.extend(row.chunks_exact(2).map(|p| {
                 let b = [p[0], p[1]];
-                let mm = if big { u16::from_be_bytes(b) } else { u16::from_le_bytes(b) };
+                let mm = if big {
+                    u16::from_be_bytes(b)
+                } else {
+                    u16::from_le_bytes(b)
+                };
                 mm as f32 * 1e-3
             }));
         }
@@ -145,7 +153,9 @@ pub fn intrinsics(info: &CameraInfo, near: f32, far: f32) -> Result<Intrinsics, 
     }
     let (fx, fy, cx, cy) = (k[0], k[4], k[2], k[5]);
     if fx <= 0.0 || fy <= 0.0 || fx > 1e6 || fy > 1e6 {
-        return Err(bad(format!("focal lengths fx {fx}, fy {fy} must be in (0, 1e6]")));
+        return Err(bad(format!(
+            "focal lengths fx {fx}, fy {fy} must be in (0, 1e6]"
+        )));
     }
     if cx.abs() > 1e6 || cy.abs() > 1e6 {
         return Err(bad(format!("principal point ({cx}, {cy}) out of range")));
@@ -249,7 +259,12 @@ pub fn encode_depth_mm(f: &RgbdFrame, header: Header) -> Image {
 
 /// The camera_info of an ideal pinhole camera.
 pub fn encode_info(intr: &Intrinsics, header: Header) -> CameraInfo {
-    let (fx, fy, cx, cy) = (intr.fx as f64, intr.fy as f64, intr.cx as f64, intr.cy as f64);
+    let (fx, fy, cx, cy) = (
+        intr.fx as f64,
+        intr.fy as f64,
+        intr.cx as f64,
+        intr.cy as f64,
+    );
     CameraInfo {
         header,
         height: intr.height,
@@ -274,8 +289,18 @@ mod tests {
         let intr = Intrinsics::from_hfov(4, 3, 1.0, 0.35, 4.5);
         RgbdFrame {
             intrinsics: intr,
-            color: (0..12).map(|i| [i as u8, 2 * i as u8, 3 * i as u8]).collect(),
-            depth: (0..12).map(|i| if i % 5 == 0 { 0.0 } else { 0.5 + i as f32 * 0.25 }).collect(),
+            color: (0..12)
+                .map(|i| [i as u8, 2 * i as u8, 3 * i as u8])
+                .collect(),
+            depth: (0..12)
+                .map(|i| {
+                    if i % 5 == 0 {
+                        0.0
+                    } else {
+                        0.5 + i as f32 * 0.25
+                    }
+                })
+                .collect(),
             camera_pose: Isometry3::identity(),
         }
     }
@@ -287,7 +312,13 @@ mod tests {
         let info = encode_info(&f.intrinsics, h.clone());
         let intr = intrinsics(&info, 0.35, 4.5).unwrap();
         assert_eq!(intr, f.intrinsics);
-        let back = decode_rgbd(&encode_color(&f, h.clone()), &encode_depth(&f, h.clone()), &intr, f.camera_pose).unwrap();
+        let back = decode_rgbd(
+            &encode_color(&f, h.clone()),
+            &encode_depth(&f, h.clone()),
+            &intr,
+            f.camera_pose,
+        )
+        .unwrap();
         assert_eq!(back.color, f.color);
         assert_eq!(back.depth, f.depth);
         let mm = decode_depth(&encode_depth_mm(&f, h)).unwrap();
@@ -307,10 +338,19 @@ mod tests {
         let mut d = encode_depth(&f, h.clone());
         d.data.pop();
         let e = decode_depth(&d).unwrap_err();
-        assert!(e.to_string().contains("47 data bytes, but step 16 x height 3 = 48"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("47 data bytes, but step 16 x height 3 = 48"),
+            "{e}"
+        );
         let mut c = encode_color(&f, h.clone());
         c.step = 2;
-        assert!(decode_color(&c).unwrap_err().to_string().contains("step 2 is shorter"));
+        assert!(
+            decode_color(&c)
+                .unwrap_err()
+                .to_string()
+                .contains("step 2 is shorter")
+        );
         // NaN and negative depth are no return, never a panic
         let mut d = encode_depth(&f, h.clone());
         d.data[4..8].copy_from_slice(&(-1.0f32).to_le_bytes());
@@ -319,7 +359,13 @@ mod tests {
         assert_eq!((v[0], v[1], v[2]), (0.0, 0.0, 0.0));
         // size differing from camera_info
         let intr = Intrinsics::from_hfov(8, 6, 1.0, 0.35, 4.5);
-        let e = decode_rgbd(&encode_color(&f, h.clone()), &encode_depth(&f, h.clone()), &intr, f.camera_pose).unwrap_err();
+        let e = decode_rgbd(
+            &encode_color(&f, h.clone()),
+            &encode_depth(&f, h.clone()),
+            &intr,
+            f.camera_pose,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("camera_info says 8x6"), "{e}");
         let mut info = encode_info(&f.intrinsics, h);
         info.k[0] = f64::NAN;

@@ -23,5 +23,4 @@ pub mod node;
 #[cfg(feature = "ros")]
 pub mod simfetch;
 
-
 pub use profile::{ProfileError, RobotProfile};

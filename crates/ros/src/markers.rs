@@ -6,11 +6,17 @@
 
 use search::episode::StepView;
 
-use crate::msgs::{ColorRGBA, Header, Marker, MarkerArray, Point, Pose, Quaternion, Time, Vector3, marker};
+use crate::msgs::{
+    ColorRGBA, Header, Marker, MarkerArray, Point, Pose, Quaternion, Time, Vector3, marker,
+};
 
 /// Blue (0) to red (1) through green, the picture's heat-map colours.
 pub fn heat(v: f32) -> ColorRGBA {
-    let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
+    let v = if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let (r, g, b) = if v < 0.5 {
         (0.0, 2.0 * v, 1.0 - 2.0 * v)
     } else {
@@ -34,7 +40,11 @@ fn base(ns: &str, id: i32, kind: i32, frame: &str, stamp: Time) -> Marker {
             position: Point::default(),
             orientation: Quaternion::default(),
         },
-        scale: Vector3 { x: 1.0, y: 1.0, z: 1.0 },
+        scale: Vector3 {
+            x: 1.0,
+            y: 1.0,
+            z: 1.0,
+        },
         ..Marker::default()
     }
 }
@@ -82,7 +92,12 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
             z: (b.center.z + b.half.z) as f64 + 0.08,
         };
         t.scale.z = 0.06;
-        t.color = ColorRGBA { r: 1.0, g: 1.0, b: 1.0, a: 1.0 };
+        t.color = ColorRGBA {
+            r: 1.0,
+            g: 1.0,
+            b: 1.0,
+            a: 1.0,
+        };
         t.text = format!("object_{i} {:.2}", share(i));
         markers.push(t);
     }
@@ -93,8 +108,17 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
     let pmax = probs.iter().copied().fold(0.0f64, f64::max);
     let mut cells = base("guess_grid", 0, marker::CUBE_LIST, frame, stamp);
     let r = g.grid.resolution as f64;
-    cells.scale = Vector3 { x: r, y: r, z: 0.005 };
-    cells.color = ColorRGBA { r: 1.0, g: 1.0, b: 1.0, a: 0.8 };
+    cells.scale = Vector3 {
+        x: r,
+        y: r,
+        z: 0.005,
+    };
+    cells.color = ColorRGBA {
+        r: 1.0,
+        g: 1.0,
+        b: 1.0,
+        a: 0.8,
+    };
     for (c, cell) in g.grid.cells.iter().enumerate() {
         if !g.usable.get(c).copied().unwrap_or(false) {
             continue;
@@ -116,7 +140,12 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
         z: cam.z as f64 + 0.4,
     };
     text.scale.z = 0.12;
-    text.color = ColorRGBA { r: 1.0, g: 1.0, b: 0.2, a: 1.0 };
+    text.color = ColorRGBA {
+        r: 1.0,
+        g: 1.0,
+        b: 0.2,
+        a: 1.0,
+    };
     text.text = format!("step {}: {}", view.log.step, view.log.action);
     markers.push(text);
     MarkerArray { markers }

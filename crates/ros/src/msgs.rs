@@ -39,11 +39,17 @@ macro_rules! ros_message {
 /// check makes the same true of bytes from anywhere else).
 pub fn from_wire<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
     let Some(head) = bytes.get(..4) else {
-        return Err(format!("{} bytes: shorter than the 4-byte length", bytes.len()));
+        return Err(format!(
+            "{} bytes: shorter than the 4-byte length",
+            bytes.len()
+        ));
     };
     let n = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
     if n != bytes.len() - 4 {
-        return Err(format!("length field says {n} bytes, {} follow", bytes.len() - 4));
+        return Err(format!(
+            "length field says {n} bytes, {} follow",
+            bytes.len() - 4
+        ));
     }
     roslibrust_serde_rosmsg::from_slice(bytes).map_err(|e| e.to_string())
 }
@@ -96,7 +102,9 @@ mod bytes {
 }
 
 /// ROS `time`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct Time {
     pub secs: u32,
     pub nsecs: u32,
@@ -143,13 +151,23 @@ pub struct Header {
     pub stamp: Time,
     pub frame_id: String,
 }
-ros_message!(Header, "std_msgs/Header", defs::STD_MSGS_HEADER_MD5, defs::STD_MSGS_HEADER_DEF);
+ros_message!(
+    Header,
+    "std_msgs/Header",
+    defs::STD_MSGS_HEADER_MD5,
+    defs::STD_MSGS_HEADER_DEF
+);
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Bool {
     pub data: bool,
 }
-ros_message!(Bool, "std_msgs/Bool", defs::STD_MSGS_BOOL_MD5, defs::STD_MSGS_BOOL_DEF);
+ros_message!(
+    Bool,
+    "std_msgs/Bool",
+    defs::STD_MSGS_BOOL_MD5,
+    defs::STD_MSGS_BOOL_DEF
+);
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ColorRGBA {
@@ -227,7 +245,12 @@ pub struct TransformStamped {
 pub struct TFMessage {
     pub transforms: Vec<TransformStamped>,
 }
-ros_message!(TFMessage, "tf2_msgs/TFMessage", defs::TF2_MSGS_TFMESSAGE_MD5, defs::TF2_MSGS_TFMESSAGE_DEF);
+ros_message!(
+    TFMessage,
+    "tf2_msgs/TFMessage",
+    defs::TF2_MSGS_TFMESSAGE_MD5,
+    defs::TF2_MSGS_TFMESSAGE_DEF
+);
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Image {
@@ -240,7 +263,12 @@ pub struct Image {
     #[serde(with = "bytes")]
     pub data: Vec<u8>,
 }
-ros_message!(Image, "sensor_msgs/Image", defs::SENSOR_MSGS_IMAGE_MD5, defs::SENSOR_MSGS_IMAGE_DEF);
+ros_message!(
+    Image,
+    "sensor_msgs/Image",
+    defs::SENSOR_MSGS_IMAGE_MD5,
+    defs::SENSOR_MSGS_IMAGE_DEF
+);
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RegionOfInterest {
@@ -281,7 +309,12 @@ pub struct GoalID {
     pub stamp: Time,
     pub id: String,
 }
-ros_message!(GoalID, "actionlib_msgs/GoalID", defs::ACTIONLIB_MSGS_GOALID_MD5, defs::ACTIONLIB_MSGS_GOALID_DEF);
+ros_message!(
+    GoalID,
+    "actionlib_msgs/GoalID",
+    defs::ACTIONLIB_MSGS_GOALID_MD5,
+    defs::ACTIONLIB_MSGS_GOALID_DEF
+);
 
 /// actionlib's goal states (actionlib_msgs/GoalStatus constants).
 pub mod status {
@@ -539,9 +572,18 @@ pub const ALL: &[(&str, &str)] = &[
     (MoveBaseActionGoal::NAME, MoveBaseActionGoal::MD5),
     (MoveBaseActionResult::NAME, MoveBaseActionResult::MD5),
     (MoveBaseActionFeedback::NAME, MoveBaseActionFeedback::MD5),
-    (FollowJointTrajectoryActionGoal::NAME, FollowJointTrajectoryActionGoal::MD5),
-    (FollowJointTrajectoryActionResult::NAME, FollowJointTrajectoryActionResult::MD5),
+    (
+        FollowJointTrajectoryActionGoal::NAME,
+        FollowJointTrajectoryActionGoal::MD5,
+    ),
+    (
+        FollowJointTrajectoryActionResult::NAME,
+        FollowJointTrajectoryActionResult::MD5,
+    ),
     (RemoveObjectActionGoal::NAME, RemoveObjectActionGoal::MD5),
-    (RemoveObjectActionResult::NAME, RemoveObjectActionResult::MD5),
+    (
+        RemoveObjectActionResult::NAME,
+        RemoveObjectActionResult::MD5,
+    ),
     (MarkerArray::NAME, MarkerArray::MD5),
 ];

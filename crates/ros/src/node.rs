@@ -21,7 +21,9 @@ use crate::msgs::{
 pub enum NodeError {
     #[error("cannot start the async runtime")]
     Runtime(#[source] std::io::Error),
-    #[error("no ROS master at {uri} within {secs:.1} s (is roscore/rosmaster running? is ROS_MASTER_URI right?)")]
+    #[error(
+        "no ROS master at {uri} within {secs:.1} s (is roscore/rosmaster running? is ROS_MASTER_URI right?)"
+    )]
     NoMaster { uri: String, secs: f64 },
     #[error("ROS master at {uri} refused node {name}")]
     Node {
@@ -70,7 +72,11 @@ pub async fn connect(uri: &str, name: &str, secs: f64) -> Result<NodeHandle, Nod
 /// The master URI: `flag`, else `ROS_MASTER_URI`, else ROS's default.
 pub fn master_uri(flag: Option<&str>) -> String {
     flag.map(str::to_string)
-        .or_else(|| std::env::var("ROS_MASTER_URI").ok().filter(|s| !s.is_empty()))
+        .or_else(|| {
+            std::env::var("ROS_MASTER_URI")
+                .ok()
+                .filter(|s| !s.is_empty())
+        })
         .unwrap_or_else(|| "http://localhost:11311".into())
 }
 
@@ -120,7 +126,10 @@ where
                     let t = std::time::Instant::now();
                     match crate::msgs::from_wire::<T>(&bytes) {
                         Ok(m) => f(m, t.elapsed()),
-                        Err(e) => bad(format!("{topic}: undecodable {}: {e}", T::DESCRIPTION.ros_type_name)),
+                        Err(e) => bad(format!(
+                            "{topic}: undecodable {}: {e}",
+                            T::DESCRIPTION.ros_type_name
+                        )),
                     }
                 }
                 // Lagging behind a fast camera drops old frames, as a queue would.
@@ -152,7 +161,11 @@ macro_rules! action {
         impl ActionGoal for $goal {
             type Goal = $g;
             fn new(header: Header, goal_id: GoalID, goal: $g) -> Self {
-                Self { header, goal_id, goal }
+                Self {
+                    header,
+                    goal_id,
+                    goal,
+                }
             }
             fn goal_id(&self) -> &GoalID {
                 &self.goal_id
@@ -164,7 +177,11 @@ macro_rules! action {
         impl ActionResult for $res {
             type Payload = $r;
             fn new(header: Header, status: GoalStatus, result: $r) -> Self {
-                Self { header, status, result }
+                Self {
+                    header,
+                    status,
+                    result,
+                }
             }
             fn header(&self) -> &Header {
                 &self.header
@@ -179,7 +196,12 @@ macro_rules! action {
     };
 }
 
-action!(MoveBaseActionGoal, MoveBaseGoal, MoveBaseActionResult, crate::msgs::MoveBaseResult);
+action!(
+    MoveBaseActionGoal,
+    MoveBaseGoal,
+    MoveBaseActionResult,
+    crate::msgs::MoveBaseResult
+);
 action!(
     FollowJointTrajectoryActionGoal,
     FollowJointTrajectoryGoal,

@@ -103,18 +103,29 @@ impl Default for SimOptions {
 impl SimOptions {
     pub fn validate(&self) -> Result<(), String> {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 120.0) {
-            return Err(format!("--rate must be in (0, 120] Hz, got {}", self.rate_hz));
+            return Err(format!(
+                "--rate must be in (0, 120] Hz, got {}",
+                self.rate_hz
+            ));
         }
         if !(self.time_scale.is_finite() && (0.0..=100.0).contains(&self.time_scale)) {
-            return Err(format!("--time-scale must be in [0, 100], got {}", self.time_scale));
+            return Err(format!(
+                "--time-scale must be in [0, 100], got {}",
+                self.time_scale
+            ));
         }
         if self.latency_ms > 10_000 {
-            return Err(format!("--latency-ms must be at most 10000, got {}", self.latency_ms));
+            return Err(format!(
+                "--latency-ms must be at most 10000, got {}",
+                self.latency_ms
+            ));
         }
         if self.drop_every == 1 {
             return Err("--drop-every 1 would drop every frame".into());
         }
-        self.profile.validate("the simulator's profile").map_err(|e| e.to_string())
+        self.profile
+            .validate("the simulator's profile")
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -175,7 +186,11 @@ fn dynamic_links(sim: &Sim, st: &SimState) -> Vec<(String, String, Isometry3<f32
     let t = |v: [f32; 3]| Isometry3::translation(v[0], v[1], v[2]);
     use world::robot::{HEAD_PAN_OFFSET, HEAD_TILT_OFFSET, TORSO_OFFSET};
     vec![
-        (f.odom.clone(), p.base_frame.clone(), world::robot::planar(w.x, w.y, w.yaw)),
+        (
+            f.odom.clone(),
+            p.base_frame.clone(),
+            world::robot::planar(w.x, w.y, w.yaw),
+        ),
         (
             p.base_frame.clone(),
             f.torso.clone(),
@@ -200,13 +215,25 @@ fn static_links(sim: &Sim) -> Vec<(String, String, Isometry3<f32>)> {
     let c = world::robot::CAMERA_OFFSET;
     vec![
         (p.map_frame.clone(), f.odom.clone(), Isometry3::identity()),
-        (f.head_tilt.clone(), f.camera_link.clone(), Isometry3::translation(c[0], c[1], c[2])),
-        (f.camera_link.clone(), f.rgb_frame.clone(), Isometry3::identity()),
+        (
+            f.head_tilt.clone(),
+            f.camera_link.clone(),
+            Isometry3::translation(c[0], c[1], c[2]),
+        ),
+        (
+            f.camera_link.clone(),
+            f.rgb_frame.clone(),
+            Isometry3::identity(),
+        ),
         (f.rgb_frame.clone(), p.camera_frame.clone(), sim.optical),
     ]
 }
 
-fn tf_message(links: &[(String, String, Isometry3<f32>)], stamp: Time, base_yaw: Option<f32>) -> TFMessage {
+fn tf_message(
+    links: &[(String, String, Isometry3<f32>)],
+    stamp: Time,
+    base_yaw: Option<f32>,
+) -> TFMessage {
     TFMessage {
         transforms: links
             .iter()
@@ -261,11 +288,22 @@ struct Pubs {
 
 /// Serves the simulated Fetch until `stop` is set (or the process ends).
 /// `seed` is the robot's seed (the in-process episode's `robot_seed`).
-pub fn serve(master_uri: &str, scene: Scene, seed: u64, opts: SimOptions, stop: Arc<AtomicBool>) -> Result<(), NodeError> {
+pub fn serve(
+    master_uri: &str,
+    scene: Scene,
+    seed: u64,
+    opts: SimOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<(), NodeError> {
     opts.validate().map_err(NodeError::Missing)?;
     let rt = node::runtime()?;
     let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
-    let idle = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, pomdp_mix(seed));
+    let idle = SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        true,
+        pomdp_mix(seed),
+    );
     let optical = world::robot::camera_pose(&Isometry3::identity(), 0.0, 0.0, 0.0).rotation;
     let sim = Arc::new(Sim {
         state: Mutex::new(SimState {
@@ -291,24 +329,55 @@ pub fn serve(master_uri: &str, scene: Scene, seed: u64, opts: SimOptions, stop: 
             info: Arc::new(node::advertise(&nh, &p.camera_info_topic, 2, false).await?),
             tf: Arc::new(node::advertise(&nh, &p.tf_topic, 100, false).await?),
             tf_static: Arc::new(node::advertise(&nh, &p.tf_static_topic, 10, true).await?),
-            mb_result: Arc::new(node::advertise(&nh, &adv(format!("{}/result", p.move_base_action)), 10, false).await?),
-            mb_status: Arc::new(node::advertise(&nh, &format!("{}/status", p.move_base_action), 10, false).await?),
-            mb_feedback: Arc::new(node::advertise(&nh, &format!("{}/feedback", p.move_base_action), 10, false).await?),
-            torso_result: Arc::new(node::advertise(&nh, &format!("{}/result", p.torso_action), 10, false).await?),
-            torso_status: Arc::new(node::advertise(&nh, &format!("{}/status", p.torso_action), 10, false).await?),
-            head_result: Arc::new(node::advertise(&nh, &format!("{}/result", p.head_action), 10, false).await?),
-            head_status: Arc::new(node::advertise(&nh, &format!("{}/status", p.head_action), 10, false).await?),
-            remove_result: Arc::new(node::advertise(&nh, &format!("{}/result", p.remove_action), 10, false).await?),
-            remove_status: Arc::new(node::advertise(&nh, &format!("{}/status", p.remove_action), 10, false).await?),
+            mb_result: Arc::new(
+                node::advertise(
+                    &nh,
+                    &adv(format!("{}/result", p.move_base_action)),
+                    10,
+                    false,
+                )
+                .await?,
+            ),
+            mb_status: Arc::new(
+                node::advertise(&nh, &format!("{}/status", p.move_base_action), 10, false).await?,
+            ),
+            mb_feedback: Arc::new(
+                node::advertise(&nh, &format!("{}/feedback", p.move_base_action), 10, false)
+                    .await?,
+            ),
+            torso_result: Arc::new(
+                node::advertise(&nh, &format!("{}/result", p.torso_action), 10, false).await?,
+            ),
+            torso_status: Arc::new(
+                node::advertise(&nh, &format!("{}/status", p.torso_action), 10, false).await?,
+            ),
+            head_result: Arc::new(
+                node::advertise(&nh, &format!("{}/result", p.head_action), 10, false).await?,
+            ),
+            head_status: Arc::new(
+                node::advertise(&nh, &format!("{}/status", p.head_action), 10, false).await?,
+            ),
+            remove_result: Arc::new(
+                node::advertise(&nh, &format!("{}/result", p.remove_action), 10, false).await?,
+            ),
+            remove_status: Arc::new(
+                node::advertise(&nh, &format!("{}/status", p.remove_action), 10, false).await?,
+            ),
             truth: Arc::new(node::advertise(&nh, &p.sim_truth_topic, 4, false).await?),
         });
         // Static transforms, latched.
         let stat = tf_message(&static_links(&sim), Time::now(), None);
-        pubs.tf_static.publish(&stat).await.map_err(|e| NodeError::Missing(format!("tf_static: {e}")))?;
+        pubs.tf_static
+            .publish(&stat)
+            .await
+            .map_err(|e| NodeError::Missing(format!("tf_static: {e}")))?;
         // The first frame, before anyone asks (rostopic echo sees one at once).
         {
             let mut st = sim.lock();
-            let f = st.idle.sense().map_err(|e| NodeError::Missing(e.to_string()))?;
+            let f = st
+                .idle
+                .sense()
+                .map_err(|e| NodeError::Missing(e.to_string()))?;
             st.capture = Some(encode(&sim, &f, Time::now()));
         }
         let (tx, mut rx) = mpsc::unbounded_channel::<Job>();
@@ -318,48 +387,99 @@ pub fn serve(master_uri: &str, scene: Scene, seed: u64, opts: SimOptions, stop: 
             ($t:ty, $topic:expr, $job:expr) => {{
                 let tx = tx.clone();
                 tasks.push(
-                    node::subscribe_decoded::<$t, _, _>(&nh, &$topic, 10, move |g: $t, _| {
-                        let _ = tx.send($job(g));
-                    }, warn)
+                    node::subscribe_decoded::<$t, _, _>(
+                        &nh,
+                        &$topic,
+                        10,
+                        move |g: $t, _| {
+                            let _ = tx.send($job(g));
+                        },
+                        warn,
+                    )
                     .await?,
                 );
             }};
         }
-        goals!(MoveBaseActionGoal, format!("{}/goal", p.move_base_action), Job::Base);
-        goals!(FollowJointTrajectoryActionGoal, format!("{}/goal", p.torso_action), Job::Torso);
-        goals!(FollowJointTrajectoryActionGoal, format!("{}/goal", p.head_action), Job::Head);
-        goals!(RemoveObjectActionGoal, format!("{}/goal", p.remove_action), Job::Remove);
+        goals!(
+            MoveBaseActionGoal,
+            format!("{}/goal", p.move_base_action),
+            Job::Base
+        );
+        goals!(
+            FollowJointTrajectoryActionGoal,
+            format!("{}/goal", p.torso_action),
+            Job::Torso
+        );
+        goals!(
+            FollowJointTrajectoryActionGoal,
+            format!("{}/goal", p.head_action),
+            Job::Head
+        );
+        goals!(
+            RemoveObjectActionGoal,
+            format!("{}/goal", p.remove_action),
+            Job::Remove
+        );
         // Cancel topics are subscribed (actionlib clients wait for them) but
         // a goal, once started, runs to its end, as a short Fetch motion does.
-        for ns in [&p.move_base_action, &p.torso_action, &p.head_action, &p.remove_action] {
+        for ns in [
+            &p.move_base_action,
+            &p.torso_action,
+            &p.head_action,
+            &p.remove_action,
+        ] {
             tasks.push(
-                node::subscribe_decoded::<GoalID, _, _>(&nh, &format!("{ns}/cancel"), 4, |_, _| {}, warn).await?,
+                node::subscribe_decoded::<GoalID, _, _>(
+                    &nh,
+                    &format!("{ns}/cancel"),
+                    4,
+                    |_, _| {},
+                    warn,
+                )
+                .await?,
             );
         }
         {
             let tx = tx.clone();
             let map = p.map_frame.clone();
             tasks.push(
-                node::subscribe_decoded::<MarkerArray, _, _>(&nh, &format!("{}/box", p.declare_topic), 4, move |m: MarkerArray, _| {
-                    match m.markers.first().ok_or_else(|| "an empty declare".to_string()).and_then(|mk| {
-                        let pose = PoseStamped { header: mk.header.clone(), pose: mk.pose };
-                        action::goal_box(&pose, &mk.scale, &map)
-                    }) {
+                node::subscribe_decoded::<MarkerArray, _, _>(
+                    &nh,
+                    &format!("{}/box", p.declare_topic),
+                    4,
+                    move |m: MarkerArray, _| match m
+                        .markers
+                        .first()
+                        .ok_or_else(|| "an empty declare".to_string())
+                        .and_then(|mk| {
+                            let pose = PoseStamped {
+                                header: mk.header.clone(),
+                                pose: mk.pose,
+                            };
+                            action::goal_box(&pose, &mk.scale, &map)
+                        }) {
                         Ok(b) => {
                             let _ = tx.send(Job::Declare(b));
                         }
                         Err(e) => tracing::warn!("declare refused: {e}"),
-                    }
-                }, warn)
+                    },
+                    warn,
+                )
                 .await?,
             );
         }
         if !p.capture_topic.is_empty() {
             let tx = tx.clone();
             tasks.push(
-                node::subscribe_decoded::<Header, _, _>(&nh, &p.capture_topic, 4, move |_: Header, _| {
-                    let _ = tx.send(Job::Capture);
-                }, warn)
+                node::subscribe_decoded::<Header, _, _>(
+                    &nh,
+                    &p.capture_topic,
+                    4,
+                    move |_: Header, _| {
+                        let _ = tx.send(Job::Capture);
+                    },
+                    warn,
+                )
                 .await?,
             );
         }
@@ -368,21 +488,25 @@ pub fn serve(master_uri: &str, scene: Scene, seed: u64, opts: SimOptions, stop: 
             let sim = sim.clone();
             let pubs = pubs.clone();
             tasks.push(tokio::spawn(async move {
-                let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / sim.opts.rate_hz));
+                let mut tick =
+                    tokio::time::interval(Duration::from_secs_f64(1.0 / sim.opts.rate_hz));
                 tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
                 loop {
                     tick.tick().await;
                     let (frame, tf) = {
                         let mut st = sim.lock();
                         st.ticks += 1;
-                        let drop = sim.opts.drop_every > 0 && st.ticks % sim.opts.drop_every == 0;
+                        let drop =
+                            sim.opts.drop_every > 0 && st.ticks.is_multiple_of(sim.opts.drop_every);
                         let now = Time::now();
                         let w = sim.scene.robot.waypoints[st.robot.conf.waypoint];
                         let tf = tf_message(&dynamic_links(&sim, &st), now, Some(w.yaw));
                         let frame = if drop {
                             None
                         } else {
-                            st.capture.as_ref().map(|c| (c.rgb.clone(), c.depth.clone(), c.info.clone()))
+                            st.capture
+                                .as_ref()
+                                .map(|c| (c.rgb.clone(), c.depth.clone(), c.info.clone()))
                         };
                         (frame, tf)
                     };
@@ -418,9 +542,16 @@ pub fn serve(master_uri: &str, scene: Scene, seed: u64, opts: SimOptions, stop: 
                         (&pubs.head_status, &ns.head_action),
                         (&pubs.remove_status, &ns.remove_action),
                     ] {
-                        let list = active.iter().filter(|(n, _)| n == name).map(|(_, s)| s.clone()).collect();
+                        let list = active
+                            .iter()
+                            .filter(|(n, _)| n == name)
+                            .map(|(_, s)| s.clone())
+                            .collect();
                         let _ = pub_
-                            .publish(&GoalStatusArray { header: action::header("", Time::now()), status_list: list })
+                            .publish(&GoalStatusArray {
+                                header: action::header("", Time::now()),
+                                status_list: list,
+                            })
                             .await;
                     }
                 }
@@ -533,7 +664,10 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
             delay(sim).await;
             pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
             let _ = stamp;
-            pubs.truth.publish(&Bool { data: hit }).await.map_err(|e| e.to_string())
+            pubs.truth
+                .publish(&Bool { data: hit })
+                .await
+                .map_err(|e| e.to_string())
         }
         Job::Base(g) => {
             let id = g.goal_id.clone();
@@ -544,7 +678,8 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
                 let a = m.waypoints[st.robot.conf.waypoint];
                 let b = m.waypoints[i];
                 let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() as f64;
-                let dyaw = ((b.yaw - a.yaw) as f64 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                let dyaw = ((b.yaw - a.yaw) as f64 + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
                     - std::f64::consts::PI;
                 d / 0.5 + dyaw.abs() / 1.0 + 0.5
             });
@@ -568,11 +703,21 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
                 .and_then(|v| action::lift_of(m, v[0], p.joint_tolerance))
                 .map(|k| {
                     let cur = m.lifts[sim.lock().robot.conf.lift];
-                    (Command::MoveLift(k), ((m.lifts[k] - cur).abs() / 0.1) as f64 + 0.3)
+                    (
+                        Command::MoveLift(k),
+                        ((m.lifts[k] - cur).abs() / 0.1) as f64 + 0.3,
+                    )
                 });
             let (h, st) = finish(sim, pubs, &p.torso_action, &id, ordinal, cmd, None).await?;
-            let r = FollowJointTrajectoryActionResult::new(h, st, FollowJointTrajectoryResult::default());
-            pubs.torso_result.publish(&r).await.map_err(|e| e.to_string())
+            let r = FollowJointTrajectoryActionResult::new(
+                h,
+                st,
+                FollowJointTrajectoryResult::default(),
+            );
+            pubs.torso_result
+                .publish(&r)
+                .await
+                .map_err(|e| e.to_string())
         }
         Job::Head(g) => {
             let id = g.goal_id.clone();
@@ -582,21 +727,39 @@ async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), Strin
                 .map(|j| {
                     let cur = m.heads[sim.lock().robot.conf.head];
                     let h = m.heads[j];
-                    (Command::MoveHead(j), ((h.pan - cur.pan).abs().max((h.tilt - cur.tilt).abs()) / 1.5) as f64 + 0.3)
+                    (
+                        Command::MoveHead(j),
+                        ((h.pan - cur.pan).abs().max((h.tilt - cur.tilt).abs()) / 1.5) as f64 + 0.3,
+                    )
                 });
             let (h, st) = finish(sim, pubs, &p.head_action, &id, ordinal, cmd, None).await?;
-            let r = FollowJointTrajectoryActionResult::new(h, st, FollowJointTrajectoryResult::default());
-            pubs.head_result.publish(&r).await.map_err(|e| e.to_string())
+            let r = FollowJointTrajectoryActionResult::new(
+                h,
+                st,
+                FollowJointTrajectoryResult::default(),
+            );
+            pubs.head_result
+                .publish(&r)
+                .await
+                .map_err(|e| e.to_string())
         }
         Job::Remove(g) => {
             let id = g.goal_id.clone();
             let ordinal = next_goal(sim);
-            let cmd = action::goal_box(&g.goal.pose, &g.goal.size, &p.map_frame).map(|b| (Command::Remove(b), 8.0));
+            let cmd = action::goal_box(&g.goal.pose, &g.goal.size, &p.map_frame)
+                .map(|b| (Command::Remove(b), 8.0));
             let (h, st) = finish(sim, pubs, &p.remove_action, &id, ordinal, cmd, None).await?;
             let removed = st.status == msgs::status::SUCCEEDED;
-            let message = if removed { String::new() } else { st.text.clone() };
+            let message = if removed {
+                String::new()
+            } else {
+                st.text.clone()
+            };
             let r = RemoveObjectActionResult::new(h, st, RemoveObjectResult { removed, message });
-            pubs.remove_result.publish(&r).await.map_err(|e| e.to_string())
+            pubs.remove_result
+                .publish(&r)
+                .await
+                .map_err(|e| e.to_string())
         }
     }
 }
@@ -632,30 +795,49 @@ async fn finish(
         Ok(c) => c,
         Err(why) => {
             delay(sim).await;
-            return Ok((action::header("", Time::now()), status(id, msgs::status::REJECTED, why)));
+            return Ok((
+                action::header("", Time::now()),
+                status(id, msgs::status::REJECTED, why),
+            ));
         }
     };
-    sim.lock().active.push((ns.to_string(), status(id, msgs::status::ACTIVE, "")));
+    sim.lock()
+        .active
+        .push((ns.to_string(), status(id, msgs::status::ACTIVE, "")));
     if let Some(target) = feedback {
         let fb = MoveBaseActionFeedback {
             header: action::header("", Time::now()),
             status: status(id, msgs::status::ACTIVE, ""),
-            feedback: MoveBaseFeedback { base_position: target },
+            feedback: MoveBaseFeedback {
+                base_position: target,
+            },
         };
         let _ = pubs.mb_feedback.publish(&fb).await;
     }
     tokio::time::sleep(pace(sim, secs)).await;
     let abort = sim.opts.abort_goals.contains(&ordinal);
-    let step = if abort { Step::Idle } else { Step::Command(cmd) };
+    let step = if abort {
+        Step::Idle
+    } else {
+        Step::Command(cmd)
+    };
     let (stamp, frame, tf) = complete(sim, step);
     sim.lock().active.retain(|(_, s)| s.goal_id.id != id.id);
     // A failed grasp is an aborted goal, as a real grasping stack reports it.
     let st = if abort {
-        status(id, msgs::status::ABORTED, format!("goal {ordinal} aborted (fault injection)"))
+        status(
+            id,
+            msgs::status::ABORTED,
+            format!("goal {ordinal} aborted (fault injection)"),
+        )
     } else if frame.as_ref().and_then(|f| f.removed) == Some(false) {
         status(id, msgs::status::ABORTED, "grasp failed")
     } else if frame.is_none() {
-        status(id, msgs::status::ABORTED, "the simulator refused the command")
+        status(
+            id,
+            msgs::status::ABORTED,
+            "the simulator refused the command",
+        )
     } else {
         status(id, msgs::status::SUCCEEDED, "")
     };

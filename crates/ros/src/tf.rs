@@ -35,14 +35,18 @@ pub enum TfError {
     #[error("the transform tree from {source_frame:?} loops (more than {MAX_DEPTH} links)")]
     Loop { source_frame: String },
     /// No transform of this link is at or after the stamp yet (retry later).
-    #[error("no transform {parent:?} -> {child:?} at or after t = {at:.3} s yet (latest {latest:.3} s)")]
+    #[error(
+        "no transform {parent:?} -> {child:?} at or after t = {at:.3} s yet (latest {latest:.3} s)"
+    )]
     NotYet {
         parent: String,
         child: String,
         at: f64,
         latest: f64,
     },
-    #[error("no transform {parent:?} -> {child:?} at or before t = {at:.3} s (oldest kept {oldest:.3} s)")]
+    #[error(
+        "no transform {parent:?} -> {child:?} at or before t = {at:.3} s (oldest kept {oldest:.3} s)"
+    )]
     TooOld {
         parent: String,
         child: String,
@@ -174,7 +178,12 @@ impl TfBuffer {
 
     /// The links from `target` down to `source` (target-most first), each
     /// the latest transform at or before `at` (`None`: the latest of all).
-    pub fn chain(&self, target: &str, source: &str, at: Option<Time>) -> Result<Vec<Rigid>, TfError> {
+    pub fn chain(
+        &self,
+        target: &str,
+        source: &str,
+        at: Option<Time>,
+    ) -> Result<Vec<Rigid>, TfError> {
         let target = target.trim_start_matches('/');
         let mut frame = source.trim_start_matches('/').to_string();
         let mut out = Vec::new();
@@ -246,7 +255,12 @@ impl TfBuffer {
 
     /// `target <- source` composed in f32, left to right from the target,
     /// the order in which `world::robot::camera_pose` composes the chain.
-    pub fn lookup_f32(&self, target: &str, source: &str, at: Option<Time>) -> Result<Isometry3<f32>, TfError> {
+    pub fn lookup_f32(
+        &self,
+        target: &str,
+        source: &str,
+        at: Option<Time>,
+    ) -> Result<Isometry3<f32>, TfError> {
         self.lookup_from(Isometry3::identity(), target, source, at)
     }
 
@@ -268,7 +282,12 @@ impl TfBuffer {
 
     /// The floor projection `(x, y, yaw)` of `target <- source` (the base's
     /// pose as AMCL reports it), composed in f64.
-    pub fn planar(&self, target: &str, source: &str, at: Option<Time>) -> Result<[f64; 3], TfError> {
+    pub fn planar(
+        &self,
+        target: &str,
+        source: &str,
+        at: Option<Time>,
+    ) -> Result<[f64; 3], TfError> {
         let iso = self
             .chain(target, source, at)?
             .iter()
@@ -319,8 +338,14 @@ mod tests {
         assert_eq!(p.translation.vector.x, 1.5);
         let p = b.lookup_f32("map", "cam", at(20)).unwrap();
         assert_eq!(p.translation.vector.x, 2.5);
-        assert!(matches!(b.lookup_f32("map", "cam", at(21)), Err(TfError::NotYet { .. })));
-        assert!(matches!(b.lookup_f32("map", "cam", at(5)), Err(TfError::TooOld { .. })));
+        assert!(matches!(
+            b.lookup_f32("map", "cam", at(21)),
+            Err(TfError::NotYet { .. })
+        ));
+        assert!(matches!(
+            b.lookup_f32("map", "cam", at(5)),
+            Err(TfError::TooOld { .. })
+        ));
         let e = b.lookup_f32("map", "gripper", None).unwrap_err();
         assert!(e.to_string().contains("unknown frame \"gripper\""), "{e}");
         let e = b.lookup_f32("odom", "cam", None).unwrap_err();
@@ -330,15 +355,24 @@ mod tests {
     #[test]
     fn malformed_transforms_are_refused() {
         let mut b = TfBuffer::new();
-        assert!(b.insert(&ts("map", "base", 1, f64::NAN, ID), false).is_err());
-        assert!(b.insert(&ts("map", "base", 1, 0.0, [0.0, 0.0, 0.0, 2.0]), false).is_err());
+        assert!(
+            b.insert(&ts("map", "base", 1, f64::NAN, ID), false)
+                .is_err()
+        );
+        assert!(
+            b.insert(&ts("map", "base", 1, 0.0, [0.0, 0.0, 0.0, 2.0]), false)
+                .is_err()
+        );
         assert!(b.insert(&ts("", "base", 1, 0.0, ID), false).is_err());
         assert!(b.insert(&ts("a", "a", 1, 0.0, ID), false).is_err());
         assert!(b.links.is_empty());
         // a loop a -> b -> a is reported, not followed forever
         b.insert(&ts("a", "b", 1, 0.0, ID), true).unwrap();
         b.insert(&ts("b", "a", 1, 0.0, ID), true).unwrap();
-        assert!(matches!(b.lookup_f32("map", "a", None), Err(TfError::Loop { .. })));
+        assert!(matches!(
+            b.lookup_f32("map", "a", None),
+            Err(TfError::Loop { .. })
+        ));
     }
 
     #[test]

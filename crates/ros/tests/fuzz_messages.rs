@@ -7,8 +7,8 @@
 
 use gpomcp_ros::decode::{decode_color, decode_depth, decode_rgbd, intrinsics};
 use gpomcp_ros::msgs::{
-    from_wire, to_wire, CameraInfo, Header, Image, MoveBaseActionResult, Quaternion, RemoveObjectActionResult,
-    TFMessage, Time, Transform, TransformStamped, Vector3,
+    CameraInfo, Header, Image, MoveBaseActionResult, Quaternion, RemoveObjectActionResult,
+    TFMessage, Time, Transform, TransformStamped, Vector3, from_wire, to_wire,
 };
 use gpomcp_ros::tf::TfBuffer;
 use proptest::prelude::*;
@@ -59,7 +59,11 @@ fn decode_any(bytes: &[u8]) -> usize {
         for t in &tf.transforms {
             let _ = b.insert(t, false);
         }
-        let _ = b.lookup_f32("map", "head_camera_rgb_optical_frame", Some(Time::default()));
+        let _ = b.lookup_f32(
+            "map",
+            "head_camera_rgb_optical_frame",
+            Some(Time::default()),
+        );
     }
     ok += from_wire::<MoveBaseActionResult>(bytes).is_ok() as usize;
     ok += from_wire::<RemoveObjectActionResult>(bytes).is_ok() as usize;
@@ -137,7 +141,7 @@ proptest! {
         (prop::sample::select(vec!["map", "odom", "base_link", "", "/map", "head_camera_rgb_optical_frame", "x"]),
          prop::sample::select(vec!["odom", "base_link", "torso_lift_link", "head_camera_rgb_optical_frame", "map", ""]),
          prop::sample::select(vec![0.0, 1.0, f64::NAN, f64::INFINITY, 1e9, -2.5]),
-         prop::sample::select(vec![[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0], [f64::NAN, 0.0, 0.0, 1.0], [0.0, 0.0, 0.7071067811865476, 0.7071067811865476]]),
+         prop::sample::select(vec![[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0], [f64::NAN, 0.0, 0.0, 1.0], [0.0, 0.0, std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::FRAC_1_SQRT_2]]),
          0u32..5, any::<bool>()), 0..12),
         at in proptest::option::of(0u32..6)) {
         let mut b = TfBuffer::new();
