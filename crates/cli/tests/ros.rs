@@ -448,18 +448,15 @@ fn waypoint0(scene: &str) -> [String; 3] {
 }
 
 fn gpomcp_ros_md5(t: &str) -> String {
-    // The same table the crate publishes (crates/ros/src/msgs.rs `ALL`),
-    // read from the generated definitions file.
+    // The crate's sums, read from the generated definitions file.
     let defs = include_str!("../../ros/src/defs.rs");
-    let key = format!(
-        "pub const {}_MD5: &str = \"",
-        t.replace('/', "_").to_uppercase()
-    );
+    let key = format!("pub const {}_MD5: &str", t.replace('/', "_").to_uppercase());
     let i = defs
         .find(&key)
         .unwrap_or_else(|| panic!("{t} not in defs.rs"))
         + key.len();
-    defs[i..i + 32].to_string()
+    let q = defs[i..].find('"').expect("a quoted md5") + i + 1;
+    defs[q..q + 32].to_string()
 }
 
 #[test]
