@@ -33,6 +33,14 @@ pub fn quaternion_yaw(q: &Quaternion) -> Option<f64> {
     Some((2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
 }
 
+/// `yaw` moved by whole turns to the branch nearest `reference`: TF's
+/// quaternion gives yaw in (-pi, pi], while a scene may say 3.1416 (past
+/// pi); the point-cloud pipeline must see the scene's number, bit for bit.
+pub fn yaw_near(yaw: f64, reference: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    yaw + tau * ((reference - yaw) / tau).round()
+}
+
 pub fn header(frame: &str, stamp: Time) -> Header {
     Header {
         seq: 0,
@@ -247,6 +255,19 @@ pub fn goal_box(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn yaw_comes_back_in_the_scene_branch() {
+        // hidden_1's W2 faces 3.1416 rad, just past pi
+        let w = world::Scene::builtin("hidden_1").unwrap().robot.waypoints[2].yaw;
+        assert!(w as f64 > std::f64::consts::PI);
+        let q = yaw_quaternion(w);
+        let from_tf = quaternion_yaw(&q).unwrap();
+        assert!(from_tf < 0.0, "TF gives the other branch: {from_tf}");
+        assert_eq!(yaw_near(from_tf, w as f64) as f32, w);
+        assert_eq!(yaw_near(0.5, 0.4), 0.5);
+        assert!((yaw_near(-3.0, 9.0) - (-3.0 + 2.0 * std::f64::consts::TAU)).abs() < 1e-12);
+    }
 
     #[test]
     fn goals_map_back_to_presets_exactly() {

@@ -586,9 +586,7 @@ impl RosRobot {
                     .and_then(|[x, y, yaw]| {
                         // The yaw in the branch of the waypoint's (a scene may
                         // say 3.1416 where TF's quaternion gives -3.14158).
-                        let yaw = yaw
-                            + std::f64::consts::TAU
-                                * ((ref_yaw - yaw) / std::f64::consts::TAU).round();
+                        let yaw = action::yaw_near(yaw, ref_yaw);
                         let b = world::robot::planar(x as f32, y as f32, yaw as f32);
                         Ok((
                             [x as f32, y as f32, yaw as f32],
