@@ -174,7 +174,7 @@ mod with_ros {
         }));
         let report: EpisodeReport = match result {
             Ok(Ok(log)) => writer.finish(Ok(log)),
-            Ok(Err(e)) => writer.finish(Err(format!("{e:#}"))),
+            Ok(Err(e)) => writer.finish(Err(search::episode::error_chain(&e))),
             Err(panic) => writer.finish(Err(format!(
                 "the episode panicked: {}",
                 panic_message(&panic)

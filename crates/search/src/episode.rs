@@ -246,14 +246,29 @@ impl EpisodeConfig {
 pub enum EpisodeError {
     #[error(transparent)]
     Problem(#[from] ProblemError),
-    #[error("planner configuration: {0}")]
-    Planner(String),
-    #[error("guess grid: {0}")]
+    #[error("planner configuration")]
+    PlannerConfig(#[from] pomdp::ConfigError),
+    #[error("planning")]
+    Plan(#[from] pomdp::PlanError),
+    #[error("guess grid")]
     Grid(#[from] crate::grid::GridError),
-    #[error("robot: {0}")]
+    #[error("robot")]
     Robot(#[from] RobotError),
-    #[error("perception: {0}")]
+    #[error("perception")]
     Perception(#[from] PerceiveError),
+}
+
+/// An error with every cause behind it, `outer: cause: root`, so that a log
+/// line keeps what a chained error holds.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        out.push_str(": ");
+        out.push_str(&c.to_string());
+        cause = c.source();
+    }
+    out
 }
 
 /// One object as a step's log reports it.
@@ -385,7 +400,7 @@ pub fn run_episode(
                 }
             }
             Err(e) => {
-                log.error = Some(e.to_string());
+                log.error = Some(error_chain(&e));
                 break;
             }
         }
@@ -402,8 +417,7 @@ impl<'s> Loop<'s> {
             cfg.rollout,
             cfg.planner.uses_guess(),
         )?);
-        let planner = Planner::new(problem.clone(), cfg.planner_config())
-            .map_err(|e| EpisodeError::Planner(e.to_string()))?;
+        let planner = Planner::new(problem.clone(), cfg.planner_config())?;
         let t = scene.target_size;
         let target_size = [t.x, t.y, t.z];
         let grid = GuessGrid::new(
@@ -454,8 +468,7 @@ impl<'s> Loop<'s> {
         let p = self.cfg.params;
         let plan = self
             .planner
-            .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)
-            .map_err(|e| EpisodeError::Planner(e.to_string()))?;
+            .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)?;
         let a = plan.action;
         let root_value = plan
             .root

@@ -20,8 +20,8 @@ pub enum PerceiveError {
     NoTruth,
     #[error("point-cloud perception needs an RGB-D frame; the robot sent none")]
     NoFrame,
-    #[error("perception failed: {0}")]
-    Pipeline(String),
+    #[error("perception failed")]
+    Pipeline(#[from] perception::PerceptionError),
 }
 
 /// Anything that turns a sensor frame into an observation.

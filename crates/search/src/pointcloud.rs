@@ -49,7 +49,7 @@ pub fn reference_views(scene: &Scene) -> Result<Vec<ReferenceView>, PerceiveErro
     if !paths.is_empty() {
         return paths
             .iter()
-            .map(|p| ReferenceView::load_png(p).map_err(|e| PerceiveError::Pipeline(e.to_string())))
+            .map(|p| ReferenceView::load_png(p).map_err(PerceiveError::from))
             .collect();
     }
     world::render::render_target_reference(
@@ -68,7 +68,7 @@ pub fn reference_views(scene: &Scene) -> Result<Vec<ReferenceView>, PerceiveErro
         })
     })
     .collect::<Result<Vec<_>, _>>()
-    .map_err(|e| PerceiveError::Pipeline(e.to_string()))
+    .map_err(PerceiveError::from)
 }
 
 /// The point-cloud pipeline behind the [`Perceiver`] interface.
@@ -117,7 +117,7 @@ impl PointCloudPerception {
             gripper_opening: arm.gripper_opening,
         };
         let mut pipeline = Pipeline::new(cfg, prior, surfaces, room, refs, Some(class), reach)
-            .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
+            .map_err(PerceiveError::from)?;
         let r = &scene.robot;
         pipeline.set_grasp_poses(
             r.waypoints
@@ -161,7 +161,7 @@ impl Perceiver for PointCloudPerception {
         let obs = self
             .pipeline
             .process(rgbd, (x, y, yaw), lift)
-            .map_err(|e| PerceiveError::Pipeline(e.to_string()))?;
+            .map_err(PerceiveError::from)?;
         self.timings.push(self.pipeline.timings());
         Ok(obs)
     }

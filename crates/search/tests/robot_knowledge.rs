@@ -123,3 +123,26 @@ fn the_pipeline_sees_the_same_frame_the_same_way_whatever_the_truth() {
     );
     assert_eq!(oa, ob);
 }
+
+#[test]
+fn target_images_load_as_references_and_a_missing_one_is_named() {
+    let s = scene();
+    let dir = std::env::temp_dir().join(format!("gpomcp-refs-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // the studio views written as PNGs load back as the same references
+    let studio = reference_views(&s).unwrap();
+    let mut with_images = s.clone();
+    with_images.origin = dir.join("scene.toml").display().to_string();
+    for (k, v) in studio.iter().enumerate() {
+        let name = format!("ref_{k}.png");
+        v.save_png(&dir.join(&name)).unwrap();
+        with_images.target_images.push(name);
+    }
+    assert!(reference_views(&with_images).unwrap() == studio);
+    // a missing photograph is an error that names the file, through the chain
+    with_images.target_images.push("missing.png".into());
+    let e = reference_views(&with_images).unwrap_err();
+    let msg = search::episode::error_chain(&e);
+    assert!(msg.contains("missing.png"), "{msg}");
+    std::fs::remove_dir_all(&dir).ok();
+}
