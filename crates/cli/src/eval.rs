@@ -100,11 +100,17 @@ impl Agreement {
     /// object is reported, for k = 1..8.
     fn cells_table(&self) -> String {
         let mut t = vec![
-            "| predicted visible cells | objects: reported / views | target: reported / views |".to_string(),
+            "| predicted visible cells | objects: reported / views | target: reported / views |"
+                .to_string(),
             "|---|---|---|".to_string(),
         ];
         let cell = |v: [usize; 2]| {
-            format!("{} / {} ({:.0} %)", v[1], v[0], 100.0 * v[1] as f64 / v[0].max(1) as f64)
+            format!(
+                "{} / {} ({:.0} %)",
+                v[1],
+                v[0],
+                100.0 * v[1] as f64 / v[0].max(1) as f64
+            )
         };
         for k in 1..9 {
             t.push(format!(
@@ -194,7 +200,10 @@ fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
     }
     let all_ms = median(ms.concat());
     table.push(format!("{} {all_ms:.1} |", all.row("**all**")));
-    table.push(format!("\nAll scenes, by the cells the planner predicts:\n\n{}", all.cells_table()));
+    table.push(format!(
+        "\nAll scenes, by the cells the planner predicts:\n\n{}",
+        all.cells_table()
+    ));
     let text = table.join("\n") + "\n";
     print!("{text}");
     if let Some(dir) = &a.out {
@@ -308,8 +317,8 @@ fn score_frame(
             (true, Some(r)) => {
                 g.both += 1;
                 g.target_both += usize::from(is_target);
-                g.cell_count_error += (pred as i64 - r.seen_cells.count_ones() as i64)
-                    .unsigned_abs() as usize;
+                g.cell_count_error +=
+                    (pred as i64 - r.seen_cells.count_ones() as i64).unsigned_abs() as usize;
             }
             (true, None) => {
                 g.predicted_only += 1;

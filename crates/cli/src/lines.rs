@@ -63,4 +63,3 @@ pub fn step_line(s: &StepLog) -> String {
     }
     out
 }
-

@@ -91,12 +91,12 @@ mod with_ros {
     use gpomcp_ros::{RobotProfile, markers};
     use search::episode::{StepView, run_episode};
 
-    use crate::report::{EpisodeReport, ReportWriter};
     use crate::lines::step_line;
+    use crate::report::EpisodeReport;
     use crate::run::RunArgs;
     use crate::settings::{
         PerceptionKind, episode_config, load_scene, make_perceiver, mean, panic_message,
-        perception_seed, robot_seed, slug,
+        perception_seed, robot_seed,
     };
 
     fn profile(arg: Option<&str>) -> anyhow::Result<RobotProfile> {
@@ -117,22 +117,7 @@ mod with_ros {
         let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
         let prof = profile(args.ros.robot_profile.as_deref())?;
         let uri = master_uri(args.ros.master_uri.as_deref());
-        let dir = args.report.clone().unwrap_or_else(|| {
-            Path::new("reports").join(format!(
-                "{}-{}-{}-ros",
-                slug(&scene.name),
-                cfg.planner.name(),
-                cfg.seed
-            ))
-        });
-        let mut writer = ReportWriter::create(
-            &dir,
-            &scene,
-            &args.scenario,
-            &cfg,
-            args.solver.perception_kind(),
-            !args.no_pictures,
-        )?;
+        let (dir, mut writer) = crate::run::open_report(&args, &scene, &cfg, "-ros")?;
         println!(
             "scene {} | planner {} | robot ros at {uri} | perception {} | seed {} | report {}",
             scene.name,

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use search::episode::{EpisodeLog, PlannerKind, StepView};
+use search::episode::{EpisodeConfig, EpisodeLog, PlannerKind, StepView};
 use world::Scene;
 
 use crate::lines::step_line;
@@ -57,22 +57,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
     let scene = load_scene(&args.scenario)?;
     let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
-    let dir = args.report.clone().unwrap_or_else(|| {
-        Path::new("reports").join(format!(
-            "{}-{}-{}",
-            slug(&scene.name),
-            cfg.planner.name(),
-            cfg.seed
-        ))
-    });
-    let mut writer = ReportWriter::create(
-        &dir,
-        &scene,
-        &args.scenario,
-        &cfg,
-        args.solver.perception_kind(),
-        !args.no_pictures,
-    )?;
+    let (dir, mut writer) = open_report(&args, &scene, &cfg, "")?;
     let budget = match cfg.time_ms {
         Some(t) => format!("{t} ms per step"),
         None => format!("{} sims per step", cfg.sims),
@@ -139,6 +124,33 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
     }
 }
 
+/// The report folder (`--report`, else `reports/SCENE-PLANNER-SEED` plus
+/// `suffix`) and its writer: one for the in-process and the ROS runs.
+pub fn open_report(
+    args: &RunArgs,
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    suffix: &str,
+) -> anyhow::Result<(PathBuf, ReportWriter)> {
+    let dir = args.report.clone().unwrap_or_else(|| {
+        Path::new("reports").join(format!(
+            "{}-{}-{}{suffix}",
+            slug(&scene.name),
+            cfg.planner.name(),
+            cfg.seed
+        ))
+    });
+    let writer = ReportWriter::create(
+        &dir,
+        scene,
+        &args.scenario,
+        cfg,
+        args.solver.perception_kind(),
+        !args.no_pictures,
+    )?;
+    Ok((dir, writer))
+}
+
 /// The closing lines of `run`: the outcome and where the report is.
 fn print_summary(scene: &Scene, log: &EpisodeLog, dir: &Path) {
     println!(
@@ -167,4 +179,3 @@ fn check_written(report: &EpisodeReport, dir: &Path) -> anyhow::Result<()> {
         report.not_written.join("; ")
     )
 }
-

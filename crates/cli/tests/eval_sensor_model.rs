@@ -26,6 +26,13 @@ fn the_sensor_model_tour_counts_every_configuration() {
     let disagree = (n("predicted_only") + n("reported_only")) as f64;
     assert!(disagree / (agree + disagree) < 0.35, "{c}");
     // a refused rule names the flag
-    let e = fails(&["eval", "sensor-model", "--scenes", "objects_2", "--min-cells-seen", "9"]);
+    let e = fails(&[
+        "eval",
+        "sensor-model",
+        "--scenes",
+        "objects_2",
+        "--min-cells-seen",
+        "9",
+    ]);
     assert!(e.contains("--min-cells-seen"), "{e}");
 }

@@ -24,11 +24,7 @@ pub type PosedFrame = (RgbdFrame, (f32, f32, f32));
 
 /// The demo scene's frames: a robot walking along the table's near side,
 /// each believed pose off by a few cm / about a degree.
-pub fn demo_frames(
-    width: u32,
-    height: u32,
-    frames: usize,
-) -> (SynthScene, Vec<PosedFrame>) {
+pub fn demo_frames(width: u32, height: u32, frames: usize) -> (SynthScene, Vec<PosedFrame>) {
     let scene = SynthScene::demo();
     let k = Intrinsics::from_hfov(width, height, 60f32.to_radians(), 0.35, 4.5);
     let out = (0..frames)

@@ -7,60 +7,17 @@ use world::Scene;
 
 fn episode(scene: &str, planner: PlannerKind, sims: u64, seed: u64) -> search::episode::EpisodeLog {
     let scene = Scene::builtin(scene).unwrap();
-    let time_ms = std::env::var("SWEEP_TIME_MS")
-        .ok()
-        .and_then(|v| v.parse().ok());
     let cfg = EpisodeConfig {
         planner,
         sims,
-        time_ms,
         particles: 500,
         seed,
         ..Default::default()
     }
     .with_scene_overrides(&scene);
-    let pointcloud = std::env::var("EP_PERC").is_ok_and(|v| v == "pointcloud");
-    let mut robot = SimRobot::new(
-        scene.clone(),
-        LocalizationNoise::default(),
-        pointcloud,
-        seed ^ 1,
-    );
-    let mut perc: Box<dyn search::perceive::Perceiver> = if pointcloud {
-        Box::new(search::pointcloud::PointCloudPerception::new(&scene, seed ^ 2).unwrap())
-    } else {
-        Box::new(OraclePerception::new(
-            scene.clone(),
-            OracleNoise::default(),
-            seed ^ 2,
-        ))
-    };
-    run_episode(&scene, &cfg, &mut robot, perc.as_mut(), &mut |v| {
-        if std::env::var("EPISODE_VERBOSE").is_ok() {
-            eprintln!(
-                "{:>2} {:<18} r={:>8} grow={:?} rep={} sims={} nodes={} seen={:?} belief={:?} v={:.0}",
-                v.log.step,
-                v.log.action,
-                v.log.reward,
-                v.log.grow_replayed,
-                v.log.replayed,
-                v.log.sims,
-                v.log.tree_nodes,
-                v.log
-                    .seen
-                    .iter()
-                    .map(|s| (s.id, (s.score * 100.0) as u32, s.seen_cells))
-                    .collect::<Vec<_>>(),
-                v.log
-                    .belief
-                    .iter()
-                    .map(|(n, p)| format!("{n}:{p:.2}"))
-                    .collect::<Vec<_>>(),
-                v.log.root_value
-            );
-        }
-    })
-    .unwrap()
+    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), false, seed ^ 1);
+    let mut perc = OraclePerception::new(scene.clone(), OracleNoise::default(), seed ^ 2);
+    run_episode(&scene, &cfg, &mut robot, &mut perc, &mut |_| {}).unwrap()
 }
 
 #[test]
@@ -74,83 +31,6 @@ fn same_seed_same_episode() {
     assert_eq!(a.discounted_return, b.discounted_return);
 }
 
-#[test]
-#[ignore]
-fn one_verbose_episode() {
-    let env = |k: &str, d: &str| std::env::var(k).unwrap_or(d.into());
-    let log = episode(
-        &env("EP_SCENE", "hidden_1"),
-        PlannerKind::from_name(&env("EP_PLANNER", "gpomcp_m")).unwrap(),
-        env("EP_SIMS", "2000").parse().unwrap(),
-        env("EP_SEED", "1").parse().unwrap(),
-    );
-    eprintln!(
-        "return {} steps {} success {} err {:?}",
-        log.discounted_return, log.n_steps, log.success, log.error
-    );
-}
-
-/// A quick sweep for tuning: `SWEEP_SIMS=1000 SWEEP_TRIALS=5 cargo test --release -p search --test episode sweep -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn sweep() {
-    use rayon::prelude::*;
-    let sims: u64 = std::env::var("SWEEP_SIMS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1000);
-    let trials: u64 = std::env::var("SWEEP_TRIALS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
-    let scenes =
-        std::env::var("SWEEP_SCENES").unwrap_or("hidden_1,hidden_2,hidden_3,hidden_4".into());
-    let planners = std::env::var("SWEEP_PLANNERS").unwrap_or("gpomcp_m,pomcp_f,pomcp".into());
-    for scene in scenes.split(',') {
-        for pl in planners.split(',') {
-            let k = PlannerKind::from_name(pl).unwrap();
-            let logs: Vec<_> = (0..trials)
-                .into_par_iter()
-                .map(|t| episode(scene, k, sims, 1000 + t))
-                .collect();
-            let succ = logs.iter().filter(|l| l.success).count();
-            let ret: f64 = logs.iter().map(|l| l.discounted_return).sum::<f64>() / trials as f64;
-            let steps: f64 = logs.iter().map(|l| l.n_steps as f64).sum::<f64>() / trials as f64;
-            let ms: f64 = logs
-                .iter()
-                .flat_map(|l| l.steps.iter().map(|s| s.planning_ms))
-                .sum::<f64>()
-                / logs.iter().map(|l| l.steps.len()).sum::<usize>().max(1) as f64;
-            if std::env::var("SWEEP_DETAIL").is_ok() {
-                for l in &logs {
-                    eprintln!(
-                        "    seed {} success {} steps {} return {:.0} declared {:?} objects {} last {:?}",
-                        l.seed,
-                        l.success,
-                        l.n_steps,
-                        l.discounted_return,
-                        l.declared,
-                        l.objects_detected,
-                        l.steps
-                            .iter()
-                            .rev()
-                            .take(4)
-                            .map(|s| s.action.clone())
-                            .collect::<Vec<_>>()
-                    );
-                }
-            }
-            eprintln!(
-                "{scene:<10} {pl:<9} success {succ}/{trials} return {ret:>9.0} steps {steps:>5.1} plan {ms:>6.1} ms/step"
-            );
-        }
-    }
-}
-
-/// gpomcp_m finds the target of hidden_1 in most trials: with 1000
-/// simulations per step it did in 6 of 6 tuning runs, so demanding 8 of 10
-/// leaves a margin for unlucky seeds while still failing a broken planner
-/// (a random policy declares nothing: its success rate is 0).
 #[test]
 fn gpomcp_m_finds_the_target_of_hidden_1_in_most_trials() {
     use rayon::prelude::*;

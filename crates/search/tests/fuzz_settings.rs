@@ -13,7 +13,7 @@
 //! cargo test --release -p search --test fuzz_settings -- --ignored --nocapture
 //! ```
 //!
-//! (100,000; `PROPTEST_CASES=N` sets another count).
+//! (100,000).
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestCaseError, TestRunner};
@@ -196,10 +196,7 @@ struct Tally {
 }
 
 fn fuzz(default: u32) {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default);
+    let cases = default;
     let scenes: Vec<Scene> = Scene::builtin_names()
         .into_iter()
         .map(|n| Scene::builtin(n).expect("built-in"))

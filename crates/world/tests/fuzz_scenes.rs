@@ -14,7 +14,7 @@
 //! cargo test --release -p world --test fuzz_scenes -- --ignored --nocapture
 //! ```
 //!
-//! (100,000 cases; `PROPTEST_CASES=N` sets another count for either test).
+//! (100,000 cases).
 
 use proptest::prelude::*;
 use proptest::sample::Index;
@@ -357,12 +357,9 @@ fn run_case(base: usize, muts: &[Mutation], tally: &mut Tally) -> Result<(), Tes
     Ok(())
 }
 
-/// Runs `default` cases (or `PROPTEST_CASES`) and prints the tallies.
+/// Runs `default` cases and prints the tallies.
 fn fuzz(default: u32) {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default);
+    let cases = default;
     let mut runner = TestRunner::new(Config {
         cases,
         failure_persistence: None,
