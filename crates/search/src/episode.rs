@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use perception::Observation;
-use pomdp::{Budget, GrowStats, Knowledge, Planner, PlannerConfig};
+use pomdp::{Budget, GrowStats, Knowledge, PlanOutcome, Planner, PlannerConfig};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
@@ -334,6 +334,15 @@ pub struct StepView<'a> {
     pub observation: &'a Observation,
 }
 
+/// What executing an action gave back (Algorithm 1, line 4).
+struct Executed {
+    frame: SensorFrame,
+    reward: f64,
+    done: bool,
+    /// The object whose real grasp failed at this step, if one did.
+    failed_grasp: Option<usize>,
+}
+
 /// The state of a running episode: everything Algorithm 1 carries between steps.
 struct Loop<'s> {
     scene: &'s Scene,
@@ -457,7 +466,10 @@ impl<'s> Loop<'s> {
         })
     }
 
-    /// One pass of Algorithm 1's loop. Returns the real reward and whether the episode ended.
+    /// One pass of Algorithm 1's loop: plan (line 3), execute (line 4),
+    /// perceive (line 5), filter (line 6), then grow the planner's state
+    /// space by what was discovered. Returns the real reward and whether the
+    /// episode ended.
     fn step(
         &mut self,
         robot: &mut dyn Robot,
@@ -465,20 +477,47 @@ impl<'s> Loop<'s> {
         log: &mut EpisodeLog,
         observer: &mut dyn FnMut(&StepView),
     ) -> Result<(f64, bool), EpisodeError> {
-        let p = self.cfg.params;
         let plan = self
             .planner
             .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)?;
-        let a = plan.action;
-        let root_value = plan
-            .root
-            .iter()
-            .filter(|r| r.visits > 0)
-            .map(|r| r.value)
-            .fold(f64::MIN, f64::max);
-        // Execute: a declare whose rule does not hold on the real log-odds is
-        // a no-op that costs R_min (the robot only re-senses).
-        let (frame, mut reward, mut done) = match a {
+        let mut executed = self.execute(robot, plan.action, log)?;
+        let n_before = self.known.objects.len();
+        let (obs, real_key) = self.perceive(perceiver, &executed.frame, n_before)?;
+        if executed.done {
+            executed.reward = executed.reward.max(self.cfg.params.r_wrong);
+        }
+        let reused_branch = self.filter(plan.action, n_before, &real_key, executed.failed_grasp);
+        let grow =
+            (self.known.objects.len() > n_before && !executed.done).then(|| self.grow(n_before));
+        if self.known.step >= self.cfg.params.max_steps {
+            executed.done = true;
+        }
+        let step_log = self.step_log(&plan, &executed, &obs, reused_branch, grow);
+        observer(&StepView {
+            log: &step_log,
+            scene: self.scene,
+            known: &self.known,
+            belief: &self.belief,
+            grid: &self.grid,
+            frame: &executed.frame,
+            observation: &obs,
+        });
+        log.steps.push(step_log);
+        Ok((executed.reward, executed.done))
+    }
+
+    /// Algorithm 1, line 4: has the robot carry out `a` and folds what it
+    /// reports (configuration, grasp outcome) into the known state. A declare
+    /// whose rule does not hold on the real log-odds is a no-op that costs
+    /// R_min (the robot only re-senses).
+    fn execute(
+        &mut self,
+        robot: &mut dyn Robot,
+        a: Action,
+        log: &mut EpisodeLog,
+    ) -> Result<Executed, EpisodeError> {
+        let p = self.cfg.params;
+        let (frame, reward, done) = match a {
             Action::DeclareObject(i) => {
                 let k = &self.known.objects[i as usize];
                 if self.problem.declarable(&ObjStateView::of(k)) {
@@ -500,21 +539,45 @@ impl<'s> Loop<'s> {
         self.known.conf = frame.conf;
         self.known.step += 1;
         let failed_grasp = self.record_grasp(a, frame.removed);
-        let obs = perceiver.perceive(&frame)?;
-        let n_before = self.known.objects.len();
+        Ok(Executed {
+            frame,
+            reward,
+            done,
+            failed_grasp,
+        })
+    }
+
+    /// Algorithm 1, line 5: the observation of the new frame (Algorithm 7 in
+    /// the perceiver), folded into the known objects; returns it with its key
+    /// restricted to the `n_before` objects the tree knew.
+    fn perceive(
+        &mut self,
+        perceiver: &mut dyn Perceiver,
+        frame: &SensorFrame,
+        n_before: usize,
+    ) -> Result<(Observation, ObsKey), EpisodeError> {
+        let obs = perceiver.perceive(frame)?;
         let real_key = self.integrate(&obs, Some(n_before));
-        if done {
-            reward = reward.max(p.r_wrong);
-        }
-        // Filter (MODEL.md section 6): survivors of the matched node(s), known
-        // parts overwritten, guesses redrawn where contradicted, reinvigorated.
+        Ok((obs, real_key))
+    }
+
+    /// Algorithm 1, line 6 (MODEL.md section 6): the survivors of the tree
+    /// node(s) that match the real observation, known parts overwritten,
+    /// guesses redrawn where contradicted, reinvigorated. Returns whether a
+    /// branch of the tree matched (and was kept for reuse).
+    fn filter(
+        &mut self,
+        a: Action,
+        n_before: usize,
+        real_key: &ObsKey,
+        failed_grasp: Option<usize>,
+    ) -> bool {
         let survivors = self
             .planner
-            .advance_where(a, |o: &ObsKey| o.restricted(n_before) == real_key);
+            .advance_where(a, |o: &ObsKey| o.restricted(n_before) == *real_key);
         let reused_branch = survivors.is_some();
-        let survivors = survivors.unwrap_or_default();
         self.belief.update(
-            &survivors,
+            &survivors.unwrap_or_default(),
             &self.problem,
             &self.known,
             n_before,
@@ -530,22 +593,40 @@ impl<'s> Loop<'s> {
                 &mut self.rng,
             );
         }
-        let grow: Option<GrowStats> = (self.known.objects.len() > n_before && !done).then(|| {
-            let discovery = Discovery {
-                objects: self.known.objects[n_before..]
-                    .iter()
-                    .map(KnownObject::as_new_object)
-                    .collect(),
-            };
-            self.planner.grow(&discovery)
-        });
-        if self.known.step >= p.max_steps {
-            done = true;
-        }
-        let step_log = StepLog {
+        reused_branch
+    }
+
+    /// The growing state space (Algorithms 3 and 5): the objects discovered
+    /// this step, from index `n_before` on, join every stored history.
+    fn grow(&mut self, n_before: usize) -> GrowStats {
+        let discovery = Discovery {
+            objects: self.known.objects[n_before..]
+                .iter()
+                .map(KnownObject::as_new_object)
+                .collect(),
+        };
+        self.planner.grow(&discovery)
+    }
+
+    /// The step's line of the episode log.
+    fn step_log(
+        &self,
+        plan: &PlanOutcome<Action>,
+        executed: &Executed,
+        obs: &Observation,
+        reused_branch: bool,
+        grow: Option<GrowStats>,
+    ) -> StepLog {
+        let root_value = plan
+            .root
+            .iter()
+            .filter(|r| r.visits > 0)
+            .map(|r| r.value)
+            .fold(f64::MIN, f64::max);
+        StepLog {
             step: self.known.step,
-            action: a.to_string(),
-            reward,
+            action: plan.action.to_string(),
+            reward: executed.reward,
             planning_ms: plan.elapsed.as_secs_f64() * 1e3,
             sims: plan.sims,
             replayed: plan.replayed,
@@ -560,7 +641,7 @@ impl<'s> Loop<'s> {
                     new: obs.new_objects.contains(&r.id),
                 })
                 .collect(),
-            removed: frame.removed,
+            removed: executed.frame.removed,
             belief: self.belief_summary(),
             reinvigorated: self.belief.reinvigorated,
             reused_branch,
@@ -568,20 +649,8 @@ impl<'s> Loop<'s> {
             grow_replayed: grow.map(|g| g.histories_replayed),
             grow_differs: grow.map(|g| g.differs_share),
             root_value,
-        };
-        observer(&StepView {
-            log: &step_log,
-            scene: self.scene,
-            known: &self.known,
-            belief: &self.belief,
-            grid: &self.grid,
-            frame: &frame,
-            observation: &obs,
-        });
-        log.steps.push(step_log);
-        Ok((reward, done))
+        }
     }
-
     /// Folds the outcome of a real grasp into the known state; returns the
     /// object whose grasp failed, if one did.
     fn record_grasp(&mut self, a: Action, removed: Option<bool>) -> Option<usize> {
