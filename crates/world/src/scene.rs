@@ -985,6 +985,8 @@ fn build_room(src: &Src, r: &RawRoom) -> Result<Room, SceneError> {
     })
 }
 
+/// `[[furniture]]`: at most MAX_FURNITURE pieces with unique names, each
+/// checked on its own (`build_piece`), none intersecting another.
 fn build_furniture(
     src: &Src,
     raw: &[RawFurniture],
@@ -1002,94 +1004,119 @@ fn build_furniture(
     }
     let mut out: Vec<Furniture> = Vec::with_capacity(raw.len());
     for (i, f) in raw.iter().enumerate() {
-        let field = |k: &str| format!("furniture[{i}].{k}");
         let name = f.name.get_ref();
-        if name.is_empty() || name.contains('/') {
-            return src.err(
-                f.name.span(),
-                field("name"),
-                "names must be non-empty and contain no `/`",
-            );
-        }
         if out.iter().any(|o| &o.name == name) {
             return src.err(
                 f.name.span(),
-                field("name"),
+                format!("furniture[{i}].name"),
                 format!("duplicate furniture name `{name}`"),
             );
         }
-        check_finite(src, &f.pose, &field("pose"))?;
-        check_yaw(src, f.pose.get_ref()[2], f.pose.span(), &field("pose"))?;
-        check_positive(src, &f.size, &field("size"))?;
-        let size = Vector3::from(*f.size.get_ref());
-        let kind = match (f.kind, &f.boards) {
-            (RawKind::Shelf, Some(b)) => {
-                check_shelf_boards(src, b, size, &field("boards"))?;
-                FurnitureKind::Shelf {
-                    boards: b.get_ref().clone(),
-                }
-            }
-            (RawKind::Shelf, None) => {
-                return src.err(
-                    f.name.span(),
-                    field("boards"),
-                    "a shelf needs `boards` (heights of board tops)",
-                );
-            }
-            (_, Some(b)) => return src.err(b.span(), field("boards"), "only shelves have boards"),
-            (RawKind::Table, None) => FurnitureKind::Table,
-            (RawKind::Cabinet, None) => FurnitureKind::Cabinet,
-            (RawKind::Bed, None) => FurnitureKind::Bed,
-        };
-        if let FurnitureKind::Shelf { .. } = kind
-            && size.x <= 2.0 * crate::furniture::SHELF_PANEL + 0.01
-        {
-            return src.err(
-                f.size.span(),
-                field("size"),
-                "a shelf must be wider than its two side panels",
-            );
-        }
-        if kind == FurnitureKind::Table && size.z <= crate::furniture::TABLE_TOP {
-            return src.err(
-                f.size.span(),
-                field("size"),
-                "a table must be taller than its top slab",
-            );
-        }
-        let piece = Furniture::new(name, kind, *f.pose.get_ref(), size, i);
-        if piece
-            .hull()
-            .footprint()
-            .iter()
-            .any(|p| !room.contains_xy(p[0], p[1], -SUPPORT_TOL))
-        {
-            return src.err(
-                f.pose.span(),
-                field("pose"),
-                format!("`{name}` sticks out of the room"),
-            );
-        }
-        if size.z > room.height {
-            return src.err(
-                f.size.span(),
-                field("size"),
-                format!("`{name}` is taller than the room"),
-            );
-        }
+        let piece = build_piece(src, f, i, room)?;
         if let Some(o) = out
             .iter()
             .find(|o| o.hull().overlaps(&piece.hull(), OVERLAP_TOL))
         {
             return src.err(
                 f.pose.span(),
-                field("pose"),
+                format!("furniture[{i}].pose"),
                 format!("`{name}` intersects `{}`", o.name),
             );
         }
         out.push(piece);
     }
     Ok(out)
+}
+
+/// `furniture[i]`: a valid name, a finite pose, a positive size that suits
+/// its kind, inside the room and below its ceiling.
+fn build_piece(
+    src: &Src,
+    f: &RawFurniture,
+    i: usize,
+    room: &Room,
+) -> Result<Furniture, SceneError> {
+    let field = |k: &str| format!("furniture[{i}].{k}");
+    let name = f.name.get_ref();
+    if name.is_empty() || name.contains('/') {
+        return src.err(
+            f.name.span(),
+            field("name"),
+            "names must be non-empty and contain no `/`",
+        );
+    }
+    check_finite(src, &f.pose, &field("pose"))?;
+    check_yaw(src, f.pose.get_ref()[2], f.pose.span(), &field("pose"))?;
+    check_positive(src, &f.size, &field("size"))?;
+    let size = Vector3::from(*f.size.get_ref());
+    let kind = furniture_kind(src, f, size, &field)?;
+    let piece = Furniture::new(name, kind, *f.pose.get_ref(), size, i);
+    if piece
+        .hull()
+        .footprint()
+        .iter()
+        .any(|p| !room.contains_xy(p[0], p[1], -SUPPORT_TOL))
+    {
+        return src.err(
+            f.pose.span(),
+            field("pose"),
+            format!("`{name}` sticks out of the room"),
+        );
+    }
+    if size.z > room.height {
+        return src.err(
+            f.size.span(),
+            field("size"),
+            format!("`{name}` is taller than the room"),
+        );
+    }
+    Ok(piece)
+}
+
+/// The piece's kind: shelves need boards (and only they have them) and room
+/// between their side panels; a table must be taller than its top slab.
+fn furniture_kind(
+    src: &Src,
+    f: &RawFurniture,
+    size: Vector3<f32>,
+    field: &dyn Fn(&str) -> String,
+) -> Result<FurnitureKind, SceneError> {
+    let kind = match (f.kind, &f.boards) {
+        (RawKind::Shelf, Some(b)) => {
+            check_shelf_boards(src, b, size, &field("boards"))?;
+            FurnitureKind::Shelf {
+                boards: b.get_ref().clone(),
+            }
+        }
+        (RawKind::Shelf, None) => {
+            return src.err(
+                f.name.span(),
+                field("boards"),
+                "a shelf needs `boards` (heights of board tops)",
+            );
+        }
+        (_, Some(b)) => return src.err(b.span(), field("boards"), "only shelves have boards"),
+        (RawKind::Table, None) => FurnitureKind::Table,
+        (RawKind::Cabinet, None) => FurnitureKind::Cabinet,
+        (RawKind::Bed, None) => FurnitureKind::Bed,
+    };
+    if let FurnitureKind::Shelf { .. } = kind
+        && size.x <= 2.0 * crate::furniture::SHELF_PANEL + 0.01
+    {
+        return src.err(
+            f.size.span(),
+            field("size"),
+            "a shelf must be wider than its two side panels",
+        );
+    }
+    if kind == FurnitureKind::Table && size.z <= crate::furniture::TABLE_TOP {
+        return src.err(
+            f.size.span(),
+            field("size"),
+            "a table must be taller than its top slab",
+        );
+    }
+    Ok(kind)
 }
 
 fn check_shelf_boards(
@@ -1332,18 +1359,46 @@ fn check_object_overlaps(
     Ok(())
 }
 
+/// `[robot]`: waypoints, lifts, heads, start configuration, camera and arm,
+/// each checked by its own builder.
 fn build_robot(
     src: &Src,
     r: &Spanned<RawRobot>,
     room: &Room,
     furniture: &[Furniture],
 ) -> Result<RobotModel, SceneError> {
-    let robot_span = r.span();
     let r = r.get_ref();
-    let wps = r.waypoints.get_ref();
+    let waypoints = build_waypoints(src, &r.waypoints, room, furniture)?;
+    let lifts = build_lifts(src, r.lifts.as_ref())?;
+    let heads = build_heads(src, r.heads.as_ref())?;
+    let start = build_start(
+        src,
+        r.start.as_ref(),
+        [waypoints.len(), lifts.len(), heads.len()],
+    )?;
+    Ok(RobotModel {
+        waypoints,
+        lifts,
+        heads,
+        start,
+        camera: build_camera(src, &r.camera)?,
+        arm: build_arm(src, r.arm.as_ref())?,
+    })
+}
+
+/// `robot.waypoints`: 1 to MAX_WAYPOINTS finite `[x, y, yaw]`, each with
+/// room for the base inside the room and clear of the furniture.
+fn build_waypoints(
+    src: &Src,
+    wps: &Spanned<Vec<[f32; 3]>>,
+    room: &Room,
+    furniture: &[Furniture],
+) -> Result<Vec<Waypoint>, SceneError> {
+    let span = wps.span();
+    let wps = wps.get_ref();
     if wps.is_empty() || wps.len() > limits::MAX_WAYPOINTS {
         return src.err(
-            r.waypoints.span(),
+            span,
             "robot.waypoints",
             format!(
                 "give 1 to {} waypoints, got {}",
@@ -1356,12 +1411,12 @@ fn build_robot(
     for (i, w) in wps.iter().enumerate() {
         let field = format!("robot.waypoints[{i}]");
         if !finite(w) {
-            return src.err(r.waypoints.span(), field, "not a finite number");
+            return src.err(span, field, "not a finite number");
         }
-        check_yaw(src, w[2], r.waypoints.span(), &field)?;
+        check_yaw(src, w[2], span.clone(), &field)?;
         if !room.contains_xy(w[0], w[1], ROBOT_RADIUS) {
             return src.err(
-                r.waypoints.span(),
+                span,
                 field,
                 format!(
                     "({}, {}) is outside the room (base radius {ROBOT_RADIUS} m)",
@@ -1374,7 +1429,7 @@ fn build_robot(
             .find(|f| dist_to_footprint(&f.hull(), w[0], w[1]) < ROBOT_RADIUS)
         {
             return src.err(
-                r.waypoints.span(),
+                span,
                 field,
                 format!("({}, {}) puts the base inside `{}`", w[0], w[1], f.name),
             );
@@ -1385,112 +1440,115 @@ fn build_robot(
             yaw: w[2],
         });
     }
-    let lifts = match &r.lifts {
-        Some(l) => {
-            let v = l.get_ref();
-            if v.is_empty()
-                || v.len() > limits::MAX_LIFTS
-                || !finite(v)
-                || v.iter().any(|&x| !(0.0..=0.5).contains(&x))
-            {
-                return src.err(
-                    l.span(),
-                    "robot.lifts",
-                    format!(
-                        "lifts must be a list of 1 to {} heights in [0, 0.5] m",
-                        limits::MAX_LIFTS
-                    ),
-                );
-            }
-            v.clone()
-        }
-        None => vec![0.0, 0.19, 0.386],
+    Ok(waypoints)
+}
+
+/// `robot.lifts`: 1 to MAX_LIFTS torso heights in [0, 0.5] m; default a Fetch's three.
+fn build_lifts(src: &Src, lifts: Option<&Spanned<Vec<f32>>>) -> Result<Vec<f32>, SceneError> {
+    let Some(l) = lifts else {
+        return Ok(vec![0.0, 0.19, 0.386]);
     };
-    let heads = match &r.heads {
-        Some(h) => {
-            let v = h.get_ref();
-            if v.is_empty()
-                || v.len() > limits::MAX_HEADS
-                || v.iter()
-                    .any(|p| !finite(p) || p[0].abs() > 3.2 || p[1].abs() > 1.6)
-            {
-                return src.err(
-                    h.span(),
-                    "robot.heads",
-                    format!(
-                        "heads must be a list of 1 to {} [pan, tilt], |pan| <= 3.2, |tilt| <= 1.6",
-                        limits::MAX_HEADS
-                    ),
-                );
-            }
-            v.iter()
-                .map(|p| Head {
-                    pan: p[0],
-                    tilt: p[1],
-                })
-                .collect()
-        }
-        None => default_heads(),
+    let v = l.get_ref();
+    if v.is_empty()
+        || v.len() > limits::MAX_LIFTS
+        || !finite(v)
+        || v.iter().any(|&x| !(0.0..=0.5).contains(&x))
+    {
+        return src.err(
+            l.span(),
+            "robot.lifts",
+            format!(
+                "lifts must be a list of 1 to {} heights in [0, 0.5] m",
+                limits::MAX_LIFTS
+            ),
+        );
+    }
+    Ok(v.clone())
+}
+
+/// `robot.heads`: 1 to MAX_HEADS `[pan, tilt]` presets within the head's range.
+fn build_heads(src: &Src, heads: Option<&Spanned<Vec<[f32; 2]>>>) -> Result<Vec<Head>, SceneError> {
+    let Some(h) = heads else {
+        return Ok(default_heads());
     };
+    let v = h.get_ref();
+    if v.is_empty()
+        || v.len() > limits::MAX_HEADS
+        || v.iter()
+            .any(|p| !finite(p) || p[0].abs() > 3.2 || p[1].abs() > 1.6)
+    {
+        return src.err(
+            h.span(),
+            "robot.heads",
+            format!(
+                "heads must be a list of 1 to {} [pan, tilt], |pan| <= 3.2, |tilt| <= 1.6",
+                limits::MAX_HEADS
+            ),
+        );
+    }
+    Ok(v.iter()
+        .map(|p| Head {
+            pan: p[0],
+            tilt: p[1],
+        })
+        .collect())
+}
+
+/// `[robot.start]`: indices into the waypoints, lifts and heads (`counts`);
+/// default waypoint 0, lift 0, the middle head.
+fn build_start(
+    src: &Src,
+    s: Option<&RawStart>,
+    [n_waypoints, n_lifts, n_heads]: [usize; 3],
+) -> Result<Config, SceneError> {
     let mut start = Config {
         waypoint: 0,
         lift: 0,
-        head: heads.len() / 2,
+        head: n_heads / 2,
     };
-    if let Some(s) = &r.start {
-        for (v, n, name, dst) in [
-            (
-                &s.waypoint,
-                waypoints.len(),
-                "waypoint",
-                &mut start.waypoint,
-            ),
-            (&s.lift, lifts.len(), "lift", &mut start.lift),
-            (&s.head, heads.len(), "head", &mut start.head),
-        ] {
-            if let Some(v) = v {
-                if *v.get_ref() >= n {
-                    return src.err(
-                        v.span(),
-                        format!("robot.start.{name}"),
-                        format!("index {} out of range (there are {n})", v.get_ref()),
-                    );
-                }
-                *dst = *v.get_ref();
+    let Some(s) = s else { return Ok(start) };
+    for (v, n, name, dst) in [
+        (&s.waypoint, n_waypoints, "waypoint", &mut start.waypoint),
+        (&s.lift, n_lifts, "lift", &mut start.lift),
+        (&s.head, n_heads, "head", &mut start.head),
+    ] {
+        if let Some(v) = v {
+            if *v.get_ref() >= n {
+                return src.err(
+                    v.span(),
+                    format!("robot.start.{name}"),
+                    format!("index {} out of range (there are {n})", v.get_ref()),
+                );
             }
+            *dst = *v.get_ref();
         }
     }
-    let camera = build_camera(src, &r.camera)?;
-    let arm = match &r.arm {
-        Some(a) => ArmSpec {
-            reach: scalar(src, &a.reach, 0.95, "robot.arm.reach", 0.01, 5.0)?,
-            shoulder_height: scalar(
-                src,
-                &a.shoulder_height,
-                0.73,
-                "robot.arm.shoulder_height",
-                0.0,
-                3.0,
-            )?,
-            gripper_opening: scalar(
-                src,
-                &a.gripper_opening,
-                0.10,
-                "robot.arm.gripper_opening",
-                0.001,
-                1.0,
-            )?,
-        },
-        None => ArmSpec::default(),
+    Ok(start)
+}
+
+/// `[robot.arm]`: reach, shoulder height and gripper opening; default a Fetch's.
+fn build_arm(src: &Src, a: Option<&RawArm>) -> Result<ArmSpec, SceneError> {
+    let Some(a) = a else {
+        return Ok(ArmSpec::default());
     };
-    let _ = robot_span;
-    Ok(RobotModel {
-        waypoints,
-        lifts,
-        heads,
-        start,
-        camera,
-        arm,
+    Ok(ArmSpec {
+        reach: scalar(src, &a.reach, 0.95, "robot.arm.reach", 0.01, 5.0)?,
+        shoulder_height: scalar(
+            src,
+            &a.shoulder_height,
+            0.73,
+            "robot.arm.shoulder_height",
+            0.0,
+            3.0,
+        )?,
+        gripper_opening: scalar(
+            src,
+            &a.gripper_opening,
+            0.10,
+            "robot.arm.gripper_opening",
+            0.001,
+            1.0,
+        )?,
     })
 }
 

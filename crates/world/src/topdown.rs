@@ -126,43 +126,20 @@ impl TopDown {
     /// Room outline, furniture, support surfaces, objects (coloured by class, the
     /// target ringed in red), waypoints with their indices and headings.
     pub fn draw_scene(&mut self, scene: &Scene) -> Result<(), PictureError> {
+        self.draw_room(scene)?;
+        self.draw_furniture(scene)?;
+        self.draw_waypoints(scene)?;
+        self.draw_objects(scene)
+    }
+
+    /// The floor and the walls.
+    fn draw_room(&mut self, scene: &Scene) -> Result<(), PictureError> {
         let room = [
             self.to_px(scene.room.min.x, scene.room.min.y),
             self.to_px(scene.room.max.x, scene.room.min.y),
             self.to_px(scene.room.max.x, scene.room.max.y),
             self.to_px(scene.room.min.x, scene.room.max.y),
         ];
-        let mut furn: Vec<(Outline, String, Px)> = Vec::new();
-        for f in &scene.furniture {
-            let hull = f.hull();
-            let c = self.to_px(hull.center.x, hull.center.y);
-            furn.push((self.poly(&hull), f.name.clone(), c));
-        }
-        let boards: Vec<Vec<(i32, i32)>> = scene
-            .surfaces
-            .iter()
-            .map(|s| {
-                let b = OBox::new(
-                    Point3::new(s.center_xy.x, s.center_xy.y, s.z),
-                    s.yaw,
-                    nalgebra::Vector3::new(2.0 * s.half_xy.x, 2.0 * s.half_xy.y, 0.01),
-                );
-                self.poly(&b)
-            })
-            .collect();
-        let wps: Vec<((i32, i32), (i32, i32))> = scene
-            .robot
-            .waypoints
-            .iter()
-            .map(|w| {
-                (
-                    self.to_px(w.x, w.y),
-                    self.to_px(w.x + 0.3 * w.yaw.cos(), w.y + 0.3 * w.yaw.sin()),
-                )
-            })
-            .collect();
-        let r = (0.25 * self.px_per_m) as i32;
-        let fs = (0.16 * self.px_per_m as f64).max(10.0);
         self.with_area(|a| {
             let e = |e: DrawingAreaErrorKind<_>| e.to_string();
             a.draw(&Polygon::new(
@@ -174,6 +151,36 @@ impl TopDown {
             closed.push(room[0]);
             a.draw(&PathElement::new(closed, BLACK.stroke_width(3)))
                 .map_err(e)?;
+            Ok(())
+        })
+    }
+
+    /// Each piece's hull, named, and the outlines of the support surfaces.
+    fn draw_furniture(&mut self, scene: &Scene) -> Result<(), PictureError> {
+        let furn: Vec<(Outline, String, Px)> = scene
+            .furniture
+            .iter()
+            .map(|f| {
+                let hull = f.hull();
+                let c = self.to_px(hull.center.x, hull.center.y);
+                (self.poly(&hull), f.name.clone(), c)
+            })
+            .collect();
+        let boards: Vec<Outline> = scene
+            .surfaces
+            .iter()
+            .map(|s| {
+                let b = OBox::new(
+                    Point3::new(s.center_xy.x, s.center_xy.y, s.z),
+                    s.yaw,
+                    nalgebra::Vector3::new(2.0 * s.half_xy.x, 2.0 * s.half_xy.y, 0.01),
+                );
+                self.poly(&b)
+            })
+            .collect();
+        let fs = (0.16 * self.px_per_m as f64).max(10.0);
+        self.with_area(|a| {
+            let e = |e: DrawingAreaErrorKind<_>| e.to_string();
             for (p, name, c) in &furn {
                 a.draw(&Polygon::new(p.clone(), RGBColor(200, 175, 140).filled()))
                     .map_err(e)?;
@@ -197,6 +204,27 @@ impl TopDown {
                 a.draw(&PathElement::new(q, RGBColor(150, 120, 90).stroke_width(1)))
                     .map_err(e)?;
             }
+            Ok(())
+        })
+    }
+
+    /// Each waypoint as a circle with its heading and index.
+    fn draw_waypoints(&mut self, scene: &Scene) -> Result<(), PictureError> {
+        let wps: Vec<(Px, Px)> = scene
+            .robot
+            .waypoints
+            .iter()
+            .map(|w| {
+                (
+                    self.to_px(w.x, w.y),
+                    self.to_px(w.x + 0.3 * w.yaw.cos(), w.y + 0.3 * w.yaw.sin()),
+                )
+            })
+            .collect();
+        let r = (0.25 * self.px_per_m) as i32;
+        let fs = (0.16 * self.px_per_m as f64).max(10.0);
+        self.with_area(|a| {
+            let e = |e: DrawingAreaErrorKind<_>| e.to_string();
             for (i, (c, h)) in wps.iter().enumerate() {
                 a.draw(&Circle::new(*c, r, RGBColor(60, 90, 200).stroke_width(2)))
                     .map_err(e)?;
@@ -213,7 +241,11 @@ impl TopDown {
                 .map_err(e)?;
             }
             Ok(())
-        })?;
+        })
+    }
+
+    /// The objects coloured by class; the target ringed in red.
+    fn draw_objects(&mut self, scene: &Scene) -> Result<(), PictureError> {
         for o in &scene.objects {
             let c = class_color(&o.class);
             self.draw_box(&o.obox, c, None)?;
