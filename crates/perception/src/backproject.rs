@@ -96,6 +96,47 @@ pub fn split_target(
     if size_prior(&whole, &target.nominal_size, target.size_sigma) >= cfg.oversize_below {
         return Ok(None);
     }
+    let high = target_coloured(colors, members, target.colors, cfg.ratio_min);
+    if high.len() < cluster.min_size {
+        return Ok(None);
+    }
+    let Some(mut candidate) = largest_component(points, &high, cluster)? else {
+        return Ok(None);
+    };
+    let cand_box = fit_obox(points, &candidate, ws, obb)?;
+    let cand_sim = similarity(colors, &candidate, target.colors);
+    if size_prior(&cand_box, &target.nominal_size, target.size_sigma) < cfg.candidate_size_min
+        || cand_sim < cfg.min_similarity
+    {
+        return Ok(None);
+    }
+    let rest = absorb_inside(
+        points,
+        members,
+        &mut candidate,
+        &cand_box,
+        cfg.absorb_margin,
+    );
+    if rest.len() >= cluster.min_size {
+        let rest_box = fit_obox(points, &rest, ws, obb)?;
+        let rest_sim = similarity(colors, &rest, target.colors);
+        if cand_sim - rest_sim < cfg.min_contrast
+            || inside_share(&cand_box, &rest_box) > cfg.max_overlap
+        {
+            return Ok(None);
+        }
+    }
+    Ok(Some(Split { candidate, rest }))
+}
+
+/// The members whose colour's backprojection ratio `min(M_b / I_b, 1)`
+/// (M: `target`'s histogram, I: the members') is at least `ratio_min`.
+fn target_coloured(
+    colors: &[[u8; 3]],
+    members: &[usize],
+    target: &ColorHistogram,
+    ratio_min: f32,
+) -> Vec<usize> {
     let hist = ColorHistogram::from_colors(members.iter().map(|&i| &colors[i]));
     let ratio = |c: [u8; 3]| -> f32 {
         ColorHistogram::soft_bins(c)
@@ -105,20 +146,26 @@ pub fn split_target(
                 if i <= 0.0 {
                     0.0
                 } else {
-                    w * (target.colors.bins[b] / i).min(1.0)
+                    w * (target.bins[b] / i).min(1.0)
                 }
             })
             .sum()
     };
-    let high: Vec<usize> = members
+    members
         .iter()
         .copied()
-        .filter(|&i| ratio(colors[i]) >= cfg.ratio_min)
-        .collect();
-    if high.len() < cluster.min_size {
-        return Ok(None);
-    }
-    // the largest spatial component of the high-ratio points
+        .filter(|&i| ratio(colors[i]) >= ratio_min)
+        .collect()
+}
+
+/// The largest spatial component of the points `high` (indices into
+/// `points`) as sorted indices, `None` when it has fewer than a cluster's
+/// `min_size`.
+fn largest_component(
+    points: &[Point3<f32>],
+    high: &[usize],
+    cluster: &ClusterConfig,
+) -> Result<Option<Vec<usize>>, PerceptionError> {
     let sub: Vec<Point3<f32>> = high.iter().map(|&i| points[i]).collect();
     let sub_index = PointIndex::new(&sub)?;
     let sub_cfg = ClusterConfig {
@@ -137,20 +184,28 @@ pub fn split_target(
     }
     let mut candidate: Vec<usize> = best.iter().map(|&k| high[k]).collect();
     candidate.sort_unstable();
-    let cand_box = fit_obox(points, &candidate, ws, obb)?;
-    let cand_hist = ColorHistogram::from_colors(candidate.iter().map(|&i| &colors[i]));
-    let cand_sim = cand_hist.similarity(target.colors);
-    if size_prior(&cand_box, &target.nominal_size, target.size_sigma) < cfg.candidate_size_min
-        || cand_sim < cfg.min_similarity
-    {
-        return Ok(None);
-    }
-    // the candidate's other colours (a cup's less target-like patches and
-    // shading) lie inside its box: objects do not interpenetrate, so they are
-    // the candidate's, and left in the rest they would stretch the rest's
-    // box over the candidate, and the split's overlap guard would refuse it
-    // (hidden_4's cup behind the bottles)
-    let grown = cand_box.half + Vector3::repeat(cfg.absorb_margin);
+    Ok(Some(candidate))
+}
+
+/// Colour similarity of the points `idx` with the target's histogram.
+fn similarity(colors: &[[u8; 3]], idx: &[usize], target: &ColorHistogram) -> f32 {
+    ColorHistogram::from_colors(idx.iter().map(|&i| &colors[i])).similarity(target)
+}
+
+/// The members within `margin` of the candidate's box join the (sorted)
+/// candidate; returns the rest. Why: the candidate's other colours (a cup's
+/// less target-like patches and shading) lie inside its box: objects do not
+/// interpenetrate, so they are the candidate's, and left in the rest they
+/// would stretch the rest's box over the candidate, and the split's overlap
+/// guard would refuse it (hidden_4's cup behind the bottles).
+fn absorb_inside(
+    points: &[Point3<f32>],
+    members: &[usize],
+    candidate: &mut Vec<usize>,
+    cand_box: &world::OBox,
+    margin: f32,
+) -> Vec<usize> {
+    let grown = cand_box.half + Vector3::repeat(margin);
     let (inside, rest): (Vec<usize>, Vec<usize>) = members
         .iter()
         .copied()
@@ -161,17 +216,7 @@ pub fn split_target(
         });
     candidate.extend(inside);
     candidate.sort_unstable();
-    if rest.len() >= cluster.min_size {
-        let rest_box = fit_obox(points, &rest, ws, obb)?;
-        let rest_sim =
-            ColorHistogram::from_colors(rest.iter().map(|&i| &colors[i])).similarity(target.colors);
-        if cand_sim - rest_sim < cfg.min_contrast
-            || inside_share(&cand_box, &rest_box) > cfg.max_overlap
-        {
-            return Ok(None);
-        }
-    }
-    Ok(Some(Split { candidate, rest }))
+    rest
 }
 
 /// Share of `a`'s volume inside `b`.

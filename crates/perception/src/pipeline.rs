@@ -1,9 +1,15 @@
 //! Algorithm 7 end to end: one RGB-D frame in, one [`Observation`] out.
 //!
-//! `Pipeline::process` runs lines 1-8 in order; each stage is a function of
-//! its own module, and this file only moves data between them and times
-//! them. The pipeline keeps the state that spans frames: the fused cloud,
-//! the known objects, the visited base poses, its rng.
+//! `Pipeline::process` runs lines 1-8, one stage method per line
+//! (`pipeline/stages.rs`: `scan_match`, `filter_workspace`, `fuse`, `segment`,
+//! `estimate_boxes`, `associate`, `detect`, `estimate_moveability`,
+//! `summarise`), each returning a typed output that the next stage takes;
+//! the work itself is done by each line's module, and this file only moves
+//! data between the stages and times them. The pipeline keeps the state that
+//! spans frames: the fused cloud, the known objects, the visited base poses,
+//! its rng.
+
+mod stages;
 
 use std::time::Instant;
 
@@ -13,23 +19,19 @@ use rand_pcg::Pcg64Mcg;
 use world::RgbdFrame;
 
 use crate::appearance::{ColorHistogram, ReferenceView};
-use crate::association::{AssociationConfig, ObjectTracker, seen_cells};
+use crate::association::{AssociationConfig, ObjectTracker};
 use crate::backproject::{BackprojectionConfig, TargetModel, split_target};
-use crate::cloud::{FrameCloud, frame_points, smooth_depth};
+use crate::cloud::FrameCloud;
 use crate::detector::{
-    Candidate, DetectorConfig, PixelRect, RgbView, SemanticScorer, SiftMatcher, SizeColorScorer,
-    TargetClass, associate_proposals, crop_gray, project_cluster,
+    DetectorConfig, PixelRect, SemanticScorer, SiftMatcher, SizeColorScorer, TargetClass,
 };
-use crate::filter::{crop_to_workspace, remove_map_explained_planes};
-use crate::freespace::{depth_seen_cells, seen_through};
+use crate::freespace::seen_through;
 use crate::fusion::VoxelCloud;
-use crate::grasp::{BasePose, GraspConfig, Obstacles, ReachModel, estimate_move_ability};
+use crate::grasp::{BasePose, GraspConfig, ReachModel};
 use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
-use crate::obb::{ObbConfig, complete_to_size, fit_obox};
-use crate::segment::{ClusterConfig, euclidean_clusters};
-use crate::{
-    GrayImage, ObjectReport, Observation, PerceptionError, PointIndex, Surface, Workspace,
-};
+use crate::obb::ObbConfig;
+use crate::segment::ClusterConfig;
+use crate::{GrayImage, ObjectReport, Observation, PerceptionError, Surface, Workspace};
 
 /// The smallest depth difference (m) within which a neighbour joins a pixel's
 /// smoothing window, where 3 sigma of the noise is less (near range).
@@ -224,23 +226,22 @@ pub struct Pipeline {
     /// The smoothed depth image (reused between frames).
     depth: Vec<f32>,
     idx: Vec<usize>,
-    detections: Vec<DetectionDebug>,
     /// Base configurations move-ability is judged from besides the visited ones.
     grasp_poses: Vec<BasePose>,
     /// The believed base pose of the last frame and ICP's correction there.
     base_correction: Option<((f32, f32, f32), Isometry3<f32>)>,
 }
 
-/// One cluster of the fused cloud in this frame.
-struct ClusterView {
-    points: Vec<Point3<f32>>,
-    colors: Vec<[u8; 3]>,
-    obox: world::OBox,
-    frame_points: Vec<Point3<f32>>,
-}
-
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Runs `f`, adding its wall-clock milliseconds to `acc`.
+fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = Instant::now();
+    let r = f();
+    *acc += ms(t);
+    r
 }
 
 impl Pipeline {
@@ -294,7 +295,6 @@ impl Pipeline {
             gray: GrayImage::default(),
             depth: Vec::new(),
             idx: Vec::new(),
-            detections: Vec::new(),
             grasp_poses: Vec::new(),
             base_correction: None,
         })
@@ -354,7 +354,12 @@ impl Pipeline {
         r
     }
 
-    /// Algorithm 7 on one frame; every random draw (grasp sampling, k-means) from `rng`.
+    /// Algorithm 7 on one frame; every random draw (grasp sampling, k-means)
+    /// from `rng`. One stage per line, in the order they run: line 3 filters
+    /// each frame before line 2 fuses it (see [`crate::fusion`]'s module
+    /// doc), and line 8 comes in two halves: the boxes' identities before
+    /// line 6 (which skips settled objects and scores the aligned boxes),
+    /// the summary last.
     pub fn process_with_rng<R: Rng + ?Sized>(
         &mut self,
         frame: &RgbdFrame,
@@ -365,266 +370,37 @@ impl Pipeline {
         let t_all = Instant::now();
         let mut tm = StageTimings::default();
         self.frame_index += 1;
-
-        let t = Instant::now();
-        smooth_depth(
-            &frame.depth,
-            frame.intrinsics.width as usize,
-            self.cfg.depth_smoothing_radius,
-            self.cfg.map_noise_k,
-            SMOOTHING_MIN_TOLERANCE,
-            &mut self.depth,
-        );
-        let mut cloud = frame_points(
-            frame,
-            &self.depth,
-            &frame.camera_pose,
-            self.cfg.pixel_stride,
-        )?;
-        tm.backproject_ms = ms(t);
-
-        // line 1: localization correction
-        let t = Instant::now();
-        let icp = self.localize(&cloud.points, base_pose_believed)?;
-        let corr = icp.as_ref().map_or(Isometry3::identity(), |r| r.correction);
-        if corr != Isometry3::identity() {
-            cloud.points.iter_mut().for_each(|p| *p = corr * *p);
-        }
-        let camera_pose = corr * frame.camera_pose;
-        self.record_visit(&corr, base_pose_believed, lift);
-        tm.icp_ms = ms(t);
-
-        // line 3 (per frame, see fusion's module doc): crop, then map removal
-        let t = Instant::now();
-        crop_to_workspace(&cloud.points, &self.ws, &mut self.idx);
-        remove_map_explained_planes(
-            &cloud.points,
-            &mut self.idx,
-            &self.map.index,
-            &self.map.points,
-            &self.map.normals,
-            self.cfg.map_distance,
-            self.cfg.map_radius,
-            &Point3::from(camera_pose.translation.vector),
-            self.cfg.map_noise_k,
-        );
-        let filtered = FrameCloud {
-            points: self.idx.iter().map(|&i| cloud.points[i]).collect(),
-            colors: self.idx.iter().map(|&i| cloud.colors[i]).collect(),
-        };
-        tm.filter_ms = ms(t);
-
-        // line 2: fusion
-        let t = Instant::now();
-        let cam = Point3::from(camera_pose.translation.vector);
-        self.fused
-            .insert_from(&filtered.points, &filtered.colors, Some(&cam));
-        let mut fused = FrameCloud::default();
-        self.fused.points(&mut fused.points, &mut fused.colors);
-        let mut ranges = Vec::new();
-        self.fused.min_ranges(&mut ranges);
-        tm.fusion_ms = ms(t);
-
-        // line 4: segmentation of the fused cloud
-        let t = Instant::now();
-        let fused_index = PointIndex::new(&fused.points)?;
-        let mut clusters = euclidean_clusters(&fused.points, &fused_index, &self.cfg.cluster)?;
-        clusters.retain(|m| !self.is_map_fragment(&fused.points, m));
-        let clusters = self.split_targets(&fused, clusters)?;
-        // depth noise grows as r^2: once an object has been seen from nearby,
-        // its voxels seen only from much farther away (a noisy shell, 2 sigma =
-        // 5 cm at 4 m) are left out of its box
-        // (they keep the cluster's label: the grasp check must not take them
-        // for another object's points)
-        let mut shells: Vec<Vec<usize>> = Vec::with_capacity(clusters.len());
-        let mut kept_clusters = Vec::with_capacity(clusters.len());
-        for mut m in clusters {
-            let rmin = m.iter().map(|&i| ranges[i]).fold(f32::INFINITY, f32::min);
-            let mut shell = Vec::new();
-            if rmin.is_finite() {
-                let keep = rmin * self.cfg.range_ratio + self.cfg.range_slack;
-                m.retain(|&i| {
-                    let k = ranges[i] <= keep;
-                    if !k {
-                        shell.push(i);
-                    }
-                    k
-                });
-            }
-            if m.len() >= self.cfg.cluster.min_size {
-                kept_clusters.push(m);
-                shells.push(shell);
-            }
-        }
-        let clusters = kept_clusters;
-        let mut labels = vec![usize::MAX; fused.points.len()];
-        for (c, (members, shell)) in clusters.iter().zip(&shells).enumerate() {
-            members.iter().chain(shell).for_each(|&i| labels[i] = c);
-        }
-        tm.segmentation_ms = ms(t);
-
-        // line 5: boxes; a cluster is seen in this frame when enough filtered frame points fall in its box
-        let t = Instant::now();
-        let mut views = Vec::with_capacity(clusters.len());
-        let mut kept = Vec::with_capacity(clusters.len());
-        for (ci, members) in clusters.iter().enumerate() {
-            let obox = fit_obox(&fused.points, members, Some(&self.ws), &self.cfg.obb)?;
-            let mut ext = [obox.half.x, obox.half.y, obox.half.z].map(|h| 2.0 * h);
-            ext.sort_by(f32::total_cmp);
-            if ext[1] < self.cfg.min_thickness {
-                // a line: grazing-angle stripe or an edge
-                members.iter().for_each(|&i| labels[i] = usize::MAX);
-                continue;
-            }
-            kept.push(ci);
-            let margin = self.cfg.association.box_margin;
-            let g = obox.half + Vector3::repeat(margin);
-            let fp: Vec<Point3<f32>> = filtered
-                .points
-                .iter()
-                .filter(|p| {
-                    let l = obox.to_local(p);
-                    l.x.abs() <= g.x && l.y.abs() <= g.y && l.z.abs() <= g.z
-                })
-                .copied()
-                .collect();
-            views.push(ClusterView {
-                points: members.iter().map(|&i| fused.points[i]).collect(),
-                colors: members.iter().map(|&i| fused.colors[i]).collect(),
-                obox,
-                frame_points: fp,
-            });
-        }
-        tm.obb_ms = ms(t);
-
-        // line 8 (first half): identities
-        let t = Instant::now();
-        let boxes: Vec<world::OBox> = views.iter().map(|v| v.obox).collect();
-        let assoc = self.tracker.associate(&boxes, self.frame_index);
-        for (v, a) in views.iter_mut().zip(&assoc) {
-            v.obox = self.tracker.objects[a.id].obox; // yaw aligned with the known box
-        }
-        let reported: Vec<usize> = (0..views.len())
-            .filter(|&c| {
-                views[c].frame_points.len() >= self.cfg.min_frame_points || assoc[c].is_new
-            })
-            .collect();
-        tm.association_ms = ms(t);
-
-        // line 6: detection scores of the reported clusters
-        let t = Instant::now();
-        let settled: Vec<bool> = assoc
-            .iter()
-            .map(|a| {
-                let n = self.cfg.settle_frames;
-                n > 0 && self.tracker.objects[a.id].score_count >= n
-            })
-            .collect();
-        let scores = self.detect(frame, &camera_pose, &views, &reported, &settled)?;
-        tm.detector_ms = ms(t);
-
-        // line 7: move-ability
-        let t = Instant::now();
-        let obstacles = Obstacles {
-            map: &self.map.index,
-            objects: &fused_index,
-            labels: &labels,
-        };
-        let mut r_moves = Vec::with_capacity(reported.len());
-        let poses: Vec<BasePose> = self
-            .visited
-            .iter()
-            .chain(&self.grasp_poses)
-            .copied()
-            .collect();
-        for &c in &reported {
-            let r = estimate_move_ability(
-                &views[c].points,
-                &views[c].obox,
-                kept[c],
-                &obstacles,
-                &poses,
-                &self.reach,
-                &self.cfg.grasp,
-                rng,
-            )
-            .map(|m| m.r_move)
-            .unwrap_or(0.0);
-            r_moves.push(r);
-        }
-        tm.grasp_ms = ms(t);
-
-        // line 8 (second half): summarise
-        let t = Instant::now();
-        let mut objects = Vec::with_capacity(reported.len());
-        let mut new_objects = Vec::new();
-        let view = world::View::new(camera_pose, &frame.intrinsics);
-        let world_to_cam = camera_pose.inverse();
-        for (k, &c) in reported.iter().enumerate() {
-            let a = assoc[c];
-            let o = &mut self.tracker.objects[a.id];
-            if let Some(s) = scores[k] {
-                o.add_score(s, self.cfg.score_ema);
-            }
-            o.add_move_ability(r_moves[k], views[c].points.len());
-            // the reported score is the moving average of the object's
-            // per-frame scores (see `PipelineConfig::score_ema`); each frame's
-            // is calibrated in its own regime (SIFT features or not), so
-            // frames of both regimes average on one scale
-            let score = if o.score_count == 0 { 0.5 } else { o.score_ema };
-            let obox = match &self.target_class {
-                Some(t) if o.score_count > 0 && score > self.cfg.complete_target_above => {
-                    let bottom = Point3::new(o.obox.center.x, o.obox.center.y, o.obox.z_range().0);
-                    let floor = self
-                        .ws
-                        .support_below(&bottom, self.cfg.obb.support_margin, 0.0)
-                        .map(|s| s.z);
-                    complete_to_size(&o.obox, &t.nominal_size, &cam, floor)
-                }
-                _ => o.obox,
-            };
-            o.completed = (obox != o.obox && self.cfg.match_completed).then_some(obox);
-            let mask = if self.cfg.cells_from_depth {
-                depth_seen_cells(
-                    &obox,
-                    &view,
-                    &self.depth,
-                    &world_to_cam,
-                    self.cfg.map_noise_k,
-                    self.cfg.absent_tolerance,
-                )
-            } else {
-                seen_cells(&obox, &views[c].frame_points, &self.cfg.association)
-            };
-            objects.push(ObjectReport {
-                id: a.id,
-                obox,
-                score,
-                r_move: o.r_move,
-                seen_cells: mask,
-            });
-            if a.is_new {
-                new_objects.push(a.id);
-            }
-        }
-        self.report_absent(frame, &camera_pose, &mut objects);
-        tm.association_ms += ms(t);
-
+        let cloud = timed(&mut tm.backproject_ms, || self.backproject(frame))?;
+        let matched = timed(&mut tm.icp_ms, || {
+            self.scan_match(frame, cloud, base_pose_believed, lift)
+        })?; // line 1
+        let filtered = timed(&mut tm.filter_ms, || self.filter_workspace(&matched)); // line 3
+        let fused = timed(&mut tm.fusion_ms, || self.fuse(&matched, &filtered)); // line 2
+        let segments = timed(&mut tm.segmentation_ms, || self.segment(&fused))?; // line 4
+        let boxes = timed(&mut tm.obb_ms, || {
+            self.estimate_boxes(&fused, &filtered, segments)
+        })?; // line 5
+        let tracked = timed(&mut tm.association_ms, || self.associate(boxes)); // line 8, first half
+        let scored = timed(&mut tm.detector_ms, || {
+            self.detect(frame, &matched, &tracked)
+        })?; // line 6
+        let moveable = timed(&mut tm.grasp_ms, || {
+            self.estimate_moveability(&tracked, rng)
+        }); // line 7
+        let observation = timed(&mut tm.association_ms, || {
+            self.summarise(frame, &matched, &tracked, &scored, &moveable)
+        }); // line 8, second half
         tm.total_ms = ms(t_all);
         self.timings = tm;
         self.debug = FrameDebug {
-            frame: cloud,
-            filtered,
-            fused,
-            labels,
-            icp,
-            detections: std::mem::take(&mut self.detections),
+            frame: matched.cloud,
+            filtered: filtered.cloud,
+            fused: fused.cloud,
+            labels: tracked.boxes.labels,
+            icp: matched.icp,
+            detections: scored.debug,
         };
-        Ok(Observation {
-            camera_pose,
-            objects,
-            new_objects,
-        })
+        Ok(observation)
     }
 
     /// Line 1, tolerant of frames ICP cannot use (too few points: keep the
@@ -807,92 +583,5 @@ impl Pipeline {
                 self.fused.clear_box(&o.obox, self.cfg.fusion_voxel * 2.0);
             }
         }
-    }
-
-    /// Line 6 / appendix C on the reported clusters: `Some(score)` where the
-    /// cluster has a visible sub-image this frame: the calibrated probability
-    /// with a semantic scorer, the SIFT ratio without one.
-    fn detect(
-        &mut self,
-        frame: &RgbdFrame,
-        camera_pose: &Isometry3<f32>,
-        views: &[ClusterView],
-        reported: &[usize],
-        settled: &[bool],
-    ) -> Result<Vec<Option<f32>>, PerceptionError> {
-        let k = &frame.intrinsics;
-        let img = RgbView {
-            width: k.width,
-            height: k.height,
-            pixels: &frame.color,
-        };
-        self.detections.clear();
-        let mut rects: Vec<Option<PixelRect>> = Vec::with_capacity(reported.len());
-        let mut sd: Vec<Option<f32>> = Vec::with_capacity(reported.len());
-        for &c in reported {
-            if settled[c] {
-                rects.push(None);
-                sd.push(None);
-                self.detections.push(DetectionDebug::default());
-                continue;
-            }
-            let r = project_cluster(
-                &views[c].points,
-                camera_pose,
-                k,
-                &frame.depth,
-                &self.cfg.detector,
-            )
-            .map(|(r, _)| r);
-            let s = match r {
-                Some(rect) => {
-                    crop_gray(img, &rect, &mut self.gray);
-                    let d = self.matcher.score(&self.gray)?;
-                    self.detections.push(DetectionDebug {
-                        sift: Some(d),
-                        semantic: None,
-                        rect: r,
-                    });
-                    Some(d.score)
-                }
-                None => {
-                    self.detections.push(DetectionDebug::default());
-                    None
-                }
-            };
-            rects.push(r);
-            sd.push(s);
-        }
-        let (Some(sem), Some(class)) = (self.semantic.as_mut(), self.target_class.as_ref()) else {
-            return Ok(sd);
-        };
-        let cand_idx: Vec<usize> = (0..reported.len())
-            .filter(|&i| rects[i].is_some())
-            .collect();
-        let cands: Vec<Candidate> = cand_idx
-            .iter()
-            .filter_map(|&i| {
-                rects[i].map(|rect| Candidate {
-                    rect,
-                    obox: views[reported[i]].obox,
-                    colors: &views[reported[i]].colors,
-                })
-            })
-            .collect();
-        let props = sem.propose(img, &cands, class);
-        let cand_rects: Vec<PixelRect> = cands.iter().map(|c| c.rect).collect();
-        let assoc = associate_proposals(&cand_rects, &props, self.cfg.detector.min_iou);
-        for (ci, &i) in cand_idx.iter().enumerate() {
-            let sy = assoc[ci].map_or(self.cfg.detector.unmatched_semantic, |j| props[j].score);
-            self.detections[i].semantic = Some(sy);
-            // a sub-image with too few features has no SIFT evidence (an
-            // object 10-20 px across): s^y alone, not averaged with a prior
-            let informative = self.detections[i]
-                .sift
-                .is_some_and(|d| d.features >= self.cfg.detector.min_features);
-            let raw = |d: f32| if informative { 0.5 * (d + sy) } else { sy };
-            sd[i] = sd[i].map(|d| self.cfg.detector.calibrate(raw(d), informative));
-        }
-        Ok(sd)
     }
 }
