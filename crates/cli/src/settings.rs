@@ -176,7 +176,7 @@ pub fn episode_config(
         .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
     cfg.params
         .validate()
-        .map_err(|e| anyhow::anyhow!("invalid search parameters for scene {}: {e}", scene.name))?;
+        .with_context(|| format!("invalid search parameters for scene {}", scene.name))?;
     Ok(cfg)
 }
 

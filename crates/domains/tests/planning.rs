@@ -158,7 +158,7 @@ fn smart_initialisation_puts_priors_on_preferred_actions_only() {
     let mut preferred = Vec::new();
     tag.preferred_actions(&belief.particles[0], 0, &mut preferred);
     assert!(!preferred.is_empty() && preferred.len() < legal.len());
-    let snap = planner.snapshot(0);
+    let snap = planner.snapshot(0).expect("tree 0");
     let (path, root_visits, actions) = &snap.nodes[0];
     assert!(path.is_empty());
     assert_eq!(*root_visits, 1);

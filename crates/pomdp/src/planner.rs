@@ -317,32 +317,27 @@ impl<P: Pomdp> Planner<P> {
     }
 
     /// A canonical picture of tree `k` (for tests and diagnostics: two
-    /// runs that should build the same tree compare equal).
-    ///
-    /// # Panics
-    ///
-    /// If `k >= config().threads` (there is one tree per thread).
-    pub fn snapshot(&self, k: usize) -> TreeSnapshot {
-        snapshot_from(&self.trees[k].tree, ROOT)
+    /// runs that should build the same tree compare equal); `None` when
+    /// `k >= config().threads` (there is one tree per thread).
+    pub fn snapshot(&self, k: usize) -> Option<TreeSnapshot> {
+        Some(snapshot_from(&self.trees.get(k)?.tree, ROOT))
     }
 
     /// The largest `n_replay_differs` and the largest belief-difference
     /// share `n_replay_differs / N(h,a)` over tree `k`'s action nodes: how
-    /// much Algorithm 4's term can move the UCB after a grow.
-    ///
-    /// # Panics
-    ///
-    /// If `k >= config().threads`.
-    pub fn max_belief_difference(&self, k: usize) -> (u32, f64) {
-        let t = &self.trees[k].tree;
-        t.action_nodes.iter().fold((0, 0.0), |(m, s), an| {
+    /// much Algorithm 4's term can move the UCB after a grow; `None` when
+    /// `k >= config().threads`.
+    pub fn max_belief_difference(&self, k: usize) -> Option<(u32, f64)> {
+        let t = &self.trees.get(k)?.tree;
+        let m = t.action_nodes.iter().fold((0, 0.0f64), |(m, s), an| {
             let share = if an.visits == 0 {
                 0.0
             } else {
                 f64::from(an.n_replay_differs) / f64::from(an.visits)
             };
             (m.max(an.n_replay_differs), s.max(share))
-        })
+        });
+        Some(m)
     }
 }
 

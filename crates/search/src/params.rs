@@ -81,52 +81,58 @@ impl Default for SearchParams {
     }
 }
 
+/// Why a [`SearchParams`] was refused (the text names the setting).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ParamsError {
+    /// A setting outside the limits a scene file also enforces.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+    #[error("p_detect must be in (0.5, 1), got {0}")]
+    PDetect(f32),
+    #[error("c_d ({c_d}) must be below c_t ({c_t})")]
+    Thresholds { c_d: f32, c_t: f32 },
+    #[error("l_max ({l_max}) must exceed c_t ({c_t})")]
+    LMax { l_max: f32, c_t: f32 },
+    #[error("min_cells_seen must be in 1..=8 (an object has 8 cells), got {0}")]
+    MinCellsSeen(u32),
+}
+
 impl SearchParams {
     /// Checks that the numbers make a well-posed problem.
     /// `n_odds`, `gamma` and `max_steps` follow the scene files' rules
     /// ([`world::limits`]), with the same messages.
-    pub fn validate(&self) -> Result<(), String> {
-        let shared = || -> Result<(), LimitError> {
-            limits::n_odds(self.n_odds as u64)?;
-            limits::gamma(self.gamma)?;
-            limits::max_steps(u64::from(self.max_steps))?;
-            for (name, v) in [
-                ("r_max", self.r_max),
-                ("r_min", self.r_min),
-                ("r_wrong", self.r_wrong),
-            ] {
-                limits::finite_within(name, v, limits::MAX_ABS_REWARD)?;
-            }
-            for (name, v) in [("c_t", self.c_t), ("c_d", self.c_d)] {
-                limits::finite_within(name, f64::from(v), limits::MAX_ABS_LOG_ODDS)?;
-            }
-            Ok(())
-        };
-        shared().map_err(|e| e.to_string())?;
+    pub fn validate(&self) -> Result<(), ParamsError> {
+        limits::n_odds(self.n_odds as u64)?;
+        limits::gamma(self.gamma)?;
+        limits::max_steps(u64::from(self.max_steps))?;
+        for (name, v) in [
+            ("r_max", self.r_max),
+            ("r_min", self.r_min),
+            ("r_wrong", self.r_wrong),
+        ] {
+            limits::finite_within(name, v, limits::MAX_ABS_REWARD)?;
+        }
+        for (name, v) in [("c_t", self.c_t), ("c_d", self.c_d)] {
+            limits::finite_within(name, f64::from(v), limits::MAX_ABS_LOG_ODDS)?;
+        }
         if !(self.p_detect > 0.5 && self.p_detect < 1.0) {
-            return Err(format!(
-                "p_detect must be in (0.5, 1), got {}",
-                self.p_detect
-            ));
+            return Err(ParamsError::PDetect(self.p_detect));
         }
         // partial_cmp: NaN must fail these checks, not pass them.
         if self.c_d.partial_cmp(&self.c_t) != Some(std::cmp::Ordering::Less) {
-            return Err(format!(
-                "c_d ({}) must be below c_t ({})",
-                self.c_d, self.c_t
-            ));
+            return Err(ParamsError::Thresholds {
+                c_d: self.c_d,
+                c_t: self.c_t,
+            });
         }
         if self.l_max.partial_cmp(&self.c_t) != Some(std::cmp::Ordering::Greater) {
-            return Err(format!(
-                "l_max ({}) must exceed c_t ({})",
-                self.l_max, self.c_t
-            ));
+            return Err(ParamsError::LMax {
+                l_max: self.l_max,
+                c_t: self.c_t,
+            });
         }
         if !(1..=8).contains(&self.min_cells_seen) {
-            return Err(format!(
-                "min_cells_seen must be in 1..=8 (an object has 8 cells), got {}",
-                self.min_cells_seen
-            ));
+            return Err(ParamsError::MinCellsSeen(self.min_cells_seen));
         }
         Ok(())
     }
@@ -244,12 +250,15 @@ mod tests {
             n_odds: 9,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().contains("n_odds"));
+        assert!(p.validate().unwrap_err().to_string().contains("n_odds"));
         let p = SearchParams {
             c_d: 3.0,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().contains("c_d"));
+        assert_eq!(
+            p.validate(),
+            Err(ParamsError::Thresholds { c_d: 3.0, c_t: 2.0 })
+        );
     }
 
     use crate::episode::EpisodeConfig;
@@ -358,13 +367,13 @@ size = [0.08, 0.08, 0.1]
             ..Default::default()
         };
         assert_eq!(
-            p.validate().unwrap_err(),
+            p.validate().unwrap_err().to_string(),
             "max_steps must be in 1..=10000 (steps per episode), got 100000"
         );
         let p = SearchParams {
             r_max: f64::INFINITY,
             ..Default::default()
         };
-        assert!(p.validate().unwrap_err().contains("r_max"));
+        assert!(matches!(p.validate(), Err(ParamsError::Limit(e)) if e.name == "r_max"));
     }
 }

@@ -4,7 +4,7 @@
 use pomdp::{GrowingPomdp, Pomdp, Step};
 use rand::{Rng, RngExt};
 
-use crate::params::{SearchParams, mean_extreme};
+use crate::params::{ParamsError, SearchParams, mean_extreme};
 use crate::state::{
     Action, MAX_OBJECTS, ObjState, ObsKey, Outcome, RobotConf, SearchState, Target,
 };
@@ -614,8 +614,8 @@ impl GrowingPomdp for ObjectSearch {
 /// Why a problem could not be built from a scene.
 #[derive(Debug, thiserror::Error)]
 pub enum ProblemError {
-    #[error("invalid search parameters: {0}")]
-    Params(String),
+    #[error("invalid search parameters")]
+    Params(#[from] ParamsError),
     #[error(
         "scene '{0}' has {1} waypoints, {2} lifts and {3} heads: each must be 1..=255 (and at most 64 waypoints)"
     )]
@@ -631,7 +631,7 @@ impl ObjectSearch {
         rollout: RolloutPolicy,
         has_guess: bool,
     ) -> Result<Self, ProblemError> {
-        params.validate().map_err(ProblemError::Params)?;
+        params.validate()?;
         let r = &scene.robot;
         let (nw, nl, nh) = (r.waypoints.len(), r.lifts.len(), r.heads.len());
         let ok = |n: usize| (1..=255).contains(&n);

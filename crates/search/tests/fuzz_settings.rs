@@ -168,7 +168,7 @@ fn apply(f: &Flags, scene: &Scene) -> Outcome {
         return Outcome::Refused(e.to_string());
     }
     match cfg.params.validate() {
-        Err(e) => Outcome::Refused(e),
+        Err(e) => Outcome::Refused(e.to_string()),
         Ok(()) => Outcome::Accepted(Box::new(cfg)),
     }
 }

@@ -86,10 +86,14 @@ fn replaying_histories_without_additions_reproduces_the_tree() {
     planner
         .plan(&belief, Budget::Sims(400), &mut Pcg64Mcg::seed_from_u64(2))
         .unwrap();
-    let before = planner.snapshot(0);
+    let before = planner.snapshot(0).expect("tree 0");
     let stats = planner.replay(None);
     assert_eq!(stats.histories_replayed, 400);
-    assert_eq!(planner.snapshot(0), before, "same nodes, counts and values");
+    assert_eq!(
+        planner.snapshot(0).expect("tree 0"),
+        before,
+        "same nodes, counts and values"
+    );
     assert_eq!(stats.differs_share, 0.0);
 }
 
@@ -114,7 +118,7 @@ fn growth_keeps_the_statistics_and_splits_observation_nodes() {
         stats.differs_share > 0.0,
         "objects standing in the room occlude the guess from some views"
     );
-    let (max_differs, _) = planner.max_belief_difference(0);
+    let (max_differs, _) = planner.max_belief_difference(0).expect("tree 0");
     assert!(max_differs > 0);
 }
 

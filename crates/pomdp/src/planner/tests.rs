@@ -98,7 +98,7 @@ fn replay_without_addition_reproduces_the_tree() {
     planner
         .plan(&b, Budget::Sims(600), &mut rng_from_seed(2))
         .unwrap();
-    let before = planner.snapshot(0);
+    let before = planner.snapshot(0).expect("tree 0");
     assert!(
         before.nodes.len() > 40,
         "tree too small to be a test: {}",
@@ -108,7 +108,7 @@ fn replay_without_addition_reproduces_the_tree() {
     assert_eq!(stats.histories_replayed, 600);
     assert_eq!(stats.histories_truncated, 0);
     assert_eq!(stats.differs_share, 0.0);
-    assert_eq!(planner.snapshot(0), before);
+    assert_eq!(planner.snapshot(0).expect("tree 0"), before);
 }
 
 #[test]
@@ -124,7 +124,7 @@ fn rerooting_keeps_the_subtree_and_its_histories_replay_to_it() {
     let n_particles = planner.trees[0].tree.obs_nodes[c as usize].particles.len();
     let survivors = planner.advance(a, &o).expect("branch exists").len();
     assert_eq!(survivors, n_particles);
-    assert_eq!(planner.snapshot(0), expected);
+    assert_eq!(planner.snapshot(0).expect("tree 0"), expected);
     assert_eq!(
         planner.trees[0].tree.obs_nodes[ROOT as usize].visits,
         visits
@@ -133,7 +133,7 @@ fn rerooting_keeps_the_subtree_and_its_histories_replay_to_it() {
     // the re-rooted tree exactly.
     assert_eq!(planner.histories() as u32, visits);
     planner.replay(None);
-    assert_eq!(planner.snapshot(0), expected);
+    assert_eq!(planner.snapshot(0).expect("tree 0"), expected);
 }
 
 #[test]
@@ -160,7 +160,7 @@ fn one_way_growth_keeps_old_root_values_and_adds_actions() {
     });
     assert_eq!(stats.histories_replayed, 500);
     assert_eq!(stats.differs_share, 0.0);
-    assert_eq!(planner.max_belief_difference(0), (0, 0.0));
+    assert_eq!(planner.max_belief_difference(0).expect("tree 0"), (0, 0.0));
     let t = &planner.trees[0];
     let root: Vec<_> = t
         .tree
@@ -197,7 +197,7 @@ fn belief_difference_is_zero_without_and_positive_with_occluders() {
         blockers: Some(true),
     });
     assert!(stats.differs_share > 0.01, "share {}", stats.differs_share);
-    let (max_count, max_share) = planner.max_belief_difference(0);
+    let (max_count, max_share) = planner.max_belief_difference(0).expect("tree 0");
     assert!(max_count > 0 && max_share > 0.0);
     // The term raises the node's UCB score by C_b * share.
     let an = planner.trees[0]
@@ -411,8 +411,8 @@ fn grow_is_deterministic_on_two_threads() {
         (
             g.histories_replayed,
             g.differs_share.to_bits(),
-            p.snapshot(0),
-            p.snapshot(1),
+            p.snapshot(0).expect("tree 0"),
+            p.snapshot(1).expect("tree 1"),
             out.root,
         )
     };
@@ -494,7 +494,7 @@ fn advance_where_keeps_the_busiest_match_and_every_matching_particle() {
         particles.len() > planner.root_particles().len(),
         "two matches or more"
     );
-    assert_eq!(planner.snapshot(0), expected);
+    assert_eq!(planner.snapshot(0).expect("tree 0"), expected);
     // Nothing matches: the trees start fresh.
     assert!(planner.advance_where(a, |_| false).is_none());
     assert_eq!(planner.tree_nodes(), 1);
