@@ -510,11 +510,11 @@ fn search_time_budget(args: &BenchArgs, name: &str) -> anyhow::Result<()> {
     // load during the run hits them alike, and rotate which goes first (the
     // first plan of a round pays the allocator's first touch of the memory);
     // one discarded round warms up.
-    let mut runs: Vec<Vec<search::bench::TimeBudgetRow>> = vec![Vec::new(); kinds.len()];
+    let mut runs: Vec<Vec<search::planner_bench::TimeBudgetRow>> = vec![Vec::new(); kinds.len()];
     for r in 0..=repeats {
         for j in 0..kinds.len() {
             let k = (r + j) % kinds.len();
-            let row = search::bench::time_budget_sims(&scene, kinds[k], time_ms, 2, 1);
+            let row = search::planner_bench::time_budget_sims(&scene, kinds[k], time_ms, 2, 1);
             if r > 0 {
                 runs[k].push(row);
             }
@@ -524,9 +524,9 @@ fn search_time_budget(args: &BenchArgs, name: &str) -> anyhow::Result<()> {
         v.sort_unstable();
         v.get(v.len() / 2).copied().unwrap_or(0)
     };
-    let rows: Vec<search::bench::TimeBudgetRow> = runs
+    let rows: Vec<search::planner_bench::TimeBudgetRow> = runs
         .into_iter()
-        .map(|rs| search::bench::TimeBudgetRow {
+        .map(|rs| search::planner_bench::TimeBudgetRow {
             initial_sims: median(rs.iter().map(|r| r.initial_sims).collect()),
             grown_sims: median(rs.iter().map(|r| r.grown_sims).collect()),
             grown_replayed: median(rs.iter().map(|r| r.grown_replayed).collect()),

@@ -13,7 +13,7 @@ use anyhow::Context;
 use rayon::prelude::*;
 use search::perceive::Perceiver;
 use search::pointcloud::PointCloudPerception;
-use search::robot::{Command, Robot, SensorFrame};
+use search::robot_io::{Command, Robot, SensorFrame};
 use search::sim::{LocalizationNoise, SimRobot};
 use world::robot::{Config, PoseError};
 use world::{OBox, Occluders, Scene, View};

@@ -1,4 +1,4 @@
-//! The bridge: [`search::robot::Robot`] over ROS 1.
+//! The bridge: [`search::robot_io::Robot`] over ROS 1.
 //!
 //! Commands become actionlib goals (move_base to the scene's waypoints in
 //! the map frame, follow_joint_trajectory for the torso and head presets,
@@ -13,7 +13,7 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use search::robot::{Command, Robot, RobotError, SensorFrame, SimTruth};
+use search::robot_io::{Command, Robot, RobotError, SensorFrame, SimTruth};
 use search::state::RobotConf;
 use tokio::sync::Notify;
 use world::RobotModel;

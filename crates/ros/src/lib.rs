@@ -1,4 +1,4 @@
-//! ROS 1 for gpomcp: a [`search::robot::Robot`] over a rosmaster (the
+//! ROS 1 for gpomcp: a [`search::robot_io::Robot`] over a rosmaster (the
 //! bridge, [`bridge::RosRobot`]), and a simulated Fetch that serves the
 //! same topics and actions from the world crate ([`simfetch`]).
 //!

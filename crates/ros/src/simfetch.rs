@@ -23,7 +23,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Vector3};
-use search::robot::{Command, Robot};
+use search::robot_io::{Command, Robot};
 use search::sim::{LocalizationNoise, SimRobot};
 use tokio::sync::mpsc;
 use world::{OBox, Scene};
@@ -586,7 +586,7 @@ fn pomdp_mix(seed: u64) -> u64 {
     seed.rotate_left(17) ^ 0x1d1e_ca3e_5eed_0001
 }
 
-fn encode(sim: &Sim, f: &search::robot::SensorFrame, stamp: Time) -> Capture {
+fn encode(sim: &Sim, f: &search::robot_io::SensorFrame, stamp: Time) -> Capture {
     let cam = &sim.opts.profile.camera_frame;
     let h = action::header(cam, stamp);
     let rgbd = f.rgbd.as_ref().expect("the simulated Fetch always renders");
@@ -617,7 +617,7 @@ fn pace(sim: &Sim, secs: f64) -> Duration {
 
 /// Completes a command: renders, stamps the frame and the new TF with one
 /// stamp, and returns the stamp for the result. `Err` text: a refused goal.
-fn complete(sim: &Sim, step: Step) -> (Time, Option<search::robot::SensorFrame>, TFMessage) {
+fn complete(sim: &Sim, step: Step) -> (Time, Option<search::robot_io::SensorFrame>, TFMessage) {
     let mut st = sim.lock();
     let frame = match step {
         Step::Command(c) => st.robot.execute(c).ok(),

@@ -4,7 +4,7 @@
 
 use rand::{Rng, RngExt};
 
-use crate::grid::GuessGrid;
+use crate::guess_grid::GuessGrid;
 use crate::params::{SearchParams, logit, mean_extreme, sigmoid};
 use crate::problem::{NewObject, ObjectSearch};
 use crate::state::{MAX_OBJECTS, ObjState, RobotConf, SearchState, Target};
@@ -12,7 +12,7 @@ use world::OBox;
 
 /// What the real history has established about one detected object.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct KnownObject {
+pub struct TrackedObject {
     #[serde(skip)]
     pub obox: OBox,
     pub r_move: f32,
@@ -44,7 +44,7 @@ pub struct KnownObject {
 /// failures".
 pub const GRASP_FAILS_IF_MOVABLE: f32 = 0.25;
 
-impl KnownObject {
+impl TrackedObject {
     /// The probability that the object is movable: 1 after a successful
     /// removal, else perception's `r_move` updated by Bayes' rule for each
     /// failed attempt (a failure has likelihood [`GRASP_FAILS_IF_MOVABLE`]
@@ -134,12 +134,12 @@ pub struct Known {
     /// Objects whose last real grasp failed since the base last moved
     /// (see [`SearchState::grasp_failed_here`]).
     pub grasp_failed_here: u64,
-    pub objects: Vec<KnownObject>,
+    pub objects: Vec<TrackedObject>,
 }
 
 /// The particle belief of one episode.
 #[derive(Clone, Debug)]
-pub struct Belief {
+pub struct SearchBelief {
     pub particles: Vec<SearchState>,
     /// Target particle count N.
     pub size: usize,
@@ -147,7 +147,7 @@ pub struct Belief {
     pub reinvigorated: usize,
 }
 
-impl Belief {
+impl SearchBelief {
     /// The initial belief: N particles at the start configuration, nothing detected.
     pub fn initial<R: Rng + ?Sized>(
         problem: &ObjectSearch,
@@ -157,7 +157,7 @@ impl Belief {
         size: usize,
         rng: &mut R,
     ) -> Self {
-        let mut b = Belief {
+        let mut b = SearchBelief {
             particles: Vec::with_capacity(size),
             size,
             reinvigorated: 0,
@@ -188,7 +188,7 @@ impl Belief {
         self.particles.clear();
         let additions: Vec<NewObject> = known.objects[n_before..]
             .iter()
-            .map(KnownObject::as_new_object)
+            .map(TrackedObject::as_new_object)
             .collect();
         for s in survivors.iter().take(self.size) {
             let mut s = *s;
@@ -322,7 +322,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
             .objects
             .iter()
             .take(n)
-            .map(KnownObject::target_weight)
+            .map(TrackedObject::target_weight)
             .sum::<f32>();
     let mut u = rng.random::<f32>() * total;
     s.target = if s.has_guess {
@@ -388,8 +388,8 @@ mod tests {
         assert_eq!(k.movable_probability(), 0.0, "too large to grasp stays 0");
     }
 
-    fn known_object(scene: &Scene, i: usize, lo: f32) -> KnownObject {
-        KnownObject {
+    fn known_object(scene: &Scene, i: usize, lo: f32) -> TrackedObject {
+        TrackedObject {
             obox: scene.objects[i].obox,
             r_move: 0.5,
             log_odds: [lo; 8],
@@ -430,7 +430,7 @@ mod tests {
         let (scene, p, g, ts) = setup();
         let mut rng = Pcg64Mcg::seed_from_u64(1);
         let mut known = Known::default();
-        let mut b = Belief::initial(&p, &known, &g, ts, 300, &mut rng);
+        let mut b = SearchBelief::initial(&p, &known, &g, ts, 300, &mut rng);
         assert_eq!(b.particles.len(), 300);
         assert!(
             b.particles
@@ -452,7 +452,7 @@ mod tests {
         let mut rng = Pcg64Mcg::seed_from_u64(2);
         let mut known = Known::default();
         known.objects.push(known_object(&scene, 0, 1.0));
-        let mut b = Belief::initial(&p, &known, &g, ts, 100, &mut rng);
+        let mut b = SearchBelief::initial(&p, &known, &g, ts, 100, &mut rng);
         let mut survivors = b.particles.clone();
         for s in &mut survivors {
             s.objects[0].log_odds = [-4.0; 8]; // simulated values, to be overwritten
@@ -478,7 +478,7 @@ mod tests {
         let mut known = Known::default();
         known.objects.push(known_object(&scene, 0, 4.0));
         known.objects.push(known_object(&scene, 1, -1.0));
-        let b = Belief::initial(&p, &known, &g, ts, 2000, &mut rng);
+        let b = SearchBelief::initial(&p, &known, &g, ts, 2000, &mut rng);
         let s0 = b.target_share(Target::Object(0));
         let s1 = b.target_share(Target::Object(1));
         let sg = b.target_share(Target::Guess);
@@ -508,7 +508,7 @@ mod tests {
         let (_, p, g, ts) = setup();
         let mut rng = Pcg64Mcg::seed_from_u64(4);
         let known = Known::default();
-        let mut b = Belief::initial(&p, &known, &g, ts, 200, &mut rng);
+        let mut b = SearchBelief::initial(&p, &known, &g, ts, 200, &mut rng);
         let survivors = b.particles.clone();
         let mut seen = vec![false; g.len()];
         for s in &survivors[..50] {

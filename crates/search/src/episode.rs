@@ -12,12 +12,12 @@ use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 use world::{OBox, Scene, SurfaceGrid, View};
 
-use crate::belief::{Belief, Known, KnownObject};
-use crate::grid::{CellCase, GuessGrid};
+use crate::belief::{Known, SearchBelief, TrackedObject};
+use crate::guess_grid::{CellCase, GuessGrid};
 use crate::params::SearchParams;
 use crate::perceive::{PerceiveError, Perceiver};
 use crate::problem::{Discovery, ObjectSearch, ProblemError, RolloutPolicy};
-use crate::robot::{Command, Robot, RobotError, SensorFrame};
+use crate::robot_io::{Command, Robot, RobotError, SensorFrame};
 use crate::state::{Action, MAX_OBJECTS, ObsKey, Outcome, Target};
 
 /// The planners compared in the paper's tables (MODEL.md section 7).
@@ -251,7 +251,7 @@ pub enum EpisodeError {
     #[error("planning")]
     Plan(#[from] pomdp::PlanError),
     #[error("guess grid")]
-    Grid(#[from] crate::grid::GridError),
+    Grid(#[from] crate::guess_grid::GridError),
     #[error("robot")]
     Robot(#[from] RobotError),
     #[error("perception")]
@@ -328,7 +328,7 @@ pub struct StepView<'a> {
     pub log: &'a StepLog,
     pub scene: &'a Scene,
     pub known: &'a Known,
-    pub belief: &'a Belief,
+    pub belief: &'a SearchBelief,
     pub grid: &'a GuessGrid,
     pub frame: &'a SensorFrame,
     pub observation: &'a Observation,
@@ -353,7 +353,7 @@ struct Loop<'s> {
     /// Perception id -> index in `known.objects`.
     ids: Vec<Option<usize>>,
     grid: GuessGrid,
-    belief: Belief,
+    belief: SearchBelief,
     grid_view_cells: Vec<u32>,
     cells_seen: Vec<bool>,
     cases: Vec<CellCase>,
@@ -389,7 +389,7 @@ pub fn run_episode(
     let frame = robot.sense()?;
     let obs = perceiver.perceive(&frame)?;
     lp.integrate(&obs, None);
-    lp.belief = Belief::initial(
+    lp.belief = SearchBelief::initial(
         &lp.problem,
         &lp.known,
         &lp.grid,
@@ -451,7 +451,7 @@ impl<'s> Loop<'s> {
             known,
             ids: Vec::new(),
             grid,
-            belief: Belief {
+            belief: SearchBelief {
                 particles: Vec::new(),
                 size: cfg.particles,
                 reinvigorated: 0,
@@ -602,7 +602,7 @@ impl<'s> Loop<'s> {
         let discovery = Discovery {
             objects: self.known.objects[n_before..]
                 .iter()
-                .map(KnownObject::as_new_object)
+                .map(TrackedObject::as_new_object)
                 .collect(),
         };
         self.planner.grow(&discovery)
@@ -699,7 +699,7 @@ impl<'s> Loop<'s> {
                 Some(i) => i,
                 None if self.known.objects.len() < MAX_OBJECTS => {
                     let grasp_from = crate::problem::grasp_mask(&self.scene.robot, &r.obox);
-                    self.known.objects.push(KnownObject {
+                    self.known.objects.push(TrackedObject {
                         obox: r.obox,
                         r_move: r.r_move,
                         log_odds: [0.0; 8],
@@ -795,7 +795,7 @@ impl<'s> Loop<'s> {
 struct ObjStateView;
 
 impl ObjStateView {
-    fn of(k: &KnownObject) -> crate::state::ObjState {
+    fn of(k: &TrackedObject) -> crate::state::ObjState {
         let mut o = crate::state::ObjState::fresh(k.grasp_from, k.movable.unwrap_or(false));
         o.log_odds = k.log_odds;
         o.obstacle = k.obstacle;

@@ -7,14 +7,14 @@
 //! loop of Algorithm 1 with the four planners compared in the paper.
 
 pub mod belief;
-pub mod bench;
 pub mod episode;
-pub mod grid;
+pub mod guess_grid;
 pub mod params;
 pub mod perceive;
+pub mod planner_bench;
 pub mod pointcloud;
 pub mod problem;
-pub mod robot;
+pub mod robot_io;
 pub mod seek;
 pub mod sim;
 pub mod state;

@@ -8,7 +8,7 @@ use rand_pcg::Pcg64Mcg;
 use world::visibility::{Occluders, visible_cells};
 use world::{OBox, Scene, View};
 
-use crate::robot::SensorFrame;
+use crate::robot_io::SensorFrame;
 use crate::sim::std_normal;
 
 /// Why perception could not produce an observation.

@@ -11,7 +11,7 @@ use perception::{
 use world::Scene;
 
 use crate::perceive::{PerceiveError, Perceiver};
-use crate::robot::SensorFrame;
+use crate::robot_io::SensorFrame;
 
 /// Spacing of the prior-map cloud (m).
 pub const MAP_SPACING: f32 = 0.02;

@@ -426,7 +426,7 @@ impl ObjectSearch {
 pub fn grasp_mask(robot: &world::RobotModel, obox: &OBox) -> u64 {
     // Reach only: whether the object fits the gripper is the move-ability
     // estimate's call (`r_move = 0` for an object too big, which
-    // `KnownObject::removable_from` turns into "never offered"). Testing the
+    // `TrackedObject::removable_from` turns into "never offered"). Testing the
     // estimated box against the 0.10 m opening here once hid the remove of
     // hidden_2's 0.10 m box whenever box noise made it look wider.
     let reachable = |w: usize| {

@@ -9,7 +9,7 @@ use rand_pcg::Pcg64Mcg;
 use world::robot::{Config, PoseError};
 use world::{OBox, Scene};
 
-use crate::robot::{Command, Robot, RobotError, SensorFrame, SimTruth};
+use crate::robot_io::{Command, Robot, RobotError, SensorFrame, SimTruth};
 use crate::state::RobotConf;
 
 /// Noise of the simulated base localization.

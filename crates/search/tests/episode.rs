@@ -56,7 +56,7 @@ fn gpomcp_m_finds_the_target_of_hidden_1_in_most_trials() {
 /// steps taken before stay in the log.
 #[test]
 fn a_robot_that_stops_answering_keeps_the_steps_taken() {
-    use search::robot::{Command, Robot, RobotError, SensorFrame};
+    use search::robot_io::{Command, Robot, RobotError, SensorFrame};
     struct Flaky(SimRobot, usize);
     impl Robot for Flaky {
         fn execute(&mut self, c: Command) -> Result<SensorFrame, RobotError> {
@@ -98,7 +98,7 @@ fn oracle_perception_needs_simulator_truth() {
     use search::perceive::Perceiver;
     let scene = Scene::builtin("hidden_1").unwrap();
     let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), false, 1);
-    use search::robot::Robot;
+    use search::robot_io::Robot;
     let mut frame = robot.sense().unwrap();
     frame.truth = None;
     let mut perc = OraclePerception::new(scene, OracleNoise::default(), 2);
@@ -119,7 +119,7 @@ struct ReportsTheRemoved {
 impl search::perceive::Perceiver for ReportsTheRemoved {
     fn perceive(
         &mut self,
-        frame: &search::robot::SensorFrame,
+        frame: &search::robot_io::SensorFrame,
     ) -> Result<perception::Observation, search::perceive::PerceiveError> {
         let mut obs = self.inner.perceive(frame)?;
         let truth = frame.truth.as_ref().unwrap();

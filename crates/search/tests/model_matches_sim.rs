@@ -6,9 +6,9 @@
 
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use search::belief::KnownObject;
+use search::belief::TrackedObject;
 use search::problem::grasp_mask;
-use search::robot::{Command, Robot};
+use search::robot_io::{Command, Robot};
 use search::sim::{LocalizationNoise, SimRobot};
 use search::{Action, ObjectSearch, RolloutPolicy, SearchParams, SearchState, Target};
 use world::Scene;
@@ -33,14 +33,14 @@ fn no_noise() -> LocalizationNoise {
 const IN_TREE: u32 = 1;
 
 /// A particle that knows every scene object as the real loop does (through
-/// `KnownObject`, with the move-ability perception reports: 0 for an object
+/// `TrackedObject`, with the move-ability perception reports: 0 for an object
 /// too big for the gripper, else certain), the true target its target, every
 /// movable object movable, the target's rule already met.
 fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
     let mut s = p.prior;
     let mut rng = Pcg64Mcg::seed_from_u64(0);
     for o in &scene.objects {
-        let k = KnownObject {
+        let k = TrackedObject {
             obox: o.obox,
             r_move: if scene.robot.fits_gripper(&o.obox) {
                 1.0

@@ -13,7 +13,7 @@ use nalgebra::Isometry3;
 use perception::Observation;
 use search::perceive::Perceiver;
 use search::pointcloud::PointCloudPerception;
-use search::robot::{Command, Robot, SensorFrame};
+use search::robot_io::{Command, Robot, SensorFrame};
 use search::sim::{LocalizationNoise, SimRobot};
 use world::view::View;
 use world::visibility::{Occluders, visible_cells};

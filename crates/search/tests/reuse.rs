@@ -6,8 +6,8 @@ use pomdp::{Budget, Knowledge, Planner, PlannerConfig};
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use search::SearchParams;
-use search::belief::{Belief, Known};
-use search::grid::GuessGrid;
+use search::belief::{Known, SearchBelief};
+use search::guess_grid::GuessGrid;
 use search::problem::{Discovery, NewObject, ObjectSearch, RolloutPolicy};
 use world::{Scene, SurfaceGrid};
 
@@ -52,7 +52,7 @@ fn setup(
         10.0,
     )
     .unwrap();
-    let b = Belief::initial(
+    let b = SearchBelief::initial(
         &p,
         &Known::default(),
         &grid,
@@ -153,12 +153,12 @@ fn reuse_cost_table() {
         let scene = Scene::builtin(name).unwrap();
         for (sims, added) in [(2000, 2), (2000, scene.objects.len().min(6))] {
             let mut rows: Vec<_> = (0..5)
-                .map(|k| search::bench::reuse_cost(&scene, sims, added, k))
+                .map(|k| search::planner_bench::reuse_cost(&scene, sims, added, k))
                 .collect();
             rows.sort_by(|a, b| a.ratio.total_cmp(&b.ratio));
             let r = &rows[2];
-            let sps = search::bench::sims_per_second(&scene, 2000, false, 9);
-            let sps_reuse = search::bench::sims_per_second(&scene, 2000, true, 9);
+            let sps = search::planner_bench::sims_per_second(&scene, 2000, false, 9);
+            let sps_reuse = search::planner_bench::sims_per_second(&scene, 2000, true, 9);
             eprintln!(
                 "| {name} | {sims} | {added} | {:.1} | {:.1} | {:.2} | {} -> {} | {:.3} | {:.0} | {:.0} |",
                 r.fresh_ms,

@@ -4,10 +4,10 @@
 //! where the target stands. These tests move, turn and resize the true target
 //! and require every input that is not the simulator's to stay the same.
 
-use search::grid::GuessGrid;
+use search::guess_grid::GuessGrid;
 use search::perceive::Perceiver;
 use search::pointcloud::{PointCloudPerception, reference_views, target_class};
-use search::robot::Robot;
+use search::robot_io::Robot;
 use search::sim::{LocalizationNoise, SimRobot};
 use world::{Scene, SurfaceGrid};
 

@@ -10,8 +10,8 @@ use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
 use world::{Scene, SurfaceGrid};
 
-use crate::belief::{Belief, Known};
-use crate::grid::GuessGrid;
+use crate::belief::{Known, SearchBelief};
+use crate::guess_grid::GuessGrid;
 use crate::params::SearchParams;
 use crate::problem::{Discovery, NewObject, ObjectSearch, RolloutPolicy};
 
@@ -72,7 +72,7 @@ fn planner_on(
         10.0,
     )
     .expect("scene has surfaces");
-    let b = Belief::initial(
+    let b = SearchBelief::initial(
         &p,
         &Known::default(),
         &grid,
