@@ -2,7 +2,8 @@
 //!
 //! Subcommands: `run` (one episode, the main job), `experiment` (the paper's
 //! tables), `bench` (solver and world throughput, classic POMDPs), `render`
-//! (pictures of a scene), `eval` (parts scored against the simulator's truth).
+//! (pictures of a scene), `eval` (parts scored against the simulator's truth,
+//! each run into a dated report folder).
 
 mod atomic;
 mod bench;
@@ -43,7 +44,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Draw a scene: top-down map, camera colour or depth image, the target's reference views.
     Render(render::RenderArgs),
-    /// Evaluations that score a part against the simulator's truth (`eval sensor-model`).
+    /// Evaluations that score a part against the simulator's truth: `eval sensor-model`,
+    /// `tour`, `timing`, `episodes`, `episode`, `view`, `scores`, `textures`.
     Eval(eval::EvalArgs),
     /// A simulated Fetch on a ROS 1 master, serving a real Fetch's topics and actions.
     SimRos(ros::SimRosArgs),

@@ -11,6 +11,8 @@ fn the_sensor_model_tour_counts_every_configuration() {
     let d = dir.to_str().unwrap();
     let (table, _) = ok(&["eval", "sensor-model", "--scenes", "objects_2", "--out", d]);
     assert!(table.contains("| objects_2 |"), "{table}");
+    let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert_eq!(md.trim_end(), table.trim_end());
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("sensor_model.json")).unwrap())
             .unwrap();

@@ -8,6 +8,8 @@
 //! planner's view table does), and the pipeline either reports the object
 //! (a report box overlapping the true box) with its seen cells, or does not.
 //! The truth is read here only to score, as the experiment scores episodes.
+//! The report folder holds `table.md` and `sensor_model.json` (the counts
+//! per scene).
 
 use anyhow::Context;
 use rayon::prelude::*;
@@ -17,19 +19,6 @@ use search::robot::{Command, Robot, SensorFrame};
 use search::sim::{LocalizationNoise, SimRobot};
 use world::robot::{Config, PoseError};
 use world::{OBox, Occluders, Scene, View};
-
-#[derive(clap::Args)]
-pub struct EvalArgs {
-    #[command(subcommand)]
-    pub what: EvalCommand,
-}
-
-#[derive(clap::Subcommand)]
-pub enum EvalCommand {
-    /// Tours every configuration of each scene and compares, per view and
-    /// object, the planner's predicted seen cells with the pipeline's reports.
-    SensorModel(SensorModelArgs),
-}
 
 #[derive(clap::Args)]
 pub struct SensorModelArgs {
@@ -42,18 +31,11 @@ pub struct SensorModelArgs {
     /// The planner's rule: a view sees an object when it shows at least this many of its 8 cells.
     #[arg(long = "min-cells-seen", default_value_t = search::pointcloud::MIN_CELLS_SEEN)]
     pub min_cells_seen: u32,
-    /// Write the table (markdown) and the counts (JSON) into this folder as well.
-    #[arg(long)]
-    pub out: Option<std::path::PathBuf>,
     /// Tours run at once (default: every core); 1 for per-frame timings on one core.
     #[arg(long)]
     pub jobs: Option<usize>,
-}
-
-pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    match args.what {
-        EvalCommand::SensorModel(a) => sensor_model(a),
-    }
+    #[command(flatten)]
+    pub out: super::output::OutArgs,
 }
 
 /// Agreement counts over (view, object) pairs where either side saw something.
@@ -149,37 +131,34 @@ impl Agreement {
 
 const HEAD: &str = "| scene | frames | predicted & reported | predicted, not reported | reported, not predicted | disagreement | target: reported / predicted | target reported, not predicted | cell-count error (mean) | pipeline ms per frame (median) |\n|---|---|---|---|---|---|---|---|---|---|";
 
-fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
+pub fn run(a: SensorModelArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         (1..=8).contains(&a.min_cells_seen),
         "--min-cells-seen must be in 1..=8, got {}",
         a.min_cells_seen
     );
-    anyhow::ensure!(a.seeds >= 1, "--seeds must be at least 1");
-    anyhow::ensure!(a.jobs != Some(0), "--jobs must be at least 1");
-    let names = crate::experiment::expand_scenes(&a.scenes);
-    let scenes: Vec<Scene> = names
-        .iter()
-        .map(|n| crate::settings::load_scene(n))
-        .collect::<anyhow::Result<_>>()?;
+    super::check_seeds(a.seeds)?;
+    let scenes = super::load_scenes(&a.scenes)?;
+    let pool = super::pool(a.jobs)?;
+    let report = super::Report::create("sensor-model", &a.out)?;
     let jobs: Vec<(usize, u64)> = (0..scenes.len())
         .flat_map(|i| (0..a.seeds).map(move |s| (i, s)))
         .collect();
     eprintln!("touring {} scenes x {} seeds ...", scenes.len(), a.seeds);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.jobs.unwrap_or(0))
-        .build()
-        .context("starting the tour threads")?;
+    let bar = super::progress(jobs.len(), "tours");
     let results: Vec<anyhow::Result<(usize, Agreement, Vec<f64>)>> = pool.install(|| {
         jobs.par_iter()
             .map(|&(i, seed)| {
                 let scene = &scenes[i];
-                tour(scene, seed, a.min_cells_seen)
+                let r = tour(scene, seed, a.min_cells_seen)
                     .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
-                    .map(|(g, ms)| (i, g, ms))
+                    .map(|(g, ms)| (i, g, ms));
+                bar.inc(1);
+                r
             })
             .collect()
     });
+    bar.finish_and_clear();
     let mut per_scene = vec![Agreement::default(); scenes.len()];
     let mut ms = vec![Vec::new(); scenes.len()];
     for r in results {
@@ -204,22 +183,13 @@ fn sensor_model(a: SensorModelArgs) -> anyhow::Result<()> {
         "\nAll scenes, by the cells the planner predicts:\n\n{}",
         all.cells_table()
     ));
-    let text = table.join("\n") + "\n";
-    print!("{text}");
-    if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        crate::atomic::write(&dir.join("sensor_model.md"), text.as_bytes())?;
-        let json: Vec<_> = scenes
-            .iter()
-            .zip(&per_scene)
-            .map(|(s, g)| serde_json::json!({"scene": s.name, "counts": g}))
-            .collect();
-        crate::atomic::write(
-            &dir.join("sensor_model.json"),
-            serde_json::to_string_pretty(&json)?.as_bytes(),
-        )?;
-        eprintln!("wrote {}/sensor_model.md and .json", dir.display());
-    }
+    report.line(table.join("\n"));
+    let json: Vec<_> = scenes
+        .iter()
+        .zip(&per_scene)
+        .map(|(s, g)| serde_json::json!({"scene": s.name, "counts": g}))
+        .collect();
+    report.finish(&serde_json::Value::Array(json))?;
     Ok(())
 }
 
