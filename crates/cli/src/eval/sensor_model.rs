@@ -35,6 +35,8 @@ pub struct SensorModelArgs {
     #[arg(long)]
     pub jobs: Option<usize>,
     #[command(flatten)]
+    pub pipeline: super::PipelineArgs,
+    #[command(flatten)]
     pub out: super::output::OutArgs,
 }
 
@@ -139,6 +141,7 @@ pub fn run(a: SensorModelArgs) -> anyhow::Result<()> {
     );
     super::check_seeds(a.seeds)?;
     let scenes = super::load_scenes(&a.scenes)?;
+    let overrides = a.pipeline.resolve()?;
     let pool = super::pool(a.jobs)?;
     let report = super::Report::create("sensor-model", &a.out)?;
     let jobs: Vec<(usize, u64)> = (0..scenes.len())
@@ -150,7 +153,7 @@ pub fn run(a: SensorModelArgs) -> anyhow::Result<()> {
         jobs.par_iter()
             .map(|&(i, seed)| {
                 let scene = &scenes[i];
-                let r = tour(scene, seed, a.min_cells_seen)
+                let r = tour(scene, seed, a.min_cells_seen, &overrides)
                     .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
                     .map(|(g, ms)| (i, g, ms));
                 bar.inc(1);
@@ -208,14 +211,22 @@ fn tour_commands(scene: &Scene) -> Vec<Command> {
 }
 
 /// One tour's agreement counts and the pipeline's time per frame (ms).
-fn tour(scene: &Scene, seed: u64, min_cells: u32) -> anyhow::Result<(Agreement, Vec<f64>)> {
+fn tour(
+    scene: &Scene,
+    seed: u64,
+    min_cells: u32,
+    overrides: &super::PipelineOverrides,
+) -> anyhow::Result<(Agreement, Vec<f64>)> {
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
         true,
         crate::settings::robot_seed(seed),
     );
-    let mut perc = PointCloudPerception::new(scene, crate::settings::perception_seed(seed))?;
+    let mut perc = PointCloudPerception::with_config(
+        scene,
+        overrides.config(crate::settings::perception_seed(seed)),
+    )?;
     let occ = Occluders::from_scene(scene);
     let mut g = Agreement::default();
     let first = robot.sense()?;
