@@ -37,10 +37,7 @@ const EPISODE: [&str; 8] = [
 ];
 
 fn find(name: &str) -> Option<PathBuf> {
-    let path = std::env::var_os("PATH").unwrap_or_default();
-    std::env::split_paths(&path)
-        .map(|d| d.join(name))
-        .find(|p| p.is_file())
+    which(name, &[])
 }
 
 /// Skips (prints why, returns false) or, under CI, fails.
@@ -74,10 +71,7 @@ fn can_run() -> bool {
             return true;
         }
     };
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "CI is set but the ROS test cannot run: {why}"
-    );
+    assert!(!under_ci(), "CI is set but the ROS test cannot run: {why}");
     println!("skipped: {why}");
     false
 }

@@ -51,11 +51,10 @@ const NODE: &str = "gpomcp-node";
 /// Where a program is: PATH, then the sbin folders that a non-login root
 /// shell may lack.
 fn find(name: &str) -> Option<PathBuf> {
-    let path = std::env::var_os("PATH").unwrap_or_default();
-    std::env::split_paths(&path)
-        .chain(["/usr/sbin", "/sbin", "/usr/local/sbin", "/usr/local/bin"].map(PathBuf::from))
-        .map(|d| d.join(name))
-        .find(|p| p.is_file())
+    which(
+        name,
+        &["/usr/sbin", "/sbin", "/usr/local/sbin", "/usr/local/bin"],
+    )
 }
 
 fn is_root() -> bool {
@@ -87,7 +86,7 @@ fn can_run() -> bool {
         return true;
     };
     assert!(
-        std::env::var_os("CI").is_none(),
+        !under_ci(),
         "CI is set but the SLURM test cannot run: {why}"
     );
     println!("skipped: {why}");

@@ -106,3 +106,26 @@ pub fn outcome_table(md: &str) -> Vec<String> {
         .map(String::from)
         .collect()
 }
+
+/// Where a program is, as the shell finds it (its PATH, then `extra`
+/// folders): the tests read no environment variable themselves.
+pub fn which(name: &str, extra: &[&str]) -> Option<PathBuf> {
+    let script = if extra.is_empty() {
+        "command -v \"$1\"".to_string()
+    } else {
+        format!("PATH=\"$PATH:{}\"; command -v \"$1\"", extra.join(":"))
+    };
+    let out = Command::new("/bin/sh")
+        .args(["-c", &script, "sh", name])
+        .output()
+        .ok()?;
+    let p = PathBuf::from(text(&out.stdout).trim());
+    (out.status.success() && p.is_file()).then_some(p)
+}
+
+/// Whether the tests were built under CI (`CI` set when cargo compiled
+/// them; cargo rebuilds when it changes): then a test that cannot run fails
+/// instead of skipping.
+pub fn under_ci() -> bool {
+    option_env!("CI").is_some()
+}
