@@ -85,14 +85,16 @@ mod with_ros {
     use std::sync::atomic::AtomicBool;
 
     use anyhow::Context;
-    use gpomcp_ros::bridge::{FrameTiming, RosRobot};
+    use gpomcp_ros::bridge::{FrameTiming, MarkerSink, RosRobot};
     use gpomcp_ros::node::master_uri;
     use gpomcp_ros::simfetch::{SimOptions, serve};
     use gpomcp_ros::{RobotProfile, markers};
-    use search::episode::{StepView, run_episode};
+    use search::episode::{EpisodeConfig, EpisodeLog, StepView, run_episode};
+    use search::perceive::Perceiver;
+    use world::Scene;
 
     use crate::lines::step_line;
-    use crate::report::EpisodeReport;
+    use crate::report::{EpisodeReport, ReportWriter};
     use crate::run::RunArgs;
     use crate::settings::{
         PerceptionKind, episode_config, load_scene, make_perceiver, mean, panic_message,
@@ -117,7 +119,7 @@ mod with_ros {
         let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
         let prof = profile(args.ros.robot_profile.as_deref())?;
         let uri = master_uri(args.ros.master_uri.as_deref());
-        let (dir, mut writer) = crate::run::open_report(&args, &scene, &cfg, "-ros")?;
+        let (dir, writer) = crate::run::open_report(&args, &scene, &cfg, "-ros")?;
         println!(
             "scene {} | planner {} | robot ros at {uri} | perception {} | seed {} | report {}",
             scene.name,
@@ -134,41 +136,72 @@ mod with_ros {
             &scene,
             perception_seed(cfg.seed),
         )?;
-        let quiet = args.quiet;
+        let report = episode(
+            &scene,
+            &cfg,
+            &mut robot,
+            perceiver.as_mut(),
+            &sink,
+            writer,
+            args.quiet,
+        );
+        for w in &report.warnings {
+            eprintln!("warning: {w}");
+        }
+        print_timing(&robot.timings);
+        print_rejected(&robot);
+        if let Some(log) = &report.log {
+            print_summary(&scene, log, &dir);
+        }
+        outcome(&report, &dir)
+    }
+
+    /// The episode through the bridge, each step printed (unless `quiet`),
+    /// shown in RViz and written to the report. A panic inside the loop
+    /// must not lose the steps already taken: it ends the report too.
+    fn episode(
+        scene: &Scene,
+        cfg: &EpisodeConfig,
+        robot: &mut RosRobot,
+        perceiver: &mut dyn Perceiver,
+        sink: &MarkerSink,
+        mut writer: ReportWriter,
+        quiet: bool,
+    ) -> EpisodeReport {
         let mut marker_errors = 0usize;
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            run_episode(
-                &scene,
-                &cfg,
-                &mut robot,
-                perceiver.as_mut(),
-                &mut |view: &StepView| {
-                    if !quiet {
-                        println!("{}", step_line(view.log));
-                    }
-                    let m = markers::from_step(view, &sink.frame, gpomcp_ros::msgs::Time::now());
-                    if let Err(e) = sink.publish(&m) {
-                        marker_errors += 1;
-                        if marker_errors == 1 {
-                            eprintln!("warning: {e}");
-                        }
-                    }
-                    writer.step(view);
-                },
-            )
+            run_episode(scene, cfg, robot, perceiver, &mut |view: &StepView| {
+                if !quiet {
+                    println!("{}", step_line(view.log));
+                }
+                publish_markers(sink, view, &mut marker_errors);
+                writer.step(view);
+            })
         }));
-        let report: EpisodeReport = match result {
+        match result {
             Ok(Ok(log)) => writer.finish(Ok(log)),
             Ok(Err(e)) => writer.finish(Err(search::episode::error_chain(&e))),
             Err(panic) => writer.finish(Err(format!(
                 "the episode panicked: {}",
                 panic_message(&panic)
             ))),
-        };
-        for w in &report.warnings {
-            eprintln!("warning: {w}");
         }
-        print_timing(&robot.timings);
+    }
+
+    /// The step's RViz markers; only the first failure is reported (the
+    /// episode goes on without them).
+    fn publish_markers(sink: &MarkerSink, view: &StepView, errors: &mut usize) {
+        let m = markers::from_step(view, &sink.frame, gpomcp_ros::msgs::Time::now());
+        if let Err(e) = sink.publish(&m) {
+            *errors += 1;
+            if *errors == 1 {
+                eprintln!("warning: {e}");
+            }
+        }
+    }
+
+    /// How many received messages the bridge refused, when any.
+    fn print_rejected(robot: &RosRobot) {
         let (rejected, last) = robot.rejected();
         if rejected > 0 {
             println!(
@@ -176,20 +209,27 @@ mod with_ros {
                 last.as_deref().unwrap_or("?")
             );
         }
-        if let Some(log) = &report.log {
-            println!(
-                "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
-                if log.success { "SUCCESS" } else { "FAILURE" },
-                scene.name,
-                log.discounted_return,
-                log.n_steps,
-                log.declared
-                    .map_or("nothing".to_string(), |i| format!("object_{i}")),
-                log.objects_detected,
-                mean(log.steps.iter().map(|s| s.planning_ms)),
-            );
-            println!("report: {}", dir.join("index.html").display());
-        }
+    }
+
+    /// The closing lines: the outcome and where the report is.
+    fn print_summary(scene: &Scene, log: &EpisodeLog, dir: &Path) {
+        println!(
+            "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
+            if log.success { "SUCCESS" } else { "FAILURE" },
+            scene.name,
+            log.discounted_return,
+            log.n_steps,
+            log.declared
+                .map_or("nothing".to_string(), |i| format!("object_{i}")),
+            log.objects_detected,
+            mean(log.steps.iter().map(|s| s.planning_ms)),
+        );
+        println!("report: {}", dir.join("index.html").display());
+    }
+
+    /// The command's result: an error when the report is incomplete, the
+    /// episode stopped on an error, or it has no log at all.
+    fn outcome(report: &EpisodeReport, dir: &Path) -> anyhow::Result<()> {
         anyhow::ensure!(
             report.not_written.is_empty(),
             "the report in {} is incomplete: {}",

@@ -199,14 +199,21 @@ pub fn head_of(model: &RobotModel, pan: f64, tilt: f64, tol: f64) -> Result<usiz
 pub fn remove_goal(b: &OBox, frame: &str, stamp: Time) -> RemoveObjectGoal {
     RemoveObjectGoal {
         pose: box_pose(b, frame, stamp),
-        size: crate::msgs::Vector3 {
-            x: 2.0 * b.half.x as f64,
-            y: 2.0 * b.half.y as f64,
-            z: 2.0 * b.half.z as f64,
-        },
+        size: box_size(b),
     }
 }
 
+/// A box's full size (twice its half extents): the remove goal's size and
+/// the scale of a box marker.
+pub fn box_size(b: &OBox) -> crate::msgs::Vector3 {
+    crate::msgs::Vector3 {
+        x: 2.0 * b.half.x as f64,
+        y: 2.0 * b.half.y as f64,
+        z: 2.0 * b.half.z as f64,
+    }
+}
+
+/// A box's centre and yaw as a pose in `frame`.
 pub fn box_pose(b: &OBox, frame: &str, stamp: Time) -> PoseStamped {
     PoseStamped {
         header: header(frame, stamp),

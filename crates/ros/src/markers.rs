@@ -4,6 +4,7 @@
 //! step: an operator watching the robot must see what it believes before
 //! it acts on it.
 
+use nalgebra::Point3;
 use search::episode::StepView;
 
 use crate::msgs::{
@@ -56,40 +57,49 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
         action: marker::DELETEALL,
         ..base("gpomcp", 0, marker::CUBE, frame, stamp)
     }];
-    let share = |i: usize| {
-        let key = format!("object_{i}");
-        view.log
-            .belief
-            .iter()
-            .find(|(k, _)| *k == key)
-            .map_or(0.0, |(_, s)| *s)
-    };
+    markers.extend(object_markers(view, frame, stamp));
+    markers.push(grid_marker(view, frame, stamp));
+    markers.push(action_text(view, frame, stamp));
+    MarkerArray { markers }
+}
+
+/// The belief's share of `object_i` being the target (0 when it has none).
+fn share(view: &StepView, i: usize) -> f32 {
+    let key = format!("object_{i}");
+    view.log
+        .belief
+        .iter()
+        .find(|(k, _)| *k == key)
+        .map_or(0.0, |(_, s)| *s)
+}
+
+/// A world point as a message point.
+fn point(p: &Point3<f32>) -> Point {
+    Point {
+        x: p.x as f64,
+        y: p.y as f64,
+        z: p.z as f64,
+    }
+}
+
+/// Each object not removed: its box coloured by its share, then a label
+/// with its name and share above it.
+fn object_markers(view: &StepView, frame: &str, stamp: Time) -> Vec<Marker> {
+    let mut markers = Vec::new();
     for (i, k) in view.known.objects.iter().enumerate() {
         if k.removed {
             continue;
         }
         let b = &k.obox;
         let mut m = base("objects", i as i32, marker::CUBE, frame, stamp);
-        m.pose = Pose {
-            position: Point {
-                x: b.center.x as f64,
-                y: b.center.y as f64,
-                z: b.center.z as f64,
-            },
-            orientation: crate::action::yaw_quaternion(b.yaw),
-        };
-        m.scale = Vector3 {
-            x: 2.0 * b.half.x as f64,
-            y: 2.0 * b.half.y as f64,
-            z: 2.0 * b.half.z as f64,
-        };
-        m.color = heat(share(i));
+        m.pose = crate::action::box_pose(b, frame, stamp).pose;
+        m.scale = crate::action::box_size(b);
+        m.color = heat(share(view, i));
         markers.push(m);
         let mut t = base("labels", i as i32, marker::TEXT_VIEW_FACING, frame, stamp);
         t.pose.position = Point {
-            x: b.center.x as f64,
-            y: b.center.y as f64,
             z: (b.center.z + b.half.z) as f64 + 0.08,
+            ..point(&b.center)
         };
         t.scale.z = 0.06;
         t.color = ColorRGBA {
@@ -98,11 +108,15 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
             b: 1.0,
             a: 1.0,
         };
-        t.text = format!("object_{i} {:.2}", share(i));
+        t.text = format!("object_{i} {:.2}", share(view, i));
         markers.push(t);
     }
-    // The guess grid: one cube per usable cell, coloured by its probability
-    // relative to the most likely cell.
+    markers
+}
+
+/// The guess grid: one cube per usable cell, coloured by its probability
+/// relative to the most likely cell.
+fn grid_marker(view: &StepView, frame: &str, stamp: Time) -> Marker {
     let g = view.grid;
     let probs: Vec<f64> = (0..g.len()).map(|c| g.probability(c)).collect();
     let pmax = probs.iter().copied().fold(0.0f64, f64::max);
@@ -123,15 +137,15 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
         if !g.usable.get(c).copied().unwrap_or(false) {
             continue;
         }
-        cells.points.push(Point {
-            x: cell.center.x as f64,
-            y: cell.center.y as f64,
-            z: cell.center.z as f64,
-        });
+        cells.points.push(point(&cell.center));
         let v = if pmax > 0.0 { probs[c] / pmax } else { 0.0 };
         cells.colors.push(heat(v as f32));
     }
-    markers.push(cells);
+    cells
+}
+
+/// The step's action as text above the camera.
+fn action_text(view: &StepView, frame: &str, stamp: Time) -> Marker {
     let mut text = base("action", 0, marker::TEXT_VIEW_FACING, frame, stamp);
     let cam = view.frame.believed_camera.translation.vector;
     text.pose.position = Point {
@@ -147,8 +161,7 @@ pub fn from_step(view: &StepView, frame: &str, stamp: Time) -> MarkerArray {
         a: 1.0,
     };
     text.text = format!("step {}: {}", view.log.step, view.log.action);
-    markers.push(text);
-    MarkerArray { markers }
+    text
 }
 
 #[cfg(test)]

@@ -23,19 +23,23 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Vector3};
+use roslibrust::RosMessageType;
+use roslibrust::ros1::NodeHandle;
 use search::robot::{Command, Robot};
 use search::sim::{LocalizationNoise, SimRobot};
 use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
 use world::{OBox, Scene};
 
 use crate::action;
 use crate::decode;
 use crate::msgs::{
     self, Bool, CameraInfo, FollowJointTrajectoryActionGoal, FollowJointTrajectoryActionResult,
-    FollowJointTrajectoryResult, GoalID, GoalStatus, GoalStatusArray, Header, Image, MarkerArray,
-    MoveBaseActionFeedback, MoveBaseActionGoal, MoveBaseActionResult, MoveBaseFeedback,
-    MoveBaseResult, PoseStamped, RemoveObjectActionGoal, RemoveObjectActionResult,
-    RemoveObjectResult, TFMessage, Time, Transform, TransformStamped,
+    FollowJointTrajectoryGoal, FollowJointTrajectoryResult, GoalID, GoalStatus, GoalStatusArray,
+    Header, Image, MarkerArray, MoveBaseActionFeedback, MoveBaseActionGoal, MoveBaseActionResult,
+    MoveBaseFeedback, MoveBaseResult, PoseStamped, RemoveObjectActionGoal,
+    RemoveObjectActionResult, RemoveObjectGoal, RemoveObjectResult, TFMessage, Time, Transform,
+    TransformStamped,
 };
 use crate::node::{self, ActionResult, NodeError, Pub};
 use crate::profile::RobotProfile;
@@ -268,23 +272,76 @@ fn tf_message(
     }
 }
 
+/// The two topics an actionlib server answers on besides its goal
+/// (`<ns>/result` and `<ns>/status`): one per served action, so that every
+/// server is advertised, reported and answered by the same code.
+struct Server<R> {
+    ns: String,
+    result: Pub<R>,
+    status: Pub<GoalStatusArray>,
+}
+
+impl<R: RosMessageType> Server<R> {
+    /// Advertises `<ns>/result`, then `<ns>/status`.
+    async fn advertise(nh: &NodeHandle, ns: &str) -> Result<Self, NodeError> {
+        Ok(Self {
+            ns: ns.to_string(),
+            result: Arc::new(node::advertise(nh, &format!("{ns}/result"), 10, false).await?),
+            status: Arc::new(node::advertise(nh, &format!("{ns}/status"), 10, false).await?),
+        })
+    }
+}
+
+/// What the simulated Fetch publishes.
 struct Pubs {
     rgb: Pub<Image>,
     depth: Pub<Image>,
     info: Pub<CameraInfo>,
     tf: Pub<TFMessage>,
     tf_static: Pub<TFMessage>,
-    mb_result: Pub<MoveBaseActionResult>,
-    mb_status: Pub<GoalStatusArray>,
+    move_base: Server<MoveBaseActionResult>,
     mb_feedback: Pub<MoveBaseActionFeedback>,
-    torso_result: Pub<FollowJointTrajectoryActionResult>,
-    torso_status: Pub<GoalStatusArray>,
-    head_result: Pub<FollowJointTrajectoryActionResult>,
-    head_status: Pub<GoalStatusArray>,
-    remove_result: Pub<RemoveObjectActionResult>,
-    remove_status: Pub<GoalStatusArray>,
+    torso: Server<FollowJointTrajectoryActionResult>,
+    head: Server<FollowJointTrajectoryActionResult>,
+    remove: Server<RemoveObjectActionResult>,
     truth: Pub<Bool>,
 }
+
+impl Pubs {
+    /// Advertises every topic the simulated Fetch publishes, in this order:
+    /// the camera, TF, the action servers (move_base's feedback after its
+    /// status), the truth topic.
+    async fn advertise(nh: &NodeHandle, p: &RobotProfile) -> Result<Self, NodeError> {
+        Ok(Self {
+            rgb: Arc::new(node::advertise(nh, &p.rgb_topic, 2, false).await?),
+            depth: Arc::new(node::advertise(nh, &p.depth_topic, 2, false).await?),
+            info: Arc::new(node::advertise(nh, &p.camera_info_topic, 2, false).await?),
+            tf: Arc::new(node::advertise(nh, &p.tf_topic, 100, false).await?),
+            tf_static: Arc::new(node::advertise(nh, &p.tf_static_topic, 10, true).await?),
+            move_base: Server::advertise(nh, &p.move_base_action).await?,
+            mb_feedback: Arc::new(
+                node::advertise(nh, &format!("{}/feedback", p.move_base_action), 10, false).await?,
+            ),
+            torso: Server::advertise(nh, &p.torso_action).await?,
+            head: Server::advertise(nh, &p.head_action).await?,
+            remove: Server::advertise(nh, &p.remove_action).await?,
+            truth: Arc::new(node::advertise(nh, &p.sim_truth_topic, 4, false).await?),
+        })
+    }
+
+    /// Each server's status topic with its namespace.
+    fn statuses(&self) -> [(&Pub<GoalStatusArray>, &str); 4] {
+        [
+            (&self.move_base.status, &self.move_base.ns),
+            (&self.torso.status, &self.torso.ns),
+            (&self.head.status, &self.head.ns),
+            (&self.remove.status, &self.remove.ns),
+        ]
+    }
+}
+
+/// Where the subscriptions put their jobs, for the robot loop.
+type Jobs = mpsc::UnboundedSender<Job>;
 
 /// Serves the simulated Fetch until `stop` is set (or the process ends).
 /// `seed` is the robot's seed (the in-process episode's `robot_seed`).
@@ -297,287 +354,285 @@ pub fn serve(
 ) -> Result<(), NodeError> {
     opts.validate().map_err(NodeError::Missing)?;
     let rt = node::runtime()?;
-    let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
-    let idle = SimRobot::new(
-        scene.clone(),
-        LocalizationNoise::default(),
-        true,
-        pomdp_mix(seed),
-    );
-    let optical = world::robot::camera_pose(&Isometry3::identity(), 0.0, 0.0, 0.0).rotation;
-    let sim = Arc::new(Sim {
-        state: Mutex::new(SimState {
-            robot,
-            idle,
-            capture: None,
-            goals: 0,
-            ticks: 0,
-            active: Vec::new(),
-        }),
-        opts: opts.clone(),
-        scene,
-        optical: Isometry3::from_parts(nalgebra::Translation3::identity(), optical),
-    });
-    let uri = master_uri.to_string();
-    rt.block_on(async move {
-        let p = &sim.opts.profile;
-        let nh = node::connect(&uri, "gpomcp_sim_fetch", p.connect_timeout_s).await?;
-        let adv = |t: String| t;
-        let pubs = Arc::new(Pubs {
-            rgb: Arc::new(node::advertise(&nh, &p.rgb_topic, 2, false).await?),
-            depth: Arc::new(node::advertise(&nh, &p.depth_topic, 2, false).await?),
-            info: Arc::new(node::advertise(&nh, &p.camera_info_topic, 2, false).await?),
-            tf: Arc::new(node::advertise(&nh, &p.tf_topic, 100, false).await?),
-            tf_static: Arc::new(node::advertise(&nh, &p.tf_static_topic, 10, true).await?),
-            mb_result: Arc::new(
-                node::advertise(
-                    &nh,
-                    &adv(format!("{}/result", p.move_base_action)),
-                    10,
-                    false,
-                )
-                .await?,
-            ),
-            mb_status: Arc::new(
-                node::advertise(&nh, &format!("{}/status", p.move_base_action), 10, false).await?,
-            ),
-            mb_feedback: Arc::new(
-                node::advertise(&nh, &format!("{}/feedback", p.move_base_action), 10, false)
-                    .await?,
-            ),
-            torso_result: Arc::new(
-                node::advertise(&nh, &format!("{}/result", p.torso_action), 10, false).await?,
-            ),
-            torso_status: Arc::new(
-                node::advertise(&nh, &format!("{}/status", p.torso_action), 10, false).await?,
-            ),
-            head_result: Arc::new(
-                node::advertise(&nh, &format!("{}/result", p.head_action), 10, false).await?,
-            ),
-            head_status: Arc::new(
-                node::advertise(&nh, &format!("{}/status", p.head_action), 10, false).await?,
-            ),
-            remove_result: Arc::new(
-                node::advertise(&nh, &format!("{}/result", p.remove_action), 10, false).await?,
-            ),
-            remove_status: Arc::new(
-                node::advertise(&nh, &format!("{}/status", p.remove_action), 10, false).await?,
-            ),
-            truth: Arc::new(node::advertise(&nh, &p.sim_truth_topic, 4, false).await?),
-        });
-        // Static transforms, latched.
-        let stat = tf_message(&static_links(&sim), Time::now(), None);
-        pubs.tf_static
-            .publish(&stat)
-            .await
-            .map_err(|e| NodeError::Missing(format!("tf_static: {e}")))?;
-        // The first frame, before anyone asks (rostopic echo sees one at once).
-        {
-            let mut st = sim.lock();
-            let f = st
-                .idle
-                .sense()
-                .map_err(|e| NodeError::Missing(e.to_string()))?;
-            st.capture = Some(encode(&sim, &f, Time::now()));
-        }
-        let (tx, mut rx) = mpsc::unbounded_channel::<Job>();
-        let mut tasks = Vec::new();
-        let warn = |why: String| tracing::warn!("simulated Fetch ignored a message: {why}");
-        macro_rules! goals {
-            ($t:ty, $topic:expr, $job:expr) => {{
-                let tx = tx.clone();
-                tasks.push(
-                    node::subscribe_decoded::<$t, _, _>(
-                        &nh,
-                        &$topic,
-                        10,
-                        move |g: $t, _| {
-                            let _ = tx.send($job(g));
-                        },
-                        warn,
-                    )
-                    .await?,
-                );
-            }};
-        }
-        goals!(
-            MoveBaseActionGoal,
-            format!("{}/goal", p.move_base_action),
-            Job::Base
+    let sim = Arc::new(Sim::new(scene, seed, opts));
+    rt.block_on(run_node(sim, master_uri.to_string(), stop))
+}
+
+impl Sim {
+    /// The robot with the episode's robot seed, and the idle camera with a
+    /// stream of its own (see [`SimState::idle`]).
+    fn new(scene: Scene, seed: u64, opts: SimOptions) -> Self {
+        let robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed);
+        let idle = SimRobot::new(
+            scene.clone(),
+            LocalizationNoise::default(),
+            true,
+            pomdp_mix(seed),
         );
-        goals!(
-            FollowJointTrajectoryActionGoal,
-            format!("{}/goal", p.torso_action),
-            Job::Torso
-        );
-        goals!(
-            FollowJointTrajectoryActionGoal,
-            format!("{}/goal", p.head_action),
-            Job::Head
-        );
-        goals!(
-            RemoveObjectActionGoal,
-            format!("{}/goal", p.remove_action),
-            Job::Remove
-        );
-        // Cancel topics are subscribed (actionlib clients wait for them) but
-        // a goal, once started, runs to its end, as a short Fetch motion does.
-        for ns in [
-            &p.move_base_action,
-            &p.torso_action,
-            &p.head_action,
-            &p.remove_action,
-        ] {
-            tasks.push(
-                node::subscribe_decoded::<GoalID, _, _>(
-                    &nh,
-                    &format!("{ns}/cancel"),
-                    4,
-                    |_, _| {},
-                    warn,
-                )
-                .await?,
-            );
+        let optical = world::robot::camera_pose(&Isometry3::identity(), 0.0, 0.0, 0.0).rotation;
+        Self {
+            state: Mutex::new(SimState {
+                robot,
+                idle,
+                capture: None,
+                goals: 0,
+                ticks: 0,
+                active: Vec::new(),
+            }),
+            opts,
+            scene,
+            optical: Isometry3::from_parts(nalgebra::Translation3::identity(), optical),
         }
-        {
-            let tx = tx.clone();
-            let map = p.map_frame.clone();
-            tasks.push(
-                node::subscribe_decoded::<MarkerArray, _, _>(
-                    &nh,
-                    &format!("{}/box", p.declare_topic),
-                    4,
-                    move |m: MarkerArray, _| match m
-                        .markers
-                        .first()
-                        .ok_or_else(|| "an empty declare".to_string())
-                        .and_then(|mk| {
-                            let pose = PoseStamped {
-                                header: mk.header.clone(),
-                                pose: mk.pose,
-                            };
-                            action::goal_box(&pose, &mk.scale, &map)
-                        }) {
-                        Ok(b) => {
-                            let _ = tx.send(Job::Declare(b));
-                        }
-                        Err(e) => tracing::warn!("declare refused: {e}"),
-                    },
-                    warn,
-                )
-                .await?,
-            );
-        }
-        if !p.capture_topic.is_empty() {
-            let tx = tx.clone();
-            tasks.push(
-                node::subscribe_decoded::<Header, _, _>(
-                    &nh,
-                    &p.capture_topic,
-                    4,
-                    move |_: Header, _| {
-                        let _ = tx.send(Job::Capture);
-                    },
-                    warn,
-                )
-                .await?,
-            );
-        }
-        // The camera, with TF at its stamps.
-        {
-            let sim = sim.clone();
+    }
+}
+
+/// The node from start to `stop`: connects, advertises, publishes the
+/// static transforms and a first frame, subscribes, then runs the camera,
+/// the actionlib status and the robot until `stop` is set.
+async fn run_node(sim: Arc<Sim>, uri: String, stop: Arc<AtomicBool>) -> Result<(), NodeError> {
+    let p = &sim.opts.profile;
+    let nh = node::connect(&uri, "gpomcp_sim_fetch", p.connect_timeout_s).await?;
+    let pubs = Arc::new(Pubs::advertise(&nh, p).await?);
+    publish_static(&sim, &pubs).await?;
+    first_frame(&sim)?;
+    let (tx, rx) = mpsc::unbounded_channel::<Job>();
+    let mut tasks = subscribe(&nh, p, &tx).await?;
+    tasks.push(spawn_camera(sim.clone(), pubs.clone()));
+    tasks.push(spawn_status(sim.clone(), pubs.clone()));
+    tasks.push(spawn_robot(sim.clone(), pubs, rx));
+    tracing::info!("simulated Fetch serving scene {} on {uri}", sim.scene.name);
+    while !stop.load(Ordering::Relaxed) {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    for t in tasks {
+        t.abort();
+    }
+    drop(nh);
+    Ok(())
+}
+
+/// Static transforms, latched.
+async fn publish_static(sim: &Sim, pubs: &Pubs) -> Result<(), NodeError> {
+    let stat = tf_message(&static_links(sim), Time::now(), None);
+    pubs.tf_static
+        .publish(&stat)
+        .await
+        .map_err(|e| NodeError::Missing(format!("tf_static: {e}")))
+}
+
+/// The first frame, before anyone asks (rostopic echo sees one at once),
+/// from the idle camera so that the robot's rng stays untouched.
+fn first_frame(sim: &Sim) -> Result<(), NodeError> {
+    let mut st = sim.lock();
+    let f = st
+        .idle
+        .sense()
+        .map_err(|e| NodeError::Missing(e.to_string()))?;
+    st.capture = Some(encode(sim, &f, Time::now()));
+    Ok(())
+}
+
+/// A message the simulated Fetch could not read.
+fn ignored(why: String) {
+    tracing::warn!("simulated Fetch ignored a message: {why}");
+}
+
+/// Every topic the simulated Fetch listens on, in this order: the four
+/// servers' goals, their cancel topics, the declared box, the capture
+/// requests. Each message becomes a job for the robot, in arrival order.
+async fn subscribe(
+    nh: &NodeHandle,
+    p: &RobotProfile,
+    tx: &Jobs,
+) -> Result<Vec<JoinHandle<()>>, NodeError> {
+    let mut tasks = vec![
+        goals(nh, &p.move_base_action, tx, Job::Base).await?,
+        goals(nh, &p.torso_action, tx, Job::Torso).await?,
+        goals(nh, &p.head_action, tx, Job::Head).await?,
+        goals(nh, &p.remove_action, tx, Job::Remove).await?,
+    ];
+    // Cancel topics are subscribed (actionlib clients wait for them) but
+    // a goal, once started, runs to its end, as a short Fetch motion does.
+    for ns in [
+        &p.move_base_action,
+        &p.torso_action,
+        &p.head_action,
+        &p.remove_action,
+    ] {
+        tasks.push(
+            node::subscribe_decoded::<GoalID, _, _>(
+                nh,
+                &format!("{ns}/cancel"),
+                4,
+                |_, _| {},
+                ignored,
+            )
+            .await?,
+        );
+    }
+    tasks.push(declares(nh, p, tx).await?);
+    if !p.capture_topic.is_empty() {
+        tasks.push(captures(nh, &p.capture_topic, tx).await?);
+    }
+    Ok(tasks)
+}
+
+/// One server's `<ns>/goal`: each goal becomes `job(goal)`.
+async fn goals<T: RosMessageType>(
+    nh: &NodeHandle,
+    ns: &str,
+    tx: &Jobs,
+    job: fn(T) -> Job,
+) -> Result<JoinHandle<()>, NodeError> {
+    let tx = tx.clone();
+    node::subscribe_decoded::<T, _, _>(
+        nh,
+        &format!("{ns}/goal"),
+        10,
+        move |g: T, _| {
+            let _ = tx.send(job(g));
+        },
+        ignored,
+    )
+    .await
+}
+
+/// The declared box (`<declare_topic>/box`): a readable one becomes a
+/// declare job, any other is refused with a warning.
+async fn declares(
+    nh: &NodeHandle,
+    p: &RobotProfile,
+    tx: &Jobs,
+) -> Result<JoinHandle<()>, NodeError> {
+    let tx = tx.clone();
+    let map = p.map_frame.clone();
+    node::subscribe_decoded::<MarkerArray, _, _>(
+        nh,
+        &format!("{}/box", p.declare_topic),
+        4,
+        move |m: MarkerArray, _| match declared_box(&m, &map) {
+            Ok(b) => {
+                let _ = tx.send(Job::Declare(b));
+            }
+            Err(e) => tracing::warn!("declare refused: {e}"),
+        },
+        ignored,
+    )
+    .await
+}
+
+/// The box a declare names: its first marker's pose and size, in `map`.
+fn declared_box(m: &MarkerArray, map: &str) -> Result<OBox, String> {
+    m.markers
+        .first()
+        .ok_or_else(|| "an empty declare".to_string())
+        .and_then(|mk| {
+            let pose = PoseStamped {
+                header: mk.header.clone(),
+                pose: mk.pose,
+            };
+            action::goal_box(&pose, &mk.scale, map)
+        })
+}
+
+/// Capture requests: each becomes a capture job.
+async fn captures(nh: &NodeHandle, topic: &str, tx: &Jobs) -> Result<JoinHandle<()>, NodeError> {
+    let tx = tx.clone();
+    node::subscribe_decoded::<Header, _, _>(
+        nh,
+        topic,
+        4,
+        move |_: Header, _| {
+            let _ = tx.send(Job::Capture);
+        },
+        ignored,
+    )
+    .await
+}
+
+/// The camera, with TF at its stamps: every tick publishes (after the
+/// configured latency, in a task of its own so that the tick keeps its
+/// rate) the TF of now and, unless the tick is dropped, the latest capture.
+fn spawn_camera(sim: Arc<Sim>, pubs: Arc<Pubs>) -> JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / sim.opts.rate_hz));
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tick.tick().await;
+            let (frame, tf) = camera_tick(&sim);
             let pubs = pubs.clone();
-            tasks.push(tokio::spawn(async move {
-                let mut tick =
-                    tokio::time::interval(Duration::from_secs_f64(1.0 / sim.opts.rate_hz));
-                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-                loop {
-                    tick.tick().await;
-                    let (frame, tf) = {
-                        let mut st = sim.lock();
-                        st.ticks += 1;
-                        let drop =
-                            sim.opts.drop_every > 0 && st.ticks.is_multiple_of(sim.opts.drop_every);
-                        let now = Time::now();
-                        let w = sim.scene.robot.waypoints[st.robot.conf.waypoint];
-                        let tf = tf_message(&dynamic_links(&sim, &st), now, Some(w.yaw));
-                        let frame = if drop {
-                            None
-                        } else {
-                            st.capture
-                                .as_ref()
-                                .map(|c| (c.rgb.clone(), c.depth.clone(), c.info.clone()))
-                        };
-                        (frame, tf)
-                    };
-                    let pubs = pubs.clone();
-                    let lat = sim.opts.latency_ms;
-                    tokio::spawn(async move {
-                        if lat > 0 {
-                            tokio::time::sleep(Duration::from_millis(lat)).await;
-                        }
-                        let _ = pubs.tf.publish(&tf).await;
-                        if let Some((rgb, depth, info)) = frame {
-                            let _ = pubs.info.publish(&info).await;
-                            let _ = pubs.rgb.publish(&rgb).await;
-                            let _ = pubs.depth.publish(&depth).await;
-                        }
-                    });
+            let lat = sim.opts.latency_ms;
+            tokio::spawn(async move {
+                if lat > 0 {
+                    tokio::time::sleep(Duration::from_millis(lat)).await;
                 }
-            }));
-        }
-        // actionlib status at 5 Hz (clients use it to find the server).
-        {
-            let sim = sim.clone();
-            let pubs = pubs.clone();
-            tasks.push(tokio::spawn(async move {
-                let mut tick = tokio::time::interval(Duration::from_millis(200));
-                loop {
-                    tick.tick().await;
-                    let active = sim.lock().active.clone();
-                    let ns = &sim.opts.profile;
-                    for (pub_, name) in [
-                        (&pubs.mb_status, &ns.move_base_action),
-                        (&pubs.torso_status, &ns.torso_action),
-                        (&pubs.head_status, &ns.head_action),
-                        (&pubs.remove_status, &ns.remove_action),
-                    ] {
-                        let list = active
-                            .iter()
-                            .filter(|(n, _)| n == name)
-                            .map(|(_, s)| s.clone())
-                            .collect();
-                        let _ = pub_
-                            .publish(&GoalStatusArray {
-                                header: action::header("", Time::now()),
-                                status_list: list,
-                            })
-                            .await;
-                    }
+                let _ = pubs.tf.publish(&tf).await;
+                if let Some((rgb, depth, info)) = frame {
+                    let _ = pubs.info.publish(&info).await;
+                    let _ = pubs.rgb.publish(&rgb).await;
+                    let _ = pubs.depth.publish(&depth).await;
                 }
-            }));
+            });
         }
-        // The robot: one command at a time.
-        {
-            let sim = sim.clone();
-            let pubs = pubs.clone();
-            tasks.push(tokio::spawn(async move {
-                while let Some(job) = rx.recv().await {
-                    if let Err(e) = run_job(&sim, &pubs, job).await {
-                        tracing::warn!("simulated Fetch: {e}");
-                    }
-                }
-            }));
+    })
+}
+
+/// One camera tick, under the lock: counts it, takes the TF of now and,
+/// unless this is the one-in-`drop_every` tick, the latest capture.
+fn camera_tick(sim: &Sim) -> (Option<(Image, Image, CameraInfo)>, TFMessage) {
+    let mut st = sim.lock();
+    st.ticks += 1;
+    let drop = sim.opts.drop_every > 0 && st.ticks.is_multiple_of(sim.opts.drop_every);
+    let now = Time::now();
+    let w = sim.scene.robot.waypoints[st.robot.conf.waypoint];
+    let tf = tf_message(&dynamic_links(sim, &st), now, Some(w.yaw));
+    let frame = if drop {
+        None
+    } else {
+        st.capture
+            .as_ref()
+            .map(|c| (c.rgb.clone(), c.depth.clone(), c.info.clone()))
+    };
+    (frame, tf)
+}
+
+/// actionlib status at 5 Hz (clients use it to find the server): each
+/// server's active goals.
+fn spawn_status(sim: Arc<Sim>, pubs: Arc<Pubs>) -> JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_millis(200));
+        loop {
+            tick.tick().await;
+            let active = sim.lock().active.clone();
+            for (pub_, name) in pubs.statuses() {
+                let list = active
+                    .iter()
+                    .filter(|(n, _)| n == name)
+                    .map(|(_, s)| s.clone())
+                    .collect();
+                let _ = pub_
+                    .publish(&GoalStatusArray {
+                        header: action::header("", Time::now()),
+                        status_list: list,
+                    })
+                    .await;
+            }
         }
-        tracing::info!("simulated Fetch serving scene {} on {uri}", sim.scene.name);
-        while !stop.load(Ordering::Relaxed) {
-            tokio::time::sleep(Duration::from_millis(50)).await;
+    })
+}
+
+/// The robot: one command at a time, in arrival order.
+fn spawn_robot(
+    sim: Arc<Sim>,
+    pubs: Arc<Pubs>,
+    mut rx: mpsc::UnboundedReceiver<Job>,
+) -> JoinHandle<()> {
+    tokio::spawn(async move {
+        while let Some(job) = rx.recv().await {
+            if let Err(e) = run_job(&sim, &pubs, job).await {
+                tracing::warn!("simulated Fetch: {e}");
+            }
         }
-        for t in tasks {
-            t.abort();
-        }
-        drop(nh);
-        Ok(())
     })
 }
 
@@ -646,122 +701,152 @@ async fn delay(sim: &Sim) {
     }
 }
 
+/// Runs one job to its end and publishes its answer.
 async fn run_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, job: Job) -> Result<(), String> {
-    let p = sim.opts.profile.clone();
-    let m = &sim.scene.robot;
     match job {
-        Job::Capture => {
-            let (_, _, tf) = complete(sim, Step::Sense);
-            pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
-            Ok(())
-        }
-        Job::Declare(b) => {
-            let (stamp, frame, tf) = complete(sim, Step::Command(Command::Declare(b)));
-            let hit = frame
-                .and_then(|f| f.truth)
-                .and_then(|t| t.declared_target)
-                .unwrap_or(false);
-            delay(sim).await;
-            pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
-            let _ = stamp;
-            pubs.truth
-                .publish(&Bool { data: hit })
-                .await
-                .map_err(|e| e.to_string())
-        }
+        Job::Capture => capture_job(sim, pubs).await,
+        Job::Declare(b) => declare_job(sim, pubs, b).await,
         Job::Base(g) => {
-            let id = g.goal_id.clone();
-            let ordinal = next_goal(sim);
-            let target = action::waypoint_of(&g.goal.target_pose, m, &p.map_frame);
-            let secs = target.as_ref().map_or(0.0, |&i| {
-                let st = sim.lock();
-                let a = m.waypoints[st.robot.conf.waypoint];
-                let b = m.waypoints[i];
-                let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() as f64;
-                let dyaw = ((b.yaw - a.yaw) as f64 + std::f64::consts::PI)
-                    .rem_euclid(std::f64::consts::TAU)
-                    - std::f64::consts::PI;
-                d / 0.5 + dyaw.abs() / 1.0 + 0.5
-            });
-            let (h, st) = finish(
+            let target = &g.goal.target_pose;
+            let motion = || base_motion(sim, target);
+            answer(
                 sim,
                 pubs,
-                &p.move_base_action,
-                &id,
-                ordinal,
-                target.map(|i| (Command::MoveBase(i), secs)),
-                Some(g.goal.target_pose.clone()),
+                &pubs.move_base,
+                &g.goal_id,
+                motion,
+                Some(target.clone()),
+                |_| MoveBaseResult {},
             )
-            .await?;
-            let r = MoveBaseActionResult::new(h, st, MoveBaseResult {});
-            pubs.mb_result.publish(&r).await.map_err(|e| e.to_string())
+            .await
         }
         Job::Torso(g) => {
-            let id = g.goal_id.clone();
-            let ordinal = next_goal(sim);
-            let cmd = action::final_positions(&g.goal, &[&p.torso_joint])
-                .and_then(|v| action::lift_of(m, v[0], p.joint_tolerance))
-                .map(|k| {
-                    let cur = m.lifts[sim.lock().robot.conf.lift];
-                    (
-                        Command::MoveLift(k),
-                        ((m.lifts[k] - cur).abs() / 0.1) as f64 + 0.3,
-                    )
-                });
-            let (h, st) = finish(sim, pubs, &p.torso_action, &id, ordinal, cmd, None).await?;
-            let r = FollowJointTrajectoryActionResult::new(
-                h,
-                st,
-                FollowJointTrajectoryResult::default(),
-            );
-            pubs.torso_result
-                .publish(&r)
-                .await
-                .map_err(|e| e.to_string())
+            let motion = || lift_motion(sim, &g.goal);
+            answer(sim, pubs, &pubs.torso, &g.goal_id, motion, None, |_| {
+                FollowJointTrajectoryResult::default()
+            })
+            .await
         }
         Job::Head(g) => {
-            let id = g.goal_id.clone();
-            let ordinal = next_goal(sim);
-            let cmd = action::final_positions(&g.goal, &[&p.head_pan_joint, &p.head_tilt_joint])
-                .and_then(|v| action::head_of(m, v[0], v[1], p.joint_tolerance))
-                .map(|j| {
-                    let cur = m.heads[sim.lock().robot.conf.head];
-                    let h = m.heads[j];
-                    (
-                        Command::MoveHead(j),
-                        ((h.pan - cur.pan).abs().max((h.tilt - cur.tilt).abs()) / 1.5) as f64 + 0.3,
-                    )
-                });
-            let (h, st) = finish(sim, pubs, &p.head_action, &id, ordinal, cmd, None).await?;
-            let r = FollowJointTrajectoryActionResult::new(
-                h,
-                st,
-                FollowJointTrajectoryResult::default(),
-            );
-            pubs.head_result
-                .publish(&r)
-                .await
-                .map_err(|e| e.to_string())
+            let motion = || head_motion(sim, &g.goal);
+            answer(sim, pubs, &pubs.head, &g.goal_id, motion, None, |_| {
+                FollowJointTrajectoryResult::default()
+            })
+            .await
         }
         Job::Remove(g) => {
-            let id = g.goal_id.clone();
-            let ordinal = next_goal(sim);
-            let cmd = action::goal_box(&g.goal.pose, &g.goal.size, &p.map_frame)
-                .map(|b| (Command::Remove(b), 8.0));
-            let (h, st) = finish(sim, pubs, &p.remove_action, &id, ordinal, cmd, None).await?;
-            let removed = st.status == msgs::status::SUCCEEDED;
-            let message = if removed {
-                String::new()
-            } else {
-                st.text.clone()
-            };
-            let r = RemoveObjectActionResult::new(h, st, RemoveObjectResult { removed, message });
-            pubs.remove_result
-                .publish(&r)
-                .await
-                .map_err(|e| e.to_string())
+            let motion = || remove_motion(sim, &g.goal);
+            answer(sim, pubs, &pubs.remove, &g.goal_id, motion, None, removal).await
         }
     }
+}
+
+/// A capture request: a fresh frame from the robot, and its TF.
+async fn capture_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>) -> Result<(), String> {
+    let (_, _, tf) = complete(sim, Step::Sense);
+    pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// A declare: the robot judges the box; its TF, then the verdict on the
+/// truth topic.
+async fn declare_job(sim: &Arc<Sim>, pubs: &Arc<Pubs>, b: OBox) -> Result<(), String> {
+    let (_, frame, tf) = complete(sim, Step::Command(Command::Declare(b)));
+    let hit = frame
+        .and_then(|f| f.truth)
+        .and_then(|t| t.declared_target)
+        .unwrap_or(false);
+    delay(sim).await;
+    pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
+    pubs.truth
+        .publish(&Bool { data: hit })
+        .await
+        .map_err(|e| e.to_string())
+}
+
+/// One goal of one server, numbered, run (see [`finish`]) and answered on
+/// `<ns>/result`: the path every served action shares. `motion` reads what
+/// the goal asks and how long it takes; `payload` is the result's content.
+async fn answer<R: ActionResult>(
+    sim: &Arc<Sim>,
+    pubs: &Arc<Pubs>,
+    server: &Server<R>,
+    id: &GoalID,
+    motion: impl FnOnce() -> Result<(Command, f64), String>,
+    feedback: Option<PoseStamped>,
+    payload: impl FnOnce(&GoalStatus) -> R::Payload,
+) -> Result<(), String> {
+    let ordinal = next_goal(sim);
+    let cmd = motion();
+    let (h, st) = finish(sim, pubs, &server.ns, id, ordinal, cmd, feedback).await?;
+    let payload = payload(&st);
+    let r = R::new(h, st, payload);
+    server.result.publish(&r).await.map_err(|e| e.to_string())
+}
+
+/// A move_base goal: the waypoint its pose names, and the time to drive
+/// there (0.5 m/s, turning at 1 rad/s, plus 0.5 s).
+fn base_motion(sim: &Sim, pose: &PoseStamped) -> Result<(Command, f64), String> {
+    let m = &sim.scene.robot;
+    let target = action::waypoint_of(pose, m, &sim.opts.profile.map_frame);
+    let secs = target.as_ref().map_or(0.0, |&i| {
+        let st = sim.lock();
+        let a = m.waypoints[st.robot.conf.waypoint];
+        let b = m.waypoints[i];
+        let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() as f64;
+        let dyaw = ((b.yaw - a.yaw) as f64 + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        d / 0.5 + dyaw.abs() / 1.0 + 0.5
+    });
+    target.map(|i| (Command::MoveBase(i), secs))
+}
+
+/// A torso trajectory: the lift preset it ends at (0.1 m/s, plus 0.3 s).
+fn lift_motion(sim: &Sim, goal: &FollowJointTrajectoryGoal) -> Result<(Command, f64), String> {
+    let (m, p) = (&sim.scene.robot, &sim.opts.profile);
+    action::final_positions(goal, &[&p.torso_joint])
+        .and_then(|v| action::lift_of(m, v[0], p.joint_tolerance))
+        .map(|k| {
+            let cur = m.lifts[sim.lock().robot.conf.lift];
+            (
+                Command::MoveLift(k),
+                ((m.lifts[k] - cur).abs() / 0.1) as f64 + 0.3,
+            )
+        })
+}
+
+/// A head trajectory: the head preset it ends at (1.5 rad/s on the
+/// larger of pan and tilt, plus 0.3 s).
+fn head_motion(sim: &Sim, goal: &FollowJointTrajectoryGoal) -> Result<(Command, f64), String> {
+    let (m, p) = (&sim.scene.robot, &sim.opts.profile);
+    action::final_positions(goal, &[&p.head_pan_joint, &p.head_tilt_joint])
+        .and_then(|v| action::head_of(m, v[0], v[1], p.joint_tolerance))
+        .map(|j| {
+            let cur = m.heads[sim.lock().robot.conf.head];
+            let h = m.heads[j];
+            (
+                Command::MoveHead(j),
+                ((h.pan - cur.pan).abs().max((h.tilt - cur.tilt).abs()) / 1.5) as f64 + 0.3,
+            )
+        })
+}
+
+/// A remove goal: the box to pick (8 s for a pick and place).
+fn remove_motion(sim: &Sim, goal: &RemoveObjectGoal) -> Result<(Command, f64), String> {
+    action::goal_box(&goal.pose, &goal.size, &sim.opts.profile.map_frame)
+        .map(|b| (Command::Remove(b), 8.0))
+}
+
+/// The remove result: removed when the goal succeeded, else why not.
+fn removal(st: &GoalStatus) -> RemoveObjectResult {
+    let removed = st.status == msgs::status::SUCCEEDED;
+    let message = if removed {
+        String::new()
+    } else {
+        st.text.clone()
+    };
+    RemoveObjectResult { removed, message }
 }
 
 /// What completes: a command on the robot, a sense (capture request), or
@@ -823,14 +908,28 @@ async fn finish(
     };
     let (stamp, frame, tf) = complete(sim, step);
     sim.lock().active.retain(|(_, s)| s.goal_id.id != id.id);
-    // A failed grasp is an aborted goal, as a real grasping stack reports it.
-    let st = if abort {
+    let st = outcome(id, ordinal, abort, frame.as_ref());
+    delay(sim).await;
+    pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
+    Ok((action::header("", stamp), st))
+}
+
+/// How a started goal ended: aborted by fault injection, aborted because
+/// the grasp failed (as a real grasping stack reports it) or because the
+/// simulator refused the command, else succeeded.
+fn outcome(
+    id: &GoalID,
+    ordinal: u64,
+    abort: bool,
+    frame: Option<&search::robot::SensorFrame>,
+) -> GoalStatus {
+    if abort {
         status(
             id,
             msgs::status::ABORTED,
             format!("goal {ordinal} aborted (fault injection)"),
         )
-    } else if frame.as_ref().and_then(|f| f.removed) == Some(false) {
+    } else if frame.and_then(|f| f.removed) == Some(false) {
         status(id, msgs::status::ABORTED, "grasp failed")
     } else if frame.is_none() {
         status(
@@ -840,8 +939,5 @@ async fn finish(
         )
     } else {
         status(id, msgs::status::SUCCEEDED, "")
-    };
-    delay(sim).await;
-    pubs.tf.publish(&tf).await.map_err(|e| e.to_string())?;
-    Ok((action::header("", stamp), st))
+    }
 }
