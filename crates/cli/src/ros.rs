@@ -89,7 +89,7 @@ mod with_ros {
     use gpomcp_ros::node::master_uri;
     use gpomcp_ros::simfetch::{SimOptions, serve};
     use gpomcp_ros::{RobotProfile, markers};
-    use search::episode::{EpisodeConfig, EpisodeLog, StepView, run_episode};
+    use search::episode::{EpisodeConfig, StepView, run_episode};
     use search::perceive::Perceiver;
     use world::Scene;
 
@@ -97,8 +97,8 @@ mod with_ros {
     use crate::report::{EpisodeReport, ReportWriter};
     use crate::run::RunArgs;
     use crate::settings::{
-        PerceptionKind, episode_config, load_scene, make_perceiver, mean, panic_message,
-        perception_seed, robot_seed,
+        PerceptionKind, episode_config, load_scene, make_perceiver, panic_message, perception_seed,
+        robot_seed,
     };
 
     fn profile(arg: Option<&str>) -> anyhow::Result<RobotProfile> {
@@ -145,15 +145,9 @@ mod with_ros {
             writer,
             args.quiet,
         );
-        for w in &report.warnings {
-            eprintln!("warning: {w}");
-        }
         print_timing(&robot.timings);
         print_rejected(&robot);
-        if let Some(log) = &report.log {
-            print_summary(&scene, log, &dir);
-        }
-        outcome(&report, &dir)
+        crate::run::close(&scene, &report, &dir)
     }
 
     /// The episode through the bridge, each step printed (unless `quiet`),
@@ -208,48 +202,6 @@ mod with_ros {
                 "bridge: {rejected} received messages refused or skipped (malformed, or dropped by a full queue; last: {})",
                 last.as_deref().unwrap_or("?")
             );
-        }
-    }
-
-    /// The closing lines: the outcome and where the report is.
-    fn print_summary(scene: &Scene, log: &EpisodeLog, dir: &Path) {
-        println!(
-            "{}: {} | discounted return {:.1} | {} steps | declared {} | {} objects detected | mean planning {:.1} ms/step",
-            if log.success { "SUCCESS" } else { "FAILURE" },
-            scene.name,
-            log.discounted_return,
-            log.n_steps,
-            log.declared
-                .map_or("nothing".to_string(), |i| format!("object_{i}")),
-            log.objects_detected,
-            mean(log.steps.iter().map(|s| s.planning_ms)),
-        );
-        println!("report: {}", dir.join("index.html").display());
-    }
-
-    /// The command's result: an error when the report is incomplete, the
-    /// episode stopped on an error, or it has no log at all.
-    fn outcome(report: &EpisodeReport, dir: &Path) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            report.not_written.is_empty(),
-            "the report in {} is incomplete: {}",
-            dir.display(),
-            report.not_written.join("; ")
-        );
-        match &report.log {
-            Some(log) => match &log.error {
-                Some(e) => anyhow::bail!(
-                    "the episode stopped after {} steps on an error: {e} (report kept in {})",
-                    log.n_steps,
-                    dir.display()
-                ),
-                None => Ok(()),
-            },
-            None => anyhow::bail!(
-                "{} (episode.json written in {})",
-                report.error.as_deref().unwrap_or("episode failed"),
-                dir.display()
-            ),
         }
     }
 

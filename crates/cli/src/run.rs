@@ -98,30 +98,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
             panic_message(&panic)
         ))),
     };
-    for w in &report.warnings {
-        eprintln!("warning: {w}");
-    }
-    // The result is printed even when the report could not be saved, so that
-    // a full disk never loses it silently.
-    if let Some(log) = &report.log {
-        print_summary(&scene, log, &dir);
-    }
-    check_written(&report, &dir)?;
-    match &report.log {
-        Some(log) => match &log.error {
-            Some(e) => anyhow::bail!(
-                "the episode stopped after {} steps on an error: {e} (report kept in {})",
-                log.n_steps,
-                dir.display()
-            ),
-            None => Ok(()),
-        },
-        None => anyhow::bail!(
-            "{} (episode.json written in {})",
-            report.error.as_deref().unwrap_or("episode failed"),
-            dir.display()
-        ),
-    }
+    close(&scene, &report, &dir)
 }
 
 /// The report folder (`--report`, else `reports/SCENE-PLANNER-SEED` plus
@@ -149,6 +126,36 @@ pub fn open_report(
         !args.no_pictures,
     )?;
     Ok((dir, writer))
+}
+
+/// The end of a run, in process or over ROS: the warnings, the outcome and
+/// where the report is, then the command's result: an error when the report
+/// is incomplete, the episode stopped on an error, or it has no log at all.
+pub fn close(scene: &Scene, report: &EpisodeReport, dir: &Path) -> anyhow::Result<()> {
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    // The result is printed even when the report could not be saved, so that
+    // a full disk never loses it silently.
+    if let Some(log) = &report.log {
+        print_summary(scene, log, dir);
+    }
+    check_written(report, dir)?;
+    match &report.log {
+        Some(log) => match &log.error {
+            Some(e) => anyhow::bail!(
+                "the episode stopped after {} steps on an error: {e} (report kept in {})",
+                log.n_steps,
+                dir.display()
+            ),
+            None => Ok(()),
+        },
+        None => anyhow::bail!(
+            "{} (episode.json written in {})",
+            report.error.as_deref().unwrap_or("episode failed"),
+            dir.display()
+        ),
+    }
 }
 
 /// The closing lines of `run`: the outcome and where the report is.

@@ -307,7 +307,12 @@ pub const STAGES: [&str; 10] = [
 
 /// Median, mean, p90 and max of each stage (ms): the lines and the numbers.
 pub fn stage_lines(label: &str, st: &[[f64; 10]]) -> (Vec<String>, serde_json::Value) {
-    let mut lines = vec![format!("stage medians, {label}, {} frames:", st.len())];
+    let mut lines = vec![
+        format!("time per stage, {label}, {} frames:", st.len()),
+        String::new(),
+        "| stage | median ms | mean ms | p90 ms | max ms |".into(),
+        "|---|---:|---:|---:|---:|".into(),
+    ];
     let mut m = serde_json::Map::new();
     for (k, n) in STAGES.iter().enumerate() {
         let mut v: Vec<f64> = st.iter().map(|s| s[k]).collect();
