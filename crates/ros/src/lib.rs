@@ -7,6 +7,33 @@
 //! tests, including the malformed-message fuzz, run in every `cargo test`);
 //! the network side needs the `ros` feature (roslibrust, tokio and, through
 //! roslibrust's HTTP client, the system's OpenSSL headers).
+//!
+//! # Why an episode over ROS equals the same episode in process
+//!
+//! `gpomcp run --robot ros` against `gpomcp sim-ros` gives the in-process
+//! episode field for field (docs/results.md, section 6), because:
+//!
+//! - the simulated Fetch runs the in-process `SimRobot` with the seed
+//!   `gpomcp run` gives it, one command at a time; a frame is rendered when a
+//!   command completes or when the bridge asks on the simulator's capture
+//!   topic (a re-sense), so sensor noise is drawn where the in-process
+//!   simulator draws it, then republished at 15 Hz with its capture stamp.
+//!   Frames the in-process simulator would not render (before the first
+//!   request, after a fault-injected abort) come from a second renderer with
+//!   its own rng;
+//! - every value crosses the wire without loss: colour as `rgb8`, depth as
+//!   `32FC1` (no return as NaN, back to 0), intrinsics as f64 of the f32
+//!   values, and the kinematic chain as the world crate's own links
+//!   (odom -> base_link -> torso_lift_link -> head_pan_link -> head_tilt_link
+//!   on `/tf`, map -> odom and the camera links on `/tf_static`), multiplied
+//!   onto the base pose link by link in the order `world::robot::camera_pose`
+//!   uses (float products do not associate);
+//! - a yaw read back from TF is put in the branch of the waypoint the base
+//!   drove to ([`action::yaw_near`]): 3.1416 comes back as -3.14158.
+//!
+//! Against a real robot (or `--robot-profile fetch`, without the capture
+//! topic) a re-sense gets the next republished frame instead of a fresh
+//! noise draw, and `success` is false by construction (no ground truth).
 
 pub mod action;
 pub mod decode;

@@ -20,6 +20,8 @@ use std::io::IsTerminal;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod floor;
+
 /// Arguments of `gpomcp bench`.
 #[derive(clap::Args, Debug)]
 pub struct BenchArgs {
@@ -80,6 +82,14 @@ pub struct BenchArgs {
     /// with one added lamp) against the fresh simulations that stored them.
     #[arg(long)]
     reuse_cost: bool,
+    /// Measure the model's own cost per generative step in a tight loop (the
+    /// floor) against the planner's CPU cost per simulated step
+    /// (`--episodes` plans of `--sims` from the initial belief, one thread).
+    #[arg(long)]
+    floor: bool,
+    /// Generative steps of the `--floor` loop.
+    #[arg(long, default_value_t = 20_000_000)]
+    floor_steps: u64,
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
@@ -235,6 +245,9 @@ fn bench<P: Pomdp + Send + 'static>(
         );
         println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     }
+    if args.floor {
+        return floor(&problem, &cfg, args, budgets[0]);
+    }
     for budget in budgets {
         let point = if args.throughput {
             throughput(&problem, &cfg, args, budget)?
@@ -248,6 +261,55 @@ fn bench<P: Pomdp + Send + 'static>(
             episodes(&problem, &cfg, &ep, args)?
         };
         report(&point, args);
+    }
+    Ok(())
+}
+
+/// `--floor`: the model's cost per step, the planner's per simulated step, and their ratio.
+fn floor<P: Pomdp + Send + 'static>(
+    problem: &Arc<P>,
+    cfg: &PlannerConfig,
+    args: &BenchArgs,
+    budget: Budget,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        cfg.threads == 1,
+        "--floor compares one thread's CPU time: use --threads 1"
+    );
+    let mut rng = pomdp::util::rng_from_seed(args.seed);
+    let belief = Belief::from_prior(&**problem, args.particles, &mut rng);
+    let floor_ns = floor::floor_ns_per_step(
+        &**problem,
+        &belief.particles,
+        args.floor_steps,
+        cfg.max_depth,
+        cfg.knowledge,
+        &mut rng,
+    );
+    let (ns_per_sim, steps_per_sim) = floor::planner_cost(
+        problem,
+        cfg,
+        &belief.particles,
+        budget,
+        args.episodes,
+        mix_seed(args.seed, 1),
+    )?;
+    let planner_ns = ns_per_sim / steps_per_sim.max(1e-9);
+    let ratio = planner_ns / floor_ns;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "problem": args.problem, "knowledge": args.knowledge, "budget": format!("{budget:?}"),
+                "plans": args.episodes, "floor_ns_per_step": floor_ns, "planner_ns_per_sim": ns_per_sim,
+                "steps_per_sim": steps_per_sim, "planner_ns_per_step": planner_ns, "ratio": ratio,
+            })
+        );
+    } else {
+        println!(
+            "{} [{}] floor {floor_ns:.1} ns per generative step; planner {ns_per_sim:.0} ns per simulation, {steps_per_sim:.1} steps per simulation = {planner_ns:.1} ns per simulated step ({} plans of {budget:?}); ratio {ratio:.2}",
+            args.problem, args.knowledge, args.episodes
+        );
     }
     Ok(())
 }
