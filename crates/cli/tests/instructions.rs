@@ -13,7 +13,7 @@
 mod common;
 
 /// Instructions per simulation, uniform rollouts, from the initial belief.
-const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 36_145.0), ("tag", 18_626.0)];
+const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_991.0), ("tag", 18_553.0)];
 /// Allowed relative change either way.
 const TOLERANCE: f64 = 0.05;
 

@@ -88,6 +88,24 @@ pub struct PlannerConfig {
     /// root-parallel planners hold
     /// `threads` trees. Default [`DEFAULT_MAX_NODES`] (about 2 GiB).
     pub max_nodes: usize,
+    /// Lazy expansion: a new observation node gets its action nodes at its
+    /// second visit, not its first. Most nodes of a large tree are leaves
+    /// visited once (expanded, rolled out, never reached again), and their
+    /// action nodes are most of the tree's memory. The search is the same:
+    /// the first visit only rolls out either way, and the second expands
+    /// then descends; only the state that lists the actions and their
+    /// priors differs (the second visit's particle instead of the first's),
+    /// so problems without preferred-action priors plan bit for bit as
+    /// without it. Default on; docs/results.md, "Memory per simulation".
+    pub lazy_expansion: bool,
+    /// Deepest observation nodes (counted from the root of the plan that
+    /// adds them) whose particle sets `B(h)` are kept. The belief update
+    /// after a real step reads only the depth-1 node it reached (the next
+    /// root); particles deeper down are read only if the tree is re-rooted
+    /// that far while they are still there. `u32::MAX` keeps them
+    /// everywhere, as POMCP does; docs/results.md, "Memory per simulation",
+    /// has what each setting costs.
+    pub particle_depth: u32,
 }
 
 impl Default for PlannerConfig {
@@ -105,6 +123,8 @@ impl Default for PlannerConfig {
             prior_value: 1.0,
             count_replayed: true,
             max_nodes: DEFAULT_MAX_NODES,
+            lazy_expansion: true,
+            particle_depth: u32::MAX,
         }
     }
 }

@@ -229,9 +229,22 @@ impl<P: Pomdp> SearchTree<P> {
                 break (h, 0.0);
             }
             if !self.tree.obs_nodes[h as usize].is_expanded() {
-                self.expand(p, cfg, h, &s, depth);
-                let v = self.rollout(p, cfg, &mut s, depth, rng);
-                break (h, v);
+                let first_visit = self.tree.obs_nodes[h as usize].visits == 0;
+                let lazy_leaf = cfg.lazy_expansion && first_visit && h != ROOT;
+                if !lazy_leaf {
+                    self.expand(p, cfg, h, &s, depth);
+                }
+                // Without lazy expansion a node is expanded at its first
+                // visit, which rolls out; with it, the second visit expands
+                // and descends like any later one (unless the node cap left
+                // it without actions).
+                let descend = cfg.lazy_expansion
+                    && !first_visit
+                    && self.tree.obs_nodes[h as usize].is_expanded();
+                if !descend {
+                    let v = self.rollout(p, cfg, &mut s, depth, rng);
+                    break (h, v);
+                }
             }
             let Some(ha) = self.select(h, cfg) else {
                 break (h, 0.0);
@@ -248,7 +261,9 @@ impl<P: Pomdp> SearchTree<P> {
                 break (NONE, 0.0);
             }
             let c = self.tree.child_or_insert(ha, oid);
-            self.tree.add_particle(c, &s, cfg.node_particles);
+            if depth < cfg.particle_depth {
+                self.tree.add_particle(c, &s, cfg.node_particles);
+            }
             h = c;
             depth += 1;
         };
@@ -537,7 +552,14 @@ impl<P: GrowingPomdp> SearchTree<P> {
         let mut j = 0usize;
         let (leaf, leaf_value, kept) = loop {
             if j == n {
-                if (j as u32) < cfg.max_depth && !self.tree.obs_nodes[h as usize].is_expanded() {
+                // The fresh run expanded its leaf only without lazy
+                // expansion, or when the leaf had been visited before.
+                let lazy_leaf =
+                    cfg.lazy_expansion && h != ROOT && self.tree.obs_nodes[h as usize].visits == 0;
+                if (j as u32) < cfg.max_depth
+                    && !lazy_leaf
+                    && !self.tree.obs_nodes[h as usize].is_expanded()
+                {
                     let s = self.replay_states[j].clone();
                     self.expand(p, cfg, h, &s, depth_of(j));
                 }
@@ -560,7 +582,9 @@ impl<P: GrowingPomdp> SearchTree<P> {
                 break (NONE, 0.0, j + 1);
             }
             let c = self.tree.child_or_insert(ha, st.obs_id);
-            if self.tree.obs_nodes[c as usize].particles.len() < cfg.node_particles {
+            if (j as u32) < cfg.particle_depth
+                && self.tree.obs_nodes[c as usize].particles.len() < cfg.node_particles
+            {
                 let mut s = self.replay_states[j + 1].clone();
                 p.settle(&mut s);
                 self.tree.obs_nodes[c as usize].particles.push(s);

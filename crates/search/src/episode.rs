@@ -143,6 +143,20 @@ pub struct EpisodeConfig {
     /// Root-parallel trees.
     pub threads: usize,
     pub seed: u64,
+    /// Expand a tree node at its second visit ([`PlannerConfig::lazy_expansion`]).
+    #[serde(default = "lazy_expansion_default")]
+    pub lazy_expansion: bool,
+    /// Deepest tree level that keeps particle sets ([`PlannerConfig::particle_depth`]).
+    #[serde(default = "particle_depth_default")]
+    pub particle_depth: u32,
+}
+
+fn lazy_expansion_default() -> bool {
+    EpisodeConfig::default().lazy_expansion
+}
+
+fn particle_depth_default() -> u32 {
+    EpisodeConfig::default().particle_depth
 }
 
 impl Default for EpisodeConfig {
@@ -161,6 +175,8 @@ impl Default for EpisodeConfig {
             rollout_cutoff: 0.3,
             threads: 1,
             seed: 0,
+            lazy_expansion: false,
+            particle_depth: u32::MAX,
         }
     }
 }
@@ -235,6 +251,8 @@ impl EpisodeConfig {
             // Fair budgets (issue 12): replayed histories and grow time count
             // against the budget of the next plan, for every planner.
             count_replayed: true,
+            lazy_expansion: self.lazy_expansion,
+            particle_depth: self.particle_depth,
             ..PlannerConfig::default()
         }
     }

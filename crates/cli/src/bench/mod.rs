@@ -90,6 +90,13 @@ pub struct BenchArgs {
     /// Generative steps of the `--floor` loop.
     #[arg(long, default_value_t = 20_000_000)]
     floor_steps: u64,
+    /// Keep particle sets only down to this tree depth (default: everywhere).
+    #[arg(long)]
+    particle_depth: Option<u32>,
+    /// Expand a node at its first visit, as POMCP does (default: lazily, at
+    /// its second).
+    #[arg(long)]
+    eager_expansion: bool,
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
@@ -229,6 +236,8 @@ fn bench<P: Pomdp + Send + 'static>(
         max_depth: args.max_depth,
         threads: args.threads,
         knowledge,
+        particle_depth: args.particle_depth.unwrap_or(u32::MAX),
+        lazy_expansion: !args.eager_expansion,
         prior_count: args.prior_count,
         prior_value: args.prior_value.unwrap_or(default_prior),
         ..Default::default()

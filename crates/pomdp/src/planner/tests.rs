@@ -441,7 +441,8 @@ fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
         (p, out)
     };
     let (_, free) = plan(crate::config::DEFAULT_MAX_NODES, false);
-    assert!(free.tree_nodes > 3_000, "uncapped: {}", free.tree_nodes);
+    // (1814 nodes with lazy expansion, 3000-odd without.)
+    assert!(free.tree_nodes > 1_500, "uncapped: {}", free.tree_nodes);
     for reuse in [false, true] {
         let (mut p, out) = plan(500, reuse);
         assert_eq!(out.sims, 20_000);
@@ -498,4 +499,82 @@ fn advance_where_keeps_the_busiest_match_and_every_matching_particle() {
     // Nothing matches: the trees start fresh.
     assert!(planner.advance_where(a, |_| false).is_none());
     assert_eq!(planner.tree_nodes(), 1);
+}
+
+/// Lazy expansion (the default) searches exactly as expansion at the first
+/// visit on a problem without preferred-action priors, with fewer nodes: a
+/// leaf visited once has no action nodes.
+#[test]
+fn lazy_expansion_plans_the_same_tree_with_fewer_nodes() {
+    let plan = |lazy: bool| {
+        let cfg = PlannerConfig {
+            lazy_expansion: lazy,
+            ..reuse_cfg()
+        };
+        let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
+        let out = planner
+            .plan(&belief(200, 3), Budget::Sims(3000), &mut rng_from_seed(4))
+            .unwrap();
+        let root: Vec<(LampAction, u64, f64)> = out
+            .root
+            .iter()
+            .map(|r| (r.action, r.visits, r.value))
+            .collect();
+        let leaves_without_actions = planner.trees[0]
+            .tree
+            .obs_nodes
+            .iter()
+            .filter(|n| n.visits == 1 && !n.is_expanded())
+            .count();
+        (out.action, root, out.tree_nodes, leaves_without_actions)
+    };
+    let (a_eager, root_eager, nodes_eager, bare_eager) = plan(false);
+    let (a_lazy, root_lazy, nodes_lazy, bare_lazy) = plan(true);
+    assert_eq!(a_eager, a_lazy);
+    assert_eq!(root_eager, root_lazy, "same visits and values bit for bit");
+    assert_eq!(bare_eager, 0, "eager expansion expands every visited node");
+    assert!(bare_lazy > 100, "{bare_lazy} leaves visited once");
+    assert!(
+        nodes_lazy * 3 < nodes_eager * 2,
+        "{nodes_lazy} nodes lazily against {nodes_eager}"
+    );
+}
+
+/// With `particle_depth = 1` only the root's children keep particles: the
+/// belief update after one real step has its survivors, a node two levels
+/// down has none.
+#[test]
+fn particle_depth_keeps_particles_only_near_the_root() {
+    let cfg = PlannerConfig {
+        particle_depth: 1,
+        ..reuse_cfg()
+    };
+    let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
+    planner
+        .plan(&belief(200, 5), Budget::Sims(3000), &mut rng_from_seed(6))
+        .unwrap();
+    let t = &planner.trees[0].tree;
+    let depth_one: usize = t
+        .actions_of(ROOT)
+        .flat_map(|ha| {
+            let mut c = t.action_nodes[ha as usize].first_child;
+            std::iter::from_fn(move || {
+                (c != NONE).then(|| {
+                    let n = c;
+                    c = t.obs_nodes[c as usize].next_sibling;
+                    n
+                })
+            })
+        })
+        .map(|c| t.obs_nodes[c as usize].particles.len())
+        .sum();
+    let all: usize = t.obs_nodes.iter().map(|n| n.particles.len()).sum();
+    let root = t.obs_nodes[ROOT as usize].particles.len();
+    assert!(depth_one > 1000, "{depth_one} particles at depth 1");
+    assert_eq!(all, depth_one + root, "no particle below depth 1");
+    let (a, o, _) = busiest_child(&planner);
+    assert!(
+        !planner.advance(a, &o).unwrap().is_empty(),
+        "the next root has survivors"
+    );
 }
