@@ -86,6 +86,13 @@ pub struct SolverArgs {
     /// Guess-grid log-odds step `Delta_g` of every seen cell (default 0.85).
     #[arg(long = "delta-g")]
     pub delta_g: Option<f32>,
+    /// Tree memory: `lazy` expansion (a node gets its actions at its second
+    /// visit) or `eager` (at its first, the default for the object search).
+    #[arg(long, value_parser = ["lazy", "eager"])]
+    pub expansion: Option<String>,
+    /// Keep tree particle sets only down to this depth (default: every depth).
+    #[arg(long = "particle-depth")]
+    pub particle_depth: Option<u32>,
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
@@ -172,6 +179,13 @@ pub fn episode_config(
         (None, PerceptionKind::Pointcloud) => search::pointcloud::MIN_CELLS_SEEN,
         (None, PerceptionKind::Oracle) => cfg.params.min_cells_seen,
     };
+    if let Some(e) = &s.expansion {
+        cfg.lazy_expansion = e == "lazy";
+    }
+    if let Some(d) = s.particle_depth {
+        anyhow::ensure!(d >= 1, "--particle-depth must be at least 1 (the next root's particles)");
+        cfg.particle_depth = d;
+    }
     search::params::check_limits(&cfg, scene)
         .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
     cfg.params
