@@ -109,6 +109,20 @@ pub fn episode_config(
         ..EpisodeConfig::default()
     }
     .with_scene_overrides(scene);
+    apply_budget_flags(&mut cfg, s)?;
+    apply_model_flags(&mut cfg, s)?;
+    apply_search_flags(&mut cfg, s)?;
+    cfg.params.min_cells_seen = min_cells_seen(s, cfg.params.min_cells_seen)?;
+    search::params::check_limits(&cfg, scene)
+        .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
+    cfg.params
+        .validate()
+        .with_context(|| format!("invalid search parameters for scene {}", scene.name))?;
+    Ok(cfg)
+}
+
+/// `--sims`, `--time-ms` and `--particles`: the planner's budget.
+fn apply_budget_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<()> {
     if let Some(n) = s.sims {
         anyhow::ensure!(n >= 1, "--sims must be at least 1");
         cfg.sims = n;
@@ -122,6 +136,12 @@ pub fn episode_config(
         anyhow::ensure!(p >= 1, "--particles must be at least 1");
         cfg.particles = p;
     }
+    Ok(())
+}
+
+/// `--n-odds`, `--grid-resolution`, then `--profile` and `--rollout` (which
+/// overrides the profile's rollout): the model's choices.
+fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<()> {
     if let Some(k) = s.n_odds {
         anyhow::ensure!(
             (1..=8).contains(&k),
@@ -136,10 +156,15 @@ pub fn episode_config(
         );
         cfg.grid_resolution = r;
     }
-    s.profile.apply(&mut cfg);
+    s.profile.apply(cfg);
     if let Some(r) = s.rollout {
         cfg.rollout = r;
     }
+    Ok(())
+}
+
+/// `--exploration`, `--delta-g` and `--c-b`: the search's weights.
+fn apply_search_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<()> {
     if let Some(c) = s.exploration {
         anyhow::ensure!(
             c.is_finite() && c >= 0.0,
@@ -161,7 +186,13 @@ pub fn episode_config(
         );
         cfg.c_b = c;
     }
-    cfg.params.min_cells_seen = match (s.min_cells_seen, s.perception_kind()) {
+    Ok(())
+}
+
+/// The planner's `min_cells_seen`: `--min-cells-seen`, else 3 with the point
+/// cloud, else `default` (the oracle's, from the defaults and the scene).
+fn min_cells_seen(s: &SolverArgs, default: u32) -> anyhow::Result<u32> {
+    Ok(match (s.min_cells_seen, s.perception_kind()) {
         (Some(k), _) => {
             anyhow::ensure!(
                 (1..=8).contains(&k),
@@ -170,14 +201,8 @@ pub fn episode_config(
             k
         }
         (None, PerceptionKind::Pointcloud) => search::pointcloud::MIN_CELLS_SEEN,
-        (None, PerceptionKind::Oracle) => cfg.params.min_cells_seen,
-    };
-    search::params::check_limits(&cfg, scene)
-        .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
-    cfg.params
-        .validate()
-        .with_context(|| format!("invalid search parameters for scene {}", scene.name))?;
-    Ok(cfg)
+        (None, PerceptionKind::Oracle) => default,
+    })
 }
 
 /// Seeds of the robot and the perception, derived from the episode seed.

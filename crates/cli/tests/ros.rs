@@ -223,6 +223,9 @@ fn actions(log: &serde_json::Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// One end-to-end scenario, so one function: the ROS tools check the message sums,
+/// an episode is recorded over ROS and rerun in process, and the bag, its markers and
+/// an actionlib client are checked against that same running robot and episode.
 #[test]
 fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() {
     if !can_run() {
@@ -453,6 +456,10 @@ fn gpomcp_ros_md5(t: &str) -> String {
     defs[q..q + 32].to_string()
 }
 
+/// Two end-to-end scenarios run one after the other, each on its own ROS master and
+/// each a chain of dependent steps (start the simulated robot, run the episode, read
+/// its report): an episode survives aborted goals, latency and dropped frames, and a
+/// robot killed mid-episode ends the run with a clear error.
 #[test]
 fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     if !can_run() {

@@ -215,6 +215,9 @@ fn pointcloud_perception_runs_an_episode_from_rendered_frames() {
     );
 }
 
+/// One end-to-end scenario, so one function: each step (rerun, interrupted run,
+/// tables from the jsonl, retried error, refused configuration) works on the results
+/// folder the steps before it left.
 #[test]
 fn experiment_writes_resumes_and_tabulates() {
     let dir = tmp("experiment");

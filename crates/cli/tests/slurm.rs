@@ -356,6 +356,8 @@ PartitionName=debug Nodes={NODE} Default=YES MaxTime=INFINITE State=UP
     )
 }
 
+/// One end-to-end scenario, so one function: the sharded sweep runs on the test
+/// cluster, and its merge is compared with the unsharded run of the same sweep.
 #[test]
 fn a_sweep_sharded_on_slurm_merges_into_the_unsharded_run() {
     if !can_run() {

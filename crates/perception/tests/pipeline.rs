@@ -46,6 +46,8 @@ fn true_object(scene: &SynthScene, c: &Point3<f32>) -> (usize, f32) {
         .unwrap()
 }
 
+/// One scenario, so one function: the second frame is checked against the objects
+/// and ids the pipeline kept from the first.
 #[test]
 fn two_frames_of_the_demo_scene() {
     let scene = SynthScene::demo();

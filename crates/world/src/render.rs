@@ -65,88 +65,106 @@ fn hsv(h: f32, s: f32, v: f32) -> [u8; 3] {
     ]
 }
 
+/// A random saturated colour of the procedural textures.
+fn rand_color(rng: &mut Pcg64) -> [u8; 3] {
+    hsv(
+        rng.random(),
+        rng.random_range(0.5..1.0),
+        rng.random_range(0.3..1.0),
+    )
+}
+
+/// Stripes across one band of 20 rows of the `n` x `n` texels `t`.
+fn paint_stripes(t: &mut [[u8; 3]], n: usize, rng: &mut Pcg64) {
+    let (y0, period, c) = (
+        rng.random_range(0..n),
+        rng.random_range(4..10usize),
+        rand_color(rng),
+    );
+    for y in y0..(y0 + 20).min(n) {
+        for x in 0..n {
+            if (x / period) % 2 == 0 {
+                t[y * n + x] = c;
+            }
+        }
+    }
+}
+
+/// Eight rectangles and discs.
+fn paint_shapes(t: &mut [[u8; 3]], n: usize, rng: &mut Pcg64) {
+    for _ in 0..8 {
+        let c = rand_color(rng);
+        let (x0, y0) = (rng.random_range(0..n), rng.random_range(0..n));
+        let (w, h) = (rng.random_range(6..30usize), rng.random_range(6..30usize));
+        let disc = rng.random::<bool>();
+        for y in y0..(y0 + h).min(n) {
+            for x in x0..(x0 + w).min(n) {
+                let (dx, dy) = (
+                    x as f32 - (x0 as f32 + w as f32 / 2.0),
+                    y as f32 - (y0 as f32 + h as f32 / 2.0),
+                );
+                if !disc || (dx / (w as f32 / 2.0)).powi(2) + (dy / (h as f32 / 2.0)).powi(2) <= 1.0
+                {
+                    t[y * n + x] = c;
+                }
+            }
+        }
+    }
+}
+
+/// A 24 x 24 checker patch of a random colour and near-black.
+fn paint_checker(t: &mut [[u8; 3]], n: usize, rng: &mut Pcg64) {
+    let (cx, cy, cs) = (
+        rng.random_range(0..n - 24),
+        rng.random_range(0..n - 24),
+        rng.random_range(3..7usize),
+    );
+    let (ca, cb) = (rand_color(rng), [20, 20, 20]);
+    for y in cy..cy + 24 {
+        for x in cx..cx + 24 {
+            t[y * n + x] = if ((x - cx) / cs + (y - cy) / cs) % 2 == 0 {
+                ca
+            } else {
+                cb
+            };
+        }
+    }
+}
+
+/// Text-like marks: three rows of small dark glyph blocks with gaps.
+fn paint_glyphs(t: &mut [[u8; 3]], n: usize, rng: &mut Pcg64) {
+    let ink = hsv(rng.random(), 0.6, 0.15);
+    for _ in 0..3 {
+        let gy = rng.random_range(0..n - 8);
+        let mut gx = rng.random_range(0..16usize);
+        while gx + 5 < n {
+            let gw = rng.random_range(2..5usize);
+            let pattern: u32 = rng.random();
+            for y in 0..7 {
+                for x in 0..gw {
+                    if pattern >> ((y * 4 + x) % 32) & 1 == 1 {
+                        t[(gy + y) * n + gx + x] = ink;
+                    }
+                }
+            }
+            gx += gw + rng.random_range(1..4usize);
+        }
+    }
+}
+
 impl Texture {
-    /// A feature-rich texture determined by `seed` alone.
+    /// A feature-rich texture determined by `seed` alone: a pale base colour,
+    /// then stripes, shapes, a checker patch and text-like marks, in that order
+    /// (each draws from the same random stream).
     pub fn procedural(seed: u64) -> Texture {
         let n = TEXTURE_SIZE;
         let mut rng = Pcg64::seed_from_u64(splitmix64(seed));
         let base_h: f32 = rng.random();
         let mut t = vec![hsv(base_h, 0.35, 0.85); n * n];
-        let rand_color = |rng: &mut Pcg64| {
-            hsv(
-                rng.random(),
-                rng.random_range(0.5..1.0),
-                rng.random_range(0.3..1.0),
-            )
-        };
-        // Stripes across one band.
-        let (y0, period, c) = (
-            rng.random_range(0..n),
-            rng.random_range(4..10usize),
-            rand_color(&mut rng),
-        );
-        for y in y0..(y0 + 20).min(n) {
-            for x in 0..n {
-                if (x / period) % 2 == 0 {
-                    t[y * n + x] = c;
-                }
-            }
-        }
-        // Rectangles and discs.
-        for _ in 0..8 {
-            let c = rand_color(&mut rng);
-            let (x0, y0) = (rng.random_range(0..n), rng.random_range(0..n));
-            let (w, h) = (rng.random_range(6..30usize), rng.random_range(6..30usize));
-            let disc = rng.random::<bool>();
-            for y in y0..(y0 + h).min(n) {
-                for x in x0..(x0 + w).min(n) {
-                    let (dx, dy) = (
-                        x as f32 - (x0 as f32 + w as f32 / 2.0),
-                        y as f32 - (y0 as f32 + h as f32 / 2.0),
-                    );
-                    if !disc
-                        || (dx / (w as f32 / 2.0)).powi(2) + (dy / (h as f32 / 2.0)).powi(2) <= 1.0
-                    {
-                        t[y * n + x] = c;
-                    }
-                }
-            }
-        }
-        // A checker patch.
-        let (cx, cy, cs) = (
-            rng.random_range(0..n - 24),
-            rng.random_range(0..n - 24),
-            rng.random_range(3..7usize),
-        );
-        let (ca, cb) = (rand_color(&mut rng), [20, 20, 20]);
-        for y in cy..cy + 24 {
-            for x in cx..cx + 24 {
-                t[y * n + x] = if ((x - cx) / cs + (y - cy) / cs) % 2 == 0 {
-                    ca
-                } else {
-                    cb
-                };
-            }
-        }
-        // Text-like marks: rows of small dark glyph blocks with gaps.
-        let ink = hsv(rng.random(), 0.6, 0.15);
-        for row in 0..3 {
-            let gy = rng.random_range(0..n - 8);
-            let mut gx = rng.random_range(0..16usize);
-            let _ = row;
-            while gx + 5 < n {
-                let gw = rng.random_range(2..5usize);
-                let pattern: u32 = rng.random();
-                for y in 0..7 {
-                    for x in 0..gw {
-                        if pattern >> ((y * 4 + x) % 32) & 1 == 1 {
-                            t[(gy + y) * n + gx + x] = ink;
-                        }
-                    }
-                }
-                gx += gw + rng.random_range(1..4usize);
-            }
-        }
+        paint_stripes(&mut t, n, &mut rng);
+        paint_shapes(&mut t, n, &mut rng);
+        paint_checker(&mut t, n, &mut rng);
+        paint_glyphs(&mut t, n, &mut rng);
         Texture { size: n, texels: t }
     }
 

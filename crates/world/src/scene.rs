@@ -1248,77 +1248,115 @@ fn place_object(
     yaw: f32,
     surfaces: &[SupportSurface],
 ) -> Result<(OBox, usize), SceneError> {
-    let field = |k: &str| format!("objects[{i}].{k}");
     match (&o.on, &o.position) {
-        (Some(on), None) => {
-            let Some(si) = surfaces.iter().position(|s| &s.name == on.get_ref()) else {
-                let known: Vec<&str> = surfaces.iter().map(|s| s.name.as_str()).collect();
-                return src.err(
-                    on.span(),
-                    field("on"),
-                    format!(
-                        "no support surface `{}` (known: {})",
-                        on.get_ref(),
-                        known.join(", ")
-                    ),
-                );
-            };
-            let s = &surfaces[si];
-            let at = match &o.at {
-                Some(a) => {
-                    check_finite(src, a, &field("at"))?;
-                    *a.get_ref()
-                }
-                None => [0.0, 0.0],
-            };
-            let xy = s.to_world(Vector2::new(at[0], at[1]));
-            let b = OBox::new(
-                Point3::new(xy.x, xy.y, s.z + size.z / 2.0),
-                s.yaw + yaw,
-                size,
-            );
-            if !s.holds_footprint(&b, SUPPORT_TOL) {
-                let span = o.at.as_ref().map(|a| a.span()).unwrap_or(on.span());
-                return src.err(
-                    span,
-                    field("at"),
-                    format!("`{}` overhangs `{}` (floating)", o.name.get_ref(), s.name),
-                );
-            }
-            if size.z > s.clearance + SUPPORT_TOL {
-                return src.err(
-                    o.size.span(),
-                    field("size"),
-                    format!("too tall for the {:.3} m above `{}`", s.clearance, s.name),
-                );
-            }
-            Ok((b, si))
-        }
-        (None, Some(p)) => {
-            check_finite(src, p, &field("position"))?;
-            if o.at.is_some() {
-                return src.err(p.span(), field("at"), "`at` is only used with `on`");
-            }
-            let v = p.get_ref();
-            let b = OBox::new(Point3::new(v[0], v[1], v[2] + size.z / 2.0), yaw, size);
-            match surfaces.iter().position(|s| (s.z - v[2]).abs() <= SUPPORT_TOL && s.holds_footprint(&b, SUPPORT_TOL)) {
-                Some(si) => Ok((b, si)),
-                None => src.err(
-                    p.span(),
-                    field("position"),
-                    format!("`{}` is floating: no support surface within {SUPPORT_TOL} m under its bottom", o.name.get_ref()),
-                ),
-            }
-        }
+        (Some(on), None) => place_on_surface(src, o, on, i, size, yaw, surfaces),
+        (None, Some(p)) => place_at_position(src, o, p, i, size, yaw, surfaces),
         (Some(on), Some(_)) => src.err(
             on.span(),
-            field("on"),
+            object_field(i, "on"),
             "give either `on` (+ `at`) or `position`, not both",
         ),
         (None, None) => src.err(
             o.name.span(),
-            field("on"),
+            object_field(i, "on"),
             "give `on = \"surface\"` (+ `at`) or `position = [x, y, z_bottom]`",
+        ),
+    }
+}
+
+/// `objects[i].k`, the field an error names.
+fn object_field(i: usize, k: &str) -> String {
+    format!("objects[{i}].{k}")
+}
+
+/// The object on surface `on` at `at` (its centre, default 0, 0): it must
+/// not overhang the surface nor be taller than the room above it.
+fn place_on_surface(
+    src: &Src,
+    o: &RawObject,
+    on: &Spanned<String>,
+    i: usize,
+    size: Vector3<f32>,
+    yaw: f32,
+    surfaces: &[SupportSurface],
+) -> Result<(OBox, usize), SceneError> {
+    let field = |k: &str| object_field(i, k);
+    let Some(si) = surfaces.iter().position(|s| &s.name == on.get_ref()) else {
+        let known: Vec<&str> = surfaces.iter().map(|s| s.name.as_str()).collect();
+        return src.err(
+            on.span(),
+            field("on"),
+            format!(
+                "no support surface `{}` (known: {})",
+                on.get_ref(),
+                known.join(", ")
+            ),
+        );
+    };
+    let s = &surfaces[si];
+    let at = match &o.at {
+        Some(a) => {
+            check_finite(src, a, &field("at"))?;
+            *a.get_ref()
+        }
+        None => [0.0, 0.0],
+    };
+    let xy = s.to_world(Vector2::new(at[0], at[1]));
+    let b = OBox::new(
+        Point3::new(xy.x, xy.y, s.z + size.z / 2.0),
+        s.yaw + yaw,
+        size,
+    );
+    if !s.holds_footprint(&b, SUPPORT_TOL) {
+        let span = o.at.as_ref().map(|a| a.span()).unwrap_or(on.span());
+        return src.err(
+            span,
+            field("at"),
+            format!("`{}` overhangs `{}` (floating)", o.name.get_ref(), s.name),
+        );
+    }
+    if size.z > s.clearance + SUPPORT_TOL {
+        return src.err(
+            o.size.span(),
+            field("size"),
+            format!("too tall for the {:.3} m above `{}`", s.clearance, s.name),
+        );
+    }
+    Ok((b, si))
+}
+
+/// The object with its bottom centre at `p`, which must rest on a support surface.
+fn place_at_position(
+    src: &Src,
+    o: &RawObject,
+    p: &Spanned<[f32; 3]>,
+    i: usize,
+    size: Vector3<f32>,
+    yaw: f32,
+    surfaces: &[SupportSurface],
+) -> Result<(OBox, usize), SceneError> {
+    check_finite(src, p, &object_field(i, "position"))?;
+    if o.at.is_some() {
+        return src.err(
+            p.span(),
+            object_field(i, "at"),
+            "`at` is only used with `on`",
+        );
+    }
+    let v = p.get_ref();
+    let b = OBox::new(Point3::new(v[0], v[1], v[2] + size.z / 2.0), yaw, size);
+    match surfaces
+        .iter()
+        .position(|s| (s.z - v[2]).abs() <= SUPPORT_TOL && s.holds_footprint(&b, SUPPORT_TOL))
+    {
+        Some(si) => Ok((b, si)),
+        None => src.err(
+            p.span(),
+            object_field(i, "position"),
+            format!(
+                "`{}` is floating: no support surface within {SUPPORT_TOL} m under its bottom",
+                o.name.get_ref()
+            ),
         ),
     }
 }

@@ -7,18 +7,20 @@
 use std::collections::BTreeMap;
 
 use nalgebra::Point3;
-use perception::Observation;
+use perception::{ObjectReport, Observation};
+use search::belief::TrackedObject;
+use search::episode::{EpisodeConfig, EpisodeLog, StepView};
 use search::perceive::{PerceiveError, Perceiver};
 use search::pointcloud::PointCloudPerception;
 use search::robot_io::SensorFrame;
-use search::sim::{LocalizationNoise, SimRobot};
 use serde_json::json;
 use world::{OBox, Scene};
 
-use super::episodes::{episode_config, perceiver};
-use super::harness::iou;
+use super::harness::{
+    episode, episode_config, episode_perceiver, episode_pointcloud, episode_robot, iou,
+};
 use super::output::OutArgs;
-use super::{PipelineArgs, Report};
+use super::{PipelineArgs, PipelineOverrides, Report};
 
 #[derive(clap::Args)]
 pub struct EpisodeArgs {
@@ -64,7 +66,25 @@ pub struct Recording<'a> {
     pub local: bool,
 }
 
-impl Recording<'_> {
+impl<'a> Recording<'a> {
+    /// The point-cloud perception of episode `seed` on `scene`, recording
+    /// (and with `detail` printing) its reports.
+    pub fn new(
+        scene: &'a Scene,
+        overrides: &PipelineOverrides,
+        seed: u64,
+        detail: Option<&'a Report>,
+        local: bool,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            inner: episode_pointcloud(scene, overrides, seed)?,
+            scene,
+            rows: Vec::new(),
+            detail,
+            local,
+        })
+    }
+
     fn print(&self, s: String) {
         if let Some(r) = self.detail {
             r.line(s);
@@ -218,108 +238,19 @@ impl Recording<'_> {
 }
 
 pub fn run(a: EpisodeArgs) -> anyhow::Result<()> {
-    super::check_sims(a.sims)?;
-    super::check_min_cells(a.min_cells_seen)?;
-    anyhow::ensure!(
-        !(a.oracle && a.detail),
-        "--detail prints the point cloud's detector parts: not with --oracle"
-    );
+    check(&a)?;
     let scene = crate::settings::load_scene(&a.scene)?;
     let overrides = a.pipeline.resolve()?;
-    let seed = a.seed;
-    let cfg = episode_config(&scene, a.sims, seed, !a.oracle, a.min_cells_seen)?;
+    let cfg = episode_config(&scene, a.sims, a.seed, !a.oracle, a.min_cells_seen)?;
     let report = Report::create("episode", &a.out)?;
-    let mut robot = SimRobot::new(
-        scene.clone(),
-        LocalizationNoise::default(),
-        !a.oracle,
-        seed ^ 1,
-    );
-    let mut oracle;
-    let mut recording;
-    let perc: &mut dyn Perceiver = if a.oracle {
-        oracle = perceiver(&scene, false, &overrides, seed ^ 2)?;
-        oracle.as_mut()
-    } else {
-        recording = Recording {
-            inner: PointCloudPerception::with_config(&scene, overrides.config(seed ^ 2)).map_err(
-                |e| anyhow::anyhow!("point-cloud perception for scene '{}': {e}", scene.name),
-            )?,
-            scene: &scene,
-            rows: Vec::new(),
-            detail: a.detail.then_some(&report),
-            local: a.local,
-        };
-        &mut recording
-    };
-    let mut steps = Vec::new();
-    let log = search::episode::run_episode(&scene, &cfg, &mut robot, perc, &mut |v| {
-        let reps: Vec<String> = v
-            .observation
-            .objects
-            .iter()
-            .map(|o| {
-                let best = scene
-                    .objects
-                    .iter()
-                    .map(|t| (iou(&o.obox, &t.obox), t.name.as_str()))
-                    .max_by(|a, b| a.0.total_cmp(&b.0))
-                    .filter(|b| b.0 > 0.05)
-                    .map_or_else(
-                        || {
-                            let (c, h) = (o.obox.center, o.obox.half * 2.0);
-                            format!(
-                                "?({:.2},{:.2},{:.2})[{:.2}x{:.2}x{:.2}]",
-                                c.x, c.y, c.z, h.x, h.y, h.z
-                            )
-                        },
-                        |(i, n)| format!("{n}@{i:.2}"),
-                    );
-                format!(
-                    "#{}={} s{:.2} m{:.2} c{:08b}",
-                    o.id, best, o.score, o.r_move, o.seen_cells
-                )
-            })
-            .collect();
-        let known: Vec<String> = v
-            .known
-            .objects
-            .iter()
-            .enumerate()
-            .map(|(i, k)| {
-                format!(
-                    "k{i}{}{}{} m{:.1} g{:x}",
-                    if k.removed { "R" } else { "" },
-                    "x".repeat(k.failed_grasps as usize),
-                    if k.obstacle { "O" } else { "" },
-                    k.movable_probability(),
-                    k.grasp_from
-                )
-            })
-            .collect();
-        let belief: Vec<String> = v
-            .log
-            .belief
-            .iter()
-            .map(|(n, p)| format!("{n}:{p:.2}"))
-            .collect();
-        report.line(format!(
-            "{:>2} {:<18} r={:>7.0} removed={:?} {:?} known={:?} belief={:?}",
-            v.log.step, v.log.action, v.log.reward, v.log.removed, reps, known, belief
-        ));
-        steps.push(json!({
-            "step": v.log.step, "action": v.log.action, "reward": v.log.reward,
-            "reports": reps, "known": known, "belief": belief,
-        }));
-    })
-    .map_err(|e| anyhow::anyhow!("episode on scene '{}' could not start: {e}", scene.name))?;
+    let (log, steps) = play(&a, &scene, &cfg, &overrides, &report)?;
     report.line(format!(
         "success {} steps {} declared {:?} err {:?}",
         log.success, log.n_steps, log.declared, log.error
     ));
     report.finish(&json!({
         "scene": scene.name,
-        "seed": seed,
+        "seed": a.seed,
         "sims": a.sims,
         "perception": if a.oracle { "oracle" } else { "pointcloud" },
         "pipeline_overrides": overrides.to_json(),
@@ -331,4 +262,122 @@ pub fn run(a: EpisodeArgs) -> anyhow::Result<()> {
         "step_lines": steps,
     }))?;
     Ok(())
+}
+
+/// The episode, each step's line printed into `report`: its log and the steps' numbers.
+fn play(
+    a: &EpisodeArgs,
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    overrides: &PipelineOverrides,
+    report: &Report,
+) -> anyhow::Result<(EpisodeLog, Vec<serde_json::Value>)> {
+    let mut robot = episode_robot(scene, !a.oracle, a.seed);
+    let mut perc = perceiver(a, scene, overrides, report)?;
+    let mut steps = Vec::new();
+    let log = episode(scene, cfg, &mut robot, perc.as_mut(), &mut |v| {
+        let (line, numbers) = step_line(scene, v);
+        report.line(line);
+        steps.push(numbers);
+    })?;
+    Ok((log, steps))
+}
+
+/// Checks the flags: `--sims`, `--min-cells-seen`, no `--detail` with `--oracle`.
+fn check(a: &EpisodeArgs) -> anyhow::Result<()> {
+    super::check_sims(a.sims)?;
+    super::check_min_cells(a.min_cells_seen)?;
+    anyhow::ensure!(
+        !(a.oracle && a.detail),
+        "--detail prints the point cloud's detector parts: not with --oracle"
+    );
+    Ok(())
+}
+
+/// The oracle, or the point cloud recording its reports (printing them into
+/// `report` with `--detail`).
+fn perceiver<'a>(
+    a: &EpisodeArgs,
+    scene: &'a Scene,
+    overrides: &PipelineOverrides,
+    report: &'a Report,
+) -> anyhow::Result<Box<dyn Perceiver + 'a>> {
+    if a.oracle {
+        return episode_perceiver(scene, false, overrides, a.seed);
+    }
+    let detail = a.detail.then_some(report);
+    Ok(Box::new(Recording::new(
+        scene, overrides, a.seed, detail, a.local,
+    )?))
+}
+
+/// One step's line and its numbers: the action and reward, each report
+/// beside the true object it overlaps most, the known objects, the belief.
+fn step_line(scene: &Scene, v: &StepView) -> (String, serde_json::Value) {
+    let reps: Vec<String> = v
+        .observation
+        .objects
+        .iter()
+        .map(|o| report_label(scene, o))
+        .collect();
+    let known: Vec<String> = v
+        .known
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(i, k)| known_label(i, k))
+        .collect();
+    let belief: Vec<String> = v
+        .log
+        .belief
+        .iter()
+        .map(|(n, p)| format!("{n}:{p:.2}"))
+        .collect();
+    let line = format!(
+        "{:>2} {:<18} r={:>7.0} removed={:?} {:?} known={:?} belief={:?}",
+        v.log.step, v.log.action, v.log.reward, v.log.removed, reps, known, belief
+    );
+    let numbers = json!({
+        "step": v.log.step, "action": v.log.action, "reward": v.log.reward,
+        "reports": reps, "known": known, "belief": belief,
+    });
+    (line, numbers)
+}
+
+/// A report: its id, the true object it overlaps most (`name@IoU`, else its
+/// box), score, move-ability and seen cells.
+fn report_label(scene: &Scene, o: &ObjectReport) -> String {
+    let best = scene
+        .objects
+        .iter()
+        .map(|t| (iou(&o.obox, &t.obox), t.name.as_str()))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .filter(|b| b.0 > 0.05)
+        .map_or_else(
+            || {
+                let (c, h) = (o.obox.center, o.obox.half * 2.0);
+                format!(
+                    "?({:.2},{:.2},{:.2})[{:.2}x{:.2}x{:.2}]",
+                    c.x, c.y, c.z, h.x, h.y, h.z
+                )
+            },
+            |(i, n)| format!("{n}@{i:.2}"),
+        );
+    format!(
+        "#{}={} s{:.2} m{:.2} c{:08b}",
+        o.id, best, o.score, o.r_move, o.seen_cells
+    )
+}
+
+/// Known object `i`: removed (R), failed grasps (x each), obstacle (O),
+/// move-ability and the waypoints it can be grasped from.
+fn known_label(i: usize, k: &TrackedObject) -> String {
+    format!(
+        "k{i}{}{}{} m{:.1} g{:x}",
+        if k.removed { "R" } else { "" },
+        "x".repeat(k.failed_grasps as usize),
+        if k.obstacle { "O" } else { "" },
+        k.movable_probability(),
+        k.grasp_from
+    )
 }

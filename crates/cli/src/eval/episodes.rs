@@ -5,17 +5,15 @@
 //! reported against predicted seen cells (`--cells`), every frame that shows
 //! the target (`--target-frames`) and where the steps go (`--actions`).
 
-use anyhow::Context;
-use rayon::prelude::*;
 use search::belief::Known;
-use search::episode::{EpisodeConfig, EpisodeLog, PlannerKind, StepLog, run_episode};
-use search::perceive::{OracleNoise, OraclePerception, Perceiver};
-use search::pointcloud::PointCloudPerception;
-use search::sim::{LocalizationNoise, SimRobot};
+use search::episode::{EpisodeLog, StepLog, StepView};
 use serde_json::json;
-use world::{OBox, Scene};
+use world::visibility::{Occluders, visible_cells};
+use world::{Intrinsics, OBox, Scene, View};
 
-use super::harness::{iou, on_target};
+use super::harness::{
+    episode, episode_config, episode_perceiver, episode_robot, iou, num, on_target,
+};
 use super::output::OutArgs;
 use super::{PipelineArgs, PipelineOverrides, Report};
 
@@ -71,56 +69,6 @@ pub struct Extras {
     pub why: bool,
 }
 
-/// The gpomcp_m configuration of the harness: `sims` per step, 1000
-/// particles, the scene's overrides, and the planner's sensor model for the
-/// perception in use (`min_cells_seen` overrides it).
-pub fn episode_config(
-    scene: &Scene,
-    sims: u64,
-    seed: u64,
-    pointcloud: bool,
-    min_cells_seen: Option<u32>,
-) -> anyhow::Result<EpisodeConfig> {
-    let mut cfg = EpisodeConfig {
-        planner: PlannerKind::GpomcpM,
-        sims,
-        particles: 1000,
-        seed,
-        ..Default::default()
-    }
-    .with_scene_overrides(scene);
-    if pointcloud {
-        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
-    }
-    if let Some(k) = min_cells_seen {
-        cfg.params.min_cells_seen = k;
-    }
-    search::params::check_limits(&cfg, scene)
-        .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
-    Ok(cfg)
-}
-
-/// The perceiver of an arm: the point cloud (pipeline `seed`) or the oracle.
-pub fn perceiver(
-    scene: &Scene,
-    pointcloud: bool,
-    overrides: &PipelineOverrides,
-    seed: u64,
-) -> anyhow::Result<Box<dyn Perceiver>> {
-    Ok(if pointcloud {
-        Box::new(
-            PointCloudPerception::with_config(scene, overrides.config(seed))
-                .with_context(|| format!("point-cloud perception for scene '{}'", scene.name))?,
-        )
-    } else {
-        Box::new(OraclePerception::new(
-            scene.clone(),
-            OracleNoise::default(),
-            seed,
-        ))
-    })
-}
-
 fn arm(pointcloud: bool) -> &'static str {
     if pointcloud { "pointcloud" } else { "oracle" }
 }
@@ -137,109 +85,21 @@ fn run_one(
     x: Extras,
 ) -> anyhow::Result<(EpisodeLog, Vec<String>, serde_json::Value)> {
     let cfg = episode_config(scene, sims, seed, pointcloud, min_cells_seen)?;
-    let mut robot = SimRobot::new(
-        scene.clone(),
-        LocalizationNoise::default(),
-        pointcloud,
-        seed ^ 1,
-    );
-    let mut perc = perceiver(scene, pointcloud, overrides, seed ^ 2)?;
+    let mut robot = episode_robot(scene, pointcloud, seed);
+    let mut perc = episode_perceiver(scene, pointcloud, overrides, seed)?;
     let mut lines = Vec::new();
     let mut last: Option<Known> = None;
-    // reported vs predicted cells: [target, others] x [both, predicted only, reported only]
-    let mut cells = [[0usize; 3]; 2];
-    let mut missed_by_cell = [0usize; 8];
-    let mut unreported = [0usize; 2];
-    let mut in_view = [0usize; 2];
-    let occ = world::visibility::Occluders::from_scene(scene);
-    let intr = scene.robot.intrinsics();
-    let truth = scene.objects[scene.target].obox;
-    let log = run_episode(scene, &cfg, &mut robot, perc.as_mut(), &mut |v| {
+    let mut counts = CellCounts::new(scene);
+    let log = episode(scene, &cfg, &mut robot, perc.as_mut(), &mut |v| {
         last = Some(v.known.clone());
-        if !(x.cells || x.target_frames) || !pointcloud {
-            return;
+        if (x.cells || x.target_frames) && pointcloud {
+            lines.extend(counts.step(v, seed, x.target_frames));
         }
-        let view = world::View::new(v.observation.camera_pose, &intr);
-        let boxes: Vec<OBox> = v.known.objects.iter().map(|k| k.obox).collect();
-        let active = world::active_mask(v.known.objects.iter().map(|k| !k.removed));
-        for o in &v.observation.objects {
-            let predicted =
-                world::visibility::visible_cells(&view, &o.obox, &occ, &boxes, active, o.id);
-            let row = if on_target(&o.obox, &truth) { 0 } else { 1 };
-            cells[row][0] += (predicted & o.seen_cells).count_ones() as usize;
-            cells[row][1] += (predicted & !o.seen_cells).count_ones() as usize;
-            cells[row][2] += (!predicted & o.seen_cells).count_ones() as usize;
-            for (c, m) in missed_by_cell.iter_mut().enumerate() {
-                *m += ((predicted & !o.seen_cells) >> c & 1) as usize;
-            }
-        }
-        // frames in which the true target shows (true boxes, removed ones left out)
-        // and whether perception reported it
-        {
-            let removed: Vec<&OBox> = v
-                .known
-                .objects
-                .iter()
-                .filter(|k| k.removed)
-                .map(|k| &k.obox)
-                .collect();
-            let others: Vec<OBox> = scene
-                .objects
-                .iter()
-                .map(|o| o.obox)
-                .filter(|b| !removed.iter().any(|r| (r.center - b.center).norm() < 0.1))
-                .collect();
-            let t = others
-                .iter()
-                .position(|b| (b.center - truth.center).norm() < 1e-4)
-                .unwrap_or(usize::MAX);
-            let shown =
-                world::visibility::visible_cells(&view, &truth, &occ, &others, world::ALL, t);
-            let reported = v
-                .observation
-                .objects
-                .iter()
-                .any(|o| on_target(&o.obox, &truth));
-            if shown.count_ones() >= 2 {
-                in_view[0] += 1;
-                in_view[1] += usize::from(reported);
-            }
-            if shown != 0 && x.target_frames {
-                lines.push(format!(
-                    "  tgtview {} seed {seed} px {:.0} cells {} reported {}",
-                    scene.name,
-                    view.apparent_pixels(&truth),
-                    shown.count_ones(),
-                    u8::from(reported)
-                ));
-            }
-        }
-        // known objects the model expects in view that perception did not report
-        for (i, k) in v.known.objects.iter().enumerate() {
-            if k.removed || v.observation.objects.iter().any(|o| o.id == i) {
-                continue;
-            }
-            let predicted =
-                world::visibility::visible_cells(&view, &k.obox, &occ, &boxes, active, i);
-            if predicted != 0 {
-                let row = usize::from(!on_target(&k.obox, &truth));
-                unreported[row] += 1;
-            }
-        }
-    })
-    .with_context(|| format!("episode on scene '{}' could not start", scene.name))?;
+    })?;
     let mut extra = json!({});
     if x.cells && pointcloud {
-        lines.push(format!(
-            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}; unreported in view (target, others) {unreported:?}; true target in view (2+ cells) / reported {in_view:?}",
-            scene.name, cells[0], cells[1]
-        ));
-        extra = json!({
-            "cells_target": cells[0], "cells_others": cells[1],
-            "predicted_only_per_cell": missed_by_cell,
-            "unreported_in_view": unreported,
-            "target_in_view_reported": in_view,
-        });
+        lines.push(counts.line(seed));
+        extra = counts.json();
     }
     if x.why && !log.success {
         let why = why_failed(scene, last.as_ref(), &log);
@@ -251,6 +111,154 @@ fn run_one(
         extra["why"] = json!(why);
     }
     Ok((log, lines, extra))
+}
+
+/// What `--cells` and `--target-frames` count over one point-cloud episode,
+/// each step's view against the planner's sensor model and the truth.
+struct CellCounts<'a> {
+    scene: &'a Scene,
+    occ: Occluders,
+    intr: Intrinsics,
+    /// The true target's box.
+    truth: OBox,
+    /// Reported vs predicted cells: [target, others] x [both, predicted only, reported only].
+    cells: [[usize; 3]; 2],
+    missed_by_cell: [usize; 8],
+    /// Known objects expected in view but not reported: (target, others).
+    unreported: [usize; 2],
+    /// Steps showing 2+ cells of the true target, and of those the reported.
+    in_view: [usize; 2],
+}
+
+impl<'a> CellCounts<'a> {
+    fn new(scene: &'a Scene) -> Self {
+        Self {
+            scene,
+            occ: Occluders::from_scene(scene),
+            intr: scene.robot.intrinsics(),
+            truth: scene.objects[scene.target].obox,
+            cells: [[0; 3]; 2],
+            missed_by_cell: [0; 8],
+            unreported: [0; 2],
+            in_view: [0; 2],
+        }
+    }
+
+    /// Counts one step; the `--target-frames` line when the true target shows.
+    fn step(&mut self, v: &StepView, seed: u64, target_frames: bool) -> Option<String> {
+        let view = View::new(v.observation.camera_pose, &self.intr);
+        let boxes: Vec<OBox> = v.known.objects.iter().map(|k| k.obox).collect();
+        let active = world::active_mask(v.known.objects.iter().map(|k| !k.removed));
+        self.reported_cells(v, &view, &boxes, active);
+        let line = self.target_view(v, &view, seed, target_frames);
+        self.unreported_in_view(v, &view, &boxes, active);
+        line
+    }
+
+    /// Each report's seen cells against the cells the model predicts.
+    fn reported_cells(&mut self, v: &StepView, view: &View, boxes: &[OBox], active: u64) {
+        for o in &v.observation.objects {
+            let predicted = visible_cells(view, &o.obox, &self.occ, boxes, active, o.id);
+            let row = if on_target(&o.obox, &self.truth) {
+                0
+            } else {
+                1
+            };
+            self.cells[row][0] += (predicted & o.seen_cells).count_ones() as usize;
+            self.cells[row][1] += (predicted & !o.seen_cells).count_ones() as usize;
+            self.cells[row][2] += (!predicted & o.seen_cells).count_ones() as usize;
+            for (c, m) in self.missed_by_cell.iter_mut().enumerate() {
+                *m += ((predicted & !o.seen_cells) >> c & 1) as usize;
+            }
+        }
+    }
+
+    /// Whether the true target shows (true boxes, removed ones left out) and
+    /// perception reported it; the `--target-frames` line when it shows.
+    fn target_view(
+        &mut self,
+        v: &StepView,
+        view: &View,
+        seed: u64,
+        target_frames: bool,
+    ) -> Option<String> {
+        let truth = &self.truth;
+        let removed: Vec<&OBox> = v
+            .known
+            .objects
+            .iter()
+            .filter(|k| k.removed)
+            .map(|k| &k.obox)
+            .collect();
+        let others: Vec<OBox> = self
+            .scene
+            .objects
+            .iter()
+            .map(|o| o.obox)
+            .filter(|b| !removed.iter().any(|r| (r.center - b.center).norm() < 0.1))
+            .collect();
+        let t = others
+            .iter()
+            .position(|b| (b.center - truth.center).norm() < 1e-4)
+            .unwrap_or(usize::MAX);
+        let shown = visible_cells(view, truth, &self.occ, &others, world::ALL, t);
+        let reported = v
+            .observation
+            .objects
+            .iter()
+            .any(|o| on_target(&o.obox, truth));
+        if shown.count_ones() >= 2 {
+            self.in_view[0] += 1;
+            self.in_view[1] += usize::from(reported);
+        }
+        (shown != 0 && target_frames).then(|| {
+            format!(
+                "  tgtview {} seed {seed} px {:.0} cells {} reported {}",
+                self.scene.name,
+                view.apparent_pixels(truth),
+                shown.count_ones(),
+                u8::from(reported)
+            )
+        })
+    }
+
+    /// Known objects the model expects in view that perception did not report.
+    fn unreported_in_view(&mut self, v: &StepView, view: &View, boxes: &[OBox], active: u64) {
+        for (i, k) in v.known.objects.iter().enumerate() {
+            if k.removed || v.observation.objects.iter().any(|o| o.id == i) {
+                continue;
+            }
+            let predicted = visible_cells(view, &k.obox, &self.occ, boxes, active, i);
+            if predicted != 0 {
+                let row = usize::from(!on_target(&k.obox, &self.truth));
+                self.unreported[row] += 1;
+            }
+        }
+    }
+
+    /// The `--cells` line.
+    fn line(&self, seed: u64) -> String {
+        let (cells, missed_by_cell, unreported, in_view) = (
+            &self.cells,
+            &self.missed_by_cell,
+            &self.unreported,
+            &self.in_view,
+        );
+        format!(
+            "  cells {} seed {seed}: target both/predicted only/reported only {:?}, others {:?}; predicted only per cell {missed_by_cell:?}; unreported in view (target, others) {unreported:?}; true target in view (2+ cells) / reported {in_view:?}",
+            self.scene.name, cells[0], cells[1]
+        )
+    }
+
+    /// The `--cells` numbers.
+    fn json(&self) -> serde_json::Value {
+        json!({
+            "cells_target": self.cells[0], "cells_others": self.cells[1],
+            "predicted_only_per_cell": self.missed_by_cell,
+            "unreported_in_view": self.unreported,
+            "target_in_view_reported": self.in_view,
+        })
+    }
 }
 
 /// One line on why an episode failed: the ids that cover the true target, their
@@ -336,13 +344,7 @@ pub fn run(a: EpisodesArgs) -> anyhow::Result<()> {
     let scenes = super::load_scenes(&a.scenes)?;
     let overrides = a.pipeline.resolve()?;
     let pool = super::pool(a.jobs)?;
-    let arms: &[bool] = if a.no_oracle {
-        &[true]
-    } else if a.only_oracle {
-        &[false]
-    } else {
-        &[false, true]
-    };
+    let arms = arms(&a);
     let extras = Extras {
         cells: a.cells,
         target_frames: a.target_frames,
@@ -355,56 +357,94 @@ pub fn run(a: EpisodesArgs) -> anyhow::Result<()> {
                 .flat_map(move |&pc| (0..a.seeds).map(move |k| (i, pc, a.first_seed + k)))
         })
         .collect();
-    let bar = super::progress(jobs.len(), "episodes");
-    let results: Vec<anyhow::Result<(EpisodeLog, Vec<String>, serde_json::Value)>> =
-        pool.install(|| {
-            jobs.par_iter()
-                .map(|&(i, pc, seed)| {
-                    let r = run_one(
-                        &scenes[i],
-                        pc,
-                        a.sims,
-                        seed,
-                        a.min_cells_seen,
-                        &overrides,
-                        extras,
-                    );
-                    bar.inc(1);
-                    r
-                })
-                .collect()
-        });
-    bar.finish_and_clear();
+    let results = super::run_jobs(&pool, &jobs, "episodes", |&(i, pc, seed)| {
+        run_one(
+            &scenes[i],
+            pc,
+            a.sims,
+            seed,
+            a.min_cells_seen,
+            &overrides,
+            extras,
+        )
+    });
     let mut logs: Vec<(usize, bool, u64, EpisodeLog)> = Vec::new();
     let mut episodes = Vec::new();
     for (&(i, pc, seed), r) in jobs.iter().zip(results) {
         let (l, lines, extra) = r?;
         let s = &scenes[i].name;
-        report.line(format!(
-            "{s} {} seed {seed}: success {} steps {} return {:.0} objects {} err {:?}",
-            arm(pc),
-            l.success,
-            l.n_steps,
-            l.discounted_return,
-            l.objects_detected,
-            l.error
-        ));
-        for line in lines {
-            report.line(line);
-        }
-        let mut e = json!({
-            "scene": s, "perception": arm(pc), "seed": seed,
-            "success": l.success, "steps": l.n_steps,
-            "discounted_return": super::harness::num(l.discounted_return),
-            "objects_detected": l.objects_detected,
-            "declared": l.declared, "error": l.error,
-        });
-        if let (Some(e), Some(x)) = (e.as_object_mut(), extra.as_object()) {
-            e.extend(x.clone());
-        }
-        episodes.push(e);
+        report.line(episode_line(s, pc, seed, &l));
+        report.lines(lines);
+        episodes.push(episode_json(s, pc, seed, &l, &extra));
         logs.push((i, pc, seed, l));
     }
+    let rows = summary_table(&report, &scenes, arms, &logs, a.actions);
+    report.finish(&json!({
+        "sims": a.sims,
+        "seeds": a.seeds,
+        "first_seed": a.first_seed,
+        "min_cells_seen": a.min_cells_seen,
+        "pipeline_overrides": overrides.to_json(),
+        "table": rows,
+        "episodes": episodes,
+    }))?;
+    Ok(())
+}
+
+/// The arms run: the point cloud (true) and the oracle (false).
+fn arms(a: &EpisodesArgs) -> &'static [bool] {
+    if a.no_oracle {
+        &[true]
+    } else if a.only_oracle {
+        &[false]
+    } else {
+        &[false, true]
+    }
+}
+
+/// One episode's line.
+fn episode_line(scene: &str, pc: bool, seed: u64, l: &EpisodeLog) -> String {
+    format!(
+        "{scene} {} seed {seed}: success {} steps {} return {:.0} objects {} err {:?}",
+        arm(pc),
+        l.success,
+        l.n_steps,
+        l.discounted_return,
+        l.objects_detected,
+        l.error
+    )
+}
+
+/// One episode's numbers, with `extra` (`--cells`, `--why`) added.
+fn episode_json(
+    scene: &str,
+    pc: bool,
+    seed: u64,
+    l: &EpisodeLog,
+    extra: &serde_json::Value,
+) -> serde_json::Value {
+    let mut e = json!({
+        "scene": scene, "perception": arm(pc), "seed": seed,
+        "success": l.success, "steps": l.n_steps,
+        "discounted_return": num(l.discounted_return),
+        "objects_detected": l.objects_detected,
+        "declared": l.declared, "error": l.error,
+    });
+    if let (Some(e), Some(x)) = (e.as_object_mut(), extra.as_object()) {
+        e.extend(x.clone());
+    }
+    e
+}
+
+/// The table, a row per scene and arm (with `--actions`, where the steps
+/// went after each row), and its rows' numbers.
+fn summary_table(
+    report: &Report,
+    scenes: &[Scene],
+    arms: &[bool],
+    logs: &[(usize, bool, u64, EpisodeLog)],
+    actions: bool,
+) -> Vec<serde_json::Value> {
     report.line(
         "| scene | perception | success | mean steps | mean return | objects detected (mean) |\n|---|---|---|---|---|---|",
     );
@@ -416,94 +456,105 @@ pub fn run(a: EpisodesArgs) -> anyhow::Result<()> {
                 .filter(|(x, p, _, _)| *x == i && *p == pc)
                 .map(|(_, _, _, l)| l)
                 .collect();
-            let n = v.len().max(1) as f64;
-            let successes = v.iter().filter(|l| l.success).count();
-            let steps = v.iter().map(|l| l.n_steps as f64).sum::<f64>() / n;
-            let ret = v.iter().map(|l| l.discounted_return).sum::<f64>() / n;
-            let objects = v.iter().map(|l| l.objects_detected as f64).sum::<f64>() / n;
-            report.line(format!(
-                "| {} | {} | {successes}/{} | {steps:.1} | {ret:.0} | {objects:.1} |",
-                s.name,
-                arm(pc),
-                v.len(),
-            ));
-            let mut row = json!({
-                "scene": s.name, "perception": arm(pc), "episodes": v.len(),
-                "successes": successes, "mean_steps": steps, "mean_return": super::harness::num(ret),
-                "mean_objects_detected": objects,
-            });
-            if a.actions {
-                let count = |f: &dyn Fn(&StepLog) -> bool| {
-                    v.iter()
-                        .map(|l| l.steps.iter().filter(|s| f(s)).count())
-                        .sum::<usize>() as f64
-                        / n
-                };
-                let kinds = [
-                    ("base", count(&|s| s.action.starts_with("move_base"))),
-                    ("lift", count(&|s| s.action.starts_with("move_lift"))),
-                    ("head", count(&|s| s.action.starts_with("move_head"))),
-                    ("remove", count(&|s| s.action.starts_with("remove"))),
-                    (
-                        "remove_failed",
-                        count(&|s| s.action.starts_with("remove") && s.removed == Some(false)),
-                    ),
-                    ("declare", count(&|s| s.action.starts_with("declare"))),
-                    (
-                        "declare_refused",
-                        count(&|s| {
-                            s.action.starts_with("declare") && s.reward < 0.0 && s.reward > -1000.0
-                        }),
-                    ),
-                ];
-                report.line(format!(
-                    "  actions {} {}: base {:.1} lift {:.1} head {:.1} remove {:.1} (failed {:.1}) declare {:.1} (refused {:.1})",
-                    s.name,
-                    arm(pc),
-                    kinds[0].1,
-                    kinds[1].1,
-                    kinds[2].1,
-                    kinds[3].1,
-                    kinds[4].1,
-                    kinds[5].1,
-                    kinds[6].1,
-                ));
-                // first step with a target-like report (score > 0.5)
-                let mut first: Vec<u32> = v
-                    .iter()
-                    .filter_map(|l| {
-                        l.steps
-                            .iter()
-                            .find(|s| s.seen.iter().any(|o| o.score > 0.5))
-                            .map(|s| s.step)
-                    })
-                    .collect();
-                first.sort_unstable();
-                report.line(format!(
-                    "  first target-like report: {} of {} episodes, median step {:?}",
-                    first.len(),
-                    v.len(),
-                    first.get(first.len() / 2)
-                ));
-                row["actions_per_episode"] = serde_json::Value::Object(
-                    kinds
-                        .iter()
-                        .map(|(k, c)| (k.to_string(), json!(c)))
-                        .collect(),
-                );
-                row["first_target_like_report_median_step"] = json!(first.get(first.len() / 2));
+            let mut row = summary_row(report, &s.name, pc, &v);
+            if actions {
+                action_lines(report, &s.name, pc, &v, &mut row);
             }
             rows.push(row);
         }
     }
-    report.finish(&json!({
-        "sims": a.sims,
-        "seeds": a.seeds,
-        "first_seed": a.first_seed,
-        "min_cells_seen": a.min_cells_seen,
-        "pipeline_overrides": overrides.to_json(),
-        "table": rows,
-        "episodes": episodes,
-    }))?;
-    Ok(())
+    rows
+}
+
+/// One scene and arm's row: successes, mean steps, return and objects detected.
+fn summary_row(report: &Report, scene: &str, pc: bool, v: &[&EpisodeLog]) -> serde_json::Value {
+    let n = v.len().max(1) as f64;
+    let successes = v.iter().filter(|l| l.success).count();
+    let steps = v.iter().map(|l| l.n_steps as f64).sum::<f64>() / n;
+    let ret = v.iter().map(|l| l.discounted_return).sum::<f64>() / n;
+    let objects = v.iter().map(|l| l.objects_detected as f64).sum::<f64>() / n;
+    report.line(format!(
+        "| {scene} | {} | {successes}/{} | {steps:.1} | {ret:.0} | {objects:.1} |",
+        arm(pc),
+        v.len(),
+    ));
+    json!({
+        "scene": scene, "perception": arm(pc), "episodes": v.len(),
+        "successes": successes, "mean_steps": steps, "mean_return": num(ret),
+        "mean_objects_detected": objects,
+    })
+}
+
+/// `--actions` for one scene and arm: mean actions of each kind per episode
+/// and the median first step with a target-like report (score > 0.5),
+/// printed and added to `row`.
+fn action_lines(
+    report: &Report,
+    scene: &str,
+    pc: bool,
+    v: &[&EpisodeLog],
+    row: &mut serde_json::Value,
+) {
+    let kinds = action_counts(v);
+    report.line(format!(
+        "  actions {scene} {}: base {:.1} lift {:.1} head {:.1} remove {:.1} (failed {:.1}) declare {:.1} (refused {:.1})",
+        arm(pc),
+        kinds[0].1,
+        kinds[1].1,
+        kinds[2].1,
+        kinds[3].1,
+        kinds[4].1,
+        kinds[5].1,
+        kinds[6].1,
+    ));
+    let mut first: Vec<u32> = v
+        .iter()
+        .filter_map(|l| {
+            l.steps
+                .iter()
+                .find(|s| s.seen.iter().any(|o| o.score > 0.5))
+                .map(|s| s.step)
+        })
+        .collect();
+    first.sort_unstable();
+    report.line(format!(
+        "  first target-like report: {} of {} episodes, median step {:?}",
+        first.len(),
+        v.len(),
+        first.get(first.len() / 2)
+    ));
+    row["actions_per_episode"] = serde_json::Value::Object(
+        kinds
+            .iter()
+            .map(|(k, c)| (k.to_string(), json!(c)))
+            .collect(),
+    );
+    row["first_target_like_report_median_step"] = json!(first.get(first.len() / 2));
+}
+
+/// Mean actions of each kind per episode (failed removes and refused
+/// declarations also on their own).
+fn action_counts(v: &[&EpisodeLog]) -> [(&'static str, f64); 7] {
+    let n = v.len().max(1) as f64;
+    let count = |f: &dyn Fn(&StepLog) -> bool| {
+        v.iter()
+            .map(|l| l.steps.iter().filter(|s| f(s)).count())
+            .sum::<usize>() as f64
+            / n
+    };
+    [
+        ("base", count(&|s| s.action.starts_with("move_base"))),
+        ("lift", count(&|s| s.action.starts_with("move_lift"))),
+        ("head", count(&|s| s.action.starts_with("move_head"))),
+        ("remove", count(&|s| s.action.starts_with("remove"))),
+        (
+            "remove_failed",
+            count(&|s| s.action.starts_with("remove") && s.removed == Some(false)),
+        ),
+        ("declare", count(&|s| s.action.starts_with("declare"))),
+        (
+            "declare_refused",
+            count(&|s| s.action.starts_with("declare") && s.reward < 0.0 && s.reward > -1000.0),
+        ),
+    ]
 }

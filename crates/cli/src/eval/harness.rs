@@ -1,17 +1,21 @@
 //! The simulated robot driven through the point-cloud perception, each
 //! frame scored against the scene's truth (shared by `eval tour`, `timing`
-//! and `view`), and the statistics the tables use.
+//! and `view`); the set-up of a gpomcp_m episode (shared by `eval episode`,
+//! `episodes` and `scores`); and the statistics the tables use.
 
 use anyhow::Context;
 use nalgebra::Isometry3;
 use perception::Observation;
-use search::perceive::Perceiver;
+use search::episode::{EpisodeConfig, EpisodeLog, PlannerKind, StepView};
+use search::perceive::{OracleNoise, OraclePerception, Perceiver};
 use search::pointcloud::PointCloudPerception;
 use search::robot_io::{Command, Robot, SensorFrame};
 use search::sim::{LocalizationNoise, SimRobot};
 use world::view::View;
 use world::visibility::{Occluders, visible_cells};
 use world::{OBox, Scene};
+
+use super::PipelineOverrides;
 
 /// Pose error (cm, deg) of `est` against `truth`.
 pub fn pose_error(est: &Isometry3<f32>, truth: &Isometry3<f32>) -> (f32, f32) {
@@ -155,6 +159,87 @@ impl Harness {
             ms: self.perc.timings.last().map_or(0.0, |t| t.total_ms),
         })
     }
+}
+
+/// The gpomcp_m configuration of the episodes: `sims` per step, 1000
+/// particles, the scene's overrides, and the planner's sensor model for the
+/// perception in use (`min_cells_seen` overrides it).
+pub fn episode_config(
+    scene: &Scene,
+    sims: u64,
+    seed: u64,
+    pointcloud: bool,
+    min_cells_seen: Option<u32>,
+) -> anyhow::Result<EpisodeConfig> {
+    let mut cfg = EpisodeConfig {
+        planner: PlannerKind::GpomcpM,
+        sims,
+        particles: 1000,
+        seed,
+        ..Default::default()
+    }
+    .with_scene_overrides(scene);
+    if pointcloud {
+        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
+    }
+    if let Some(k) = min_cells_seen {
+        cfg.params.min_cells_seen = k;
+    }
+    search::params::check_limits(&cfg, scene)
+        .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
+    Ok(cfg)
+}
+
+/// The simulated robot of episode `seed` (robot seed `seed ^ 1`), rendering
+/// frames when `rendering` (the point cloud needs them).
+pub fn episode_robot(scene: &Scene, rendering: bool, seed: u64) -> SimRobot {
+    SimRobot::new(
+        scene.clone(),
+        LocalizationNoise::default(),
+        rendering,
+        seed ^ 1,
+    )
+}
+
+/// The point-cloud perception of episode `seed` (pipeline seed `seed ^ 2`).
+pub fn episode_pointcloud(
+    scene: &Scene,
+    overrides: &PipelineOverrides,
+    seed: u64,
+) -> anyhow::Result<PointCloudPerception> {
+    PointCloudPerception::with_config(scene, overrides.config(seed ^ 2))
+        .with_context(|| format!("point-cloud perception for scene '{}'", scene.name))
+}
+
+/// The perceiver of an arm of episode `seed`: the point cloud or the oracle
+/// (perception seed `seed ^ 2`).
+pub fn episode_perceiver(
+    scene: &Scene,
+    pointcloud: bool,
+    overrides: &PipelineOverrides,
+    seed: u64,
+) -> anyhow::Result<Box<dyn Perceiver>> {
+    Ok(if pointcloud {
+        Box::new(episode_pointcloud(scene, overrides, seed)?)
+    } else {
+        Box::new(OraclePerception::new(
+            scene.clone(),
+            OracleNoise::default(),
+            seed ^ 2,
+        ))
+    })
+}
+
+/// [`search::episode::run_episode`], an episode that cannot start an error naming the scene.
+pub fn episode(
+    scene: &Scene,
+    cfg: &EpisodeConfig,
+    robot: &mut SimRobot,
+    perc: &mut dyn Perceiver,
+    observer: &mut dyn FnMut(&StepView),
+) -> anyhow::Result<EpisodeLog> {
+    search::episode::run_episode(scene, cfg, robot, perc, observer)
+        .with_context(|| format!("episode on scene '{}' could not start", scene.name))
 }
 
 /// The standard look-around: every waypoint, heads 4, 1, 7, 5 at lift 0,

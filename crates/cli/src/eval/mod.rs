@@ -75,6 +75,50 @@ pub fn load_scenes(list: &[String]) -> anyhow::Result<Vec<world::Scene>> {
         .collect()
 }
 
+/// The `--scenes` list as [`load_scenes`] loads it, or every built-in scene
+/// when the list is empty.
+pub fn load_scenes_or_builtin(list: &[String]) -> anyhow::Result<Vec<world::Scene>> {
+    if list.is_empty() {
+        world::Scene::builtin_names()
+            .into_iter()
+            .map(|n| world::Scene::builtin(n).map_err(anyhow::Error::from))
+            .collect()
+    } else {
+        load_scenes(list)
+    }
+}
+
+/// `(scene index, seed)` for `n_scenes` scenes, each with `seeds` seeds
+/// `first`, `first + 1`, ...: the jobs of a per-scene, per-seed run.
+pub fn scene_seeds(n_scenes: usize, seeds: u64, first: u64) -> Vec<(usize, u64)> {
+    (0..n_scenes)
+        .flat_map(|i| (0..seeds).map(move |k| (i, first + k)))
+        .collect()
+}
+
+/// `f` of every job, run in `pool` under a progress bar counting `what`;
+/// the results in the order of `jobs`.
+pub fn run_jobs<J: Sync, R: Send>(
+    pool: &rayon::ThreadPool,
+    jobs: &[J],
+    what: &str,
+    f: impl Fn(&J) -> R + Sync,
+) -> Vec<R> {
+    use rayon::prelude::*;
+    let bar = progress(jobs.len(), what);
+    let results = pool.install(|| {
+        jobs.par_iter()
+            .map(|j| {
+                let r = f(j);
+                bar.inc(1);
+                r
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    results
+}
+
 /// A rayon pool of `--jobs` threads (every core when unset).
 pub fn pool(jobs: Option<usize>) -> anyhow::Result<rayon::ThreadPool> {
     use anyhow::Context;

@@ -52,6 +52,13 @@ impl Report {
         t.push('\n');
     }
 
+    /// Prints and keeps each of `lines`.
+    pub fn lines<S: AsRef<str>>(&self, lines: impl IntoIterator<Item = S>) {
+        for l in lines {
+            self.line(l);
+        }
+    }
+
     /// Writes `table.md` and `<name>.json`, and names the folder on stderr.
     pub fn finish(self, numbers: &serde_json::Value) -> anyhow::Result<PathBuf> {
         crate::atomic::write(&self.dir.join("table.md"), self.text.borrow().as_bytes())?;

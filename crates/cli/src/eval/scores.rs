@@ -4,15 +4,11 @@
 //! of SIFT's `s^d`, the semantic `s^y` and their combination per regime, the
 //! class-balanced logistic fits, and the reported (calibrated) scores.
 
-use anyhow::Context;
-use rayon::prelude::*;
-use search::sim::{LocalizationNoise, SimRobot};
 use serde_json::json;
 use world::Scene;
 
 use super::episode::{Recording, ScoreRow};
-use super::episodes::episode_config;
-use super::harness::{auc, num};
+use super::harness::{auc, episode, episode_config, episode_robot, num};
 use super::output::OutArgs;
 use super::{PipelineArgs, PipelineOverrides, Report};
 
@@ -79,20 +75,10 @@ fn record(
 ) -> anyhow::Result<Vec<ScoreRow>> {
     // the planner's default sensor model, as the calibration was fitted with
     let cfg = episode_config(scene, sims, seed, false, None)?;
-    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), true, seed ^ 1);
-    let mut rec = Recording {
-        inner: search::pointcloud::PointCloudPerception::with_config(
-            scene,
-            overrides.config(seed ^ 2),
-        )
-        .with_context(|| format!("point-cloud perception for scene '{}'", scene.name))?,
-        scene,
-        rows: Vec::new(),
-        detail: None,
-        local: false,
-    };
+    let mut robot = episode_robot(scene, true, seed);
+    let mut rec = Recording::new(scene, overrides, seed, None, false)?;
     // an episode that cannot start records nothing (as the harness did)
-    let _ = search::episode::run_episode(scene, &cfg, &mut robot, &mut rec, &mut |_| {});
+    let _ = episode(scene, &cfg, &mut robot, &mut rec, &mut |_| {});
     Ok(rec.rows)
 }
 
@@ -113,79 +99,93 @@ fn jq(q: [f32; 7]) -> serde_json::Value {
 pub fn run(a: ScoresArgs) -> anyhow::Result<()> {
     super::check_seeds(a.seeds)?;
     super::check_sims(a.sims)?;
-    let scenes = if a.scenes.is_empty() {
-        Scene::builtin_names()
-            .into_iter()
-            .map(|n| Scene::builtin(n).map_err(anyhow::Error::from))
-            .collect::<anyhow::Result<Vec<_>>>()?
-    } else {
-        super::load_scenes(&a.scenes)?
-    };
+    let scenes = super::load_scenes_or_builtin(&a.scenes)?;
     let overrides = a.pipeline.resolve()?;
     let pool = super::pool(a.jobs)?;
     let report = Report::create("scores", &a.out)?;
-    let jobs: Vec<(usize, u64)> = (0..scenes.len())
-        .flat_map(|i| (0..a.seeds).map(move |k| (i, 1 + k)))
-        .collect();
-    let bar = super::progress(jobs.len(), "episodes");
-    let rows: Vec<anyhow::Result<Vec<ScoreRow>>> = pool.install(|| {
-        jobs.par_iter()
-            .map(|&(i, seed)| {
-                let r = record(&scenes[i], seed, a.sims, &overrides);
-                bar.inc(1);
-                r
-            })
-            .collect()
+    let jobs = super::scene_seeds(scenes.len(), a.seeds, 1);
+    let rows = super::run_jobs(&pool, &jobs, "episodes", |&(i, seed)| {
+        record(&scenes[i], seed, a.sims, &overrides)
     });
-    bar.finish_and_clear();
     let mut all: Vec<ScoreRow> = Vec::new();
     for r in rows {
         all.extend(r?);
     }
     let min_f = perception::detector::DetectorConfig::default().min_features;
-    let mut regimes = Vec::new();
-    for (label, informative) in [("SIFT informative", true), ("too few features", false)] {
-        let sel: Vec<_> = all
-            .iter()
-            .filter(|r| (r.1 >= min_f) == informative)
-            .collect();
-        let mut sd_t: Vec<f32> = sel.iter().filter(|r| r.0).map(|r| r.2).collect();
-        let mut sd_o: Vec<f32> = sel.iter().filter(|r| !r.0).map(|r| r.2).collect();
-        let mut sy_t: Vec<f32> = sel.iter().filter(|r| r.0).map(|r| r.3).collect();
-        let mut sy_o: Vec<f32> = sel.iter().filter(|r| !r.0).map(|r| r.3).collect();
-        let comb = |r: &&&ScoreRow| if informative { 0.5 * (r.2 + r.3) } else { r.3 };
-        let mut c_t: Vec<f32> = sel.iter().filter(|r| r.0).map(|r| comb(&r)).collect();
-        let mut c_o: Vec<f32> = sel.iter().filter(|r| !r.0).map(|r| comb(&r)).collect();
-        let (auc_sd, auc_sy, auc_c) = (auc(&sd_t, &sd_o), auc(&sy_t, &sy_o), auc(&c_t, &c_o));
-        let (q_sd_t, q_sd_o, q_sy_t, q_sy_o, q_c_t, q_c_o) = (
-            q7(&mut sd_t),
-            q7(&mut sd_o),
-            q7(&mut sy_t),
-            q7(&mut sy_o),
-            q7(&mut c_t),
-            q7(&mut c_o),
-        );
-        report.line(format!(
-            "{label}: s^d AUC {auc_sd:.3} target {q_sd_t:?} others {q_sd_o:?}"
-        ));
-        report.line(format!(
-            "{label}: s^y AUC {auc_sy:.3} target {q_sy_t:?} others {q_sy_o:?}"
-        ));
-        report.line(format!(
-            "{label}: raw AUC {auc_c:.3} target n={} {q_c_t:?} others n={} {q_c_o:?}",
-            c_t.len(),
-            c_o.len(),
-        ));
-        regimes.push(json!({
-            "regime": label,
-            "s_d": {"auc": num(auc_sd as f64), "target_quantiles": jq(q_sd_t), "others_quantiles": jq(q_sd_o)},
-            "s_y": {"auc": num(auc_sy as f64), "target_quantiles": jq(q_sy_t), "others_quantiles": jq(q_sy_o)},
-            "raw": {"auc": num(auc_c as f64), "target_n": c_t.len(), "others_n": c_o.len(),
-                    "target_quantiles": jq(q_c_t), "others_quantiles": jq(q_c_o)},
-        }));
-    }
-    // balanced logistic regression of the target label on the raw combination,
-    // over both regimes and per regime
+    let regimes: Vec<_> = [("SIFT informative", true), ("too few features", false)]
+        .into_iter()
+        .map(|(label, informative)| regime(&report, label, informative, &all, min_f))
+        .collect();
+    let fits = logistic_fits(&report, &all, min_f);
+    let reported = reported_scores(&report, &all);
+    report.finish(&json!({
+        "scenes": scenes.iter().map(|s| s.name.clone()).collect::<Vec<_>>(),
+        "seeds": a.seeds,
+        "sims": a.sims,
+        "pipeline_overrides": overrides.to_json(),
+        "detections": all.len(),
+        "regimes": regimes,
+        "logistic_fits": fits,
+        "reported": reported,
+    }))?;
+    Ok(())
+}
+
+/// One regime's lines (SIFT informative: at least `min_f` features, or
+/// not): quantiles and ROC areas of `s^d`, `s^y` and their combination, the
+/// target's against the others'; and their numbers.
+fn regime(
+    report: &Report,
+    label: &str,
+    informative: bool,
+    all: &[ScoreRow],
+    min_f: usize,
+) -> serde_json::Value {
+    let sel: Vec<&ScoreRow> = all
+        .iter()
+        .filter(|r| (r.1 >= min_f) == informative)
+        .collect();
+    let split = |f: &dyn Fn(&ScoreRow) -> f32| -> (Vec<f32>, Vec<f32>) {
+        (
+            sel.iter().filter(|r| r.0).map(|r| f(r)).collect(),
+            sel.iter().filter(|r| !r.0).map(|r| f(r)).collect(),
+        )
+    };
+    let (mut sd_t, mut sd_o) = split(&|r| r.2);
+    let (mut sy_t, mut sy_o) = split(&|r| r.3);
+    let (mut c_t, mut c_o) = split(&|r| if informative { 0.5 * (r.2 + r.3) } else { r.3 });
+    let (auc_sd, auc_sy, auc_c) = (auc(&sd_t, &sd_o), auc(&sy_t, &sy_o), auc(&c_t, &c_o));
+    let (q_sd_t, q_sd_o, q_sy_t, q_sy_o, q_c_t, q_c_o) = (
+        q7(&mut sd_t),
+        q7(&mut sd_o),
+        q7(&mut sy_t),
+        q7(&mut sy_o),
+        q7(&mut c_t),
+        q7(&mut c_o),
+    );
+    report.line(format!(
+        "{label}: s^d AUC {auc_sd:.3} target {q_sd_t:?} others {q_sd_o:?}"
+    ));
+    report.line(format!(
+        "{label}: s^y AUC {auc_sy:.3} target {q_sy_t:?} others {q_sy_o:?}"
+    ));
+    report.line(format!(
+        "{label}: raw AUC {auc_c:.3} target n={} {q_c_t:?} others n={} {q_c_o:?}",
+        c_t.len(),
+        c_o.len(),
+    ));
+    json!({
+        "regime": label,
+        "s_d": {"auc": num(auc_sd as f64), "target_quantiles": jq(q_sd_t), "others_quantiles": jq(q_sd_o)},
+        "s_y": {"auc": num(auc_sy as f64), "target_quantiles": jq(q_sy_t), "others_quantiles": jq(q_sy_o)},
+        "raw": {"auc": num(auc_c as f64), "target_n": c_t.len(), "others_n": c_o.len(),
+                "target_quantiles": jq(q_c_t), "others_quantiles": jq(q_c_o)},
+    })
+}
+
+/// Balanced logistic regression of the target label on the raw combination,
+/// over both regimes and per regime: the lines and the numbers.
+fn logistic_fits(report: &Report, all: &[ScoreRow], min_f: usize) -> Vec<serde_json::Value> {
     let raw = |informative: Option<bool>| -> Vec<(f64, bool)> {
         all.iter()
             .filter(|r| informative.is_none_or(|i| (r.1 >= min_f) == i))
@@ -207,6 +207,12 @@ pub fn run(a: ScoresArgs) -> anyhow::Result<()> {
         ));
         fits.push(json!({"of": label, "slope": num(slope), "centre": num(centre), "target_n": np, "others_n": nn}));
     }
+    fits
+}
+
+/// The reported (calibrated) scores: ROC area, quantiles, and the share on
+/// the right side of 0.5; the line and the numbers.
+fn reported_scores(report: &Report, all: &[ScoreRow]) -> serde_json::Value {
     let mut fin_t: Vec<f32> = all.iter().filter(|r| r.0).map(|r| r.4).collect();
     let mut fin_o: Vec<f32> = all.iter().filter(|r| !r.0).map(|r| r.4).collect();
     let right =
@@ -219,19 +225,9 @@ pub fn run(a: ScoresArgs) -> anyhow::Result<()> {
         fin_t.len(),
         fin_o.len(),
     ));
-    report.finish(&json!({
-        "scenes": scenes.iter().map(|s| s.name.clone()).collect::<Vec<_>>(),
-        "seeds": a.seeds,
-        "sims": a.sims,
-        "pipeline_overrides": overrides.to_json(),
-        "detections": all.len(),
-        "regimes": regimes,
-        "logistic_fits": fits,
-        "reported": {"auc": num(auc_f as f64), "target_n": fin_t.len(), "others_n": fin_o.len(),
-                     "target_quantiles": jq(q_t), "others_quantiles": jq(q_o),
-                     "right_side_of_half_pct": num(right_pct as f64)},
-    }))?;
-    Ok(())
+    json!({"auc": num(auc_f as f64), "target_n": fin_t.len(), "others_n": fin_o.len(),
+           "target_quantiles": jq(q_t), "others_quantiles": jq(q_o),
+           "right_side_of_half_pct": num(right_pct as f64)})
 }
 
 #[cfg(test)]

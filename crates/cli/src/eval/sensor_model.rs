@@ -12,7 +12,6 @@
 //! per scene).
 
 use anyhow::Context;
-use rayon::prelude::*;
 use search::perceive::Perceiver;
 use search::pointcloud::PointCloudPerception;
 use search::robot_io::{Command, Robot, SensorFrame};
@@ -144,24 +143,14 @@ pub fn run(a: SensorModelArgs) -> anyhow::Result<()> {
     let overrides = a.pipeline.resolve()?;
     let pool = super::pool(a.jobs)?;
     let report = super::Report::create("sensor-model", &a.out)?;
-    let jobs: Vec<(usize, u64)> = (0..scenes.len())
-        .flat_map(|i| (0..a.seeds).map(move |s| (i, s)))
-        .collect();
+    let jobs = super::scene_seeds(scenes.len(), a.seeds, 0);
     eprintln!("touring {} scenes x {} seeds ...", scenes.len(), a.seeds);
-    let bar = super::progress(jobs.len(), "tours");
-    let results: Vec<anyhow::Result<(usize, Agreement, Vec<f64>)>> = pool.install(|| {
-        jobs.par_iter()
-            .map(|&(i, seed)| {
-                let scene = &scenes[i];
-                let r = tour(scene, seed, a.min_cells_seen, &overrides)
-                    .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
-                    .map(|(g, ms)| (i, g, ms));
-                bar.inc(1);
-                r
-            })
-            .collect()
+    let results = super::run_jobs(&pool, &jobs, "tours", |&(i, seed)| {
+        let scene = &scenes[i];
+        tour(scene, seed, a.min_cells_seen, &overrides)
+            .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
+            .map(|(g, ms)| (i, g, ms))
     });
-    bar.finish_and_clear();
     let mut per_scene = vec![Agreement::default(); scenes.len()];
     let mut ms = vec![Vec::new(); scenes.len()];
     for r in results {

@@ -3,7 +3,6 @@
 //! prior), per scene; the target is starred.
 
 use serde_json::json;
-use world::Scene;
 
 use super::Report;
 use super::output::OutArgs;
@@ -18,14 +17,7 @@ pub struct TexturesArgs {
 }
 
 pub fn run(a: TexturesArgs) -> anyhow::Result<()> {
-    let scenes = if a.scenes.is_empty() {
-        Scene::builtin_names()
-            .into_iter()
-            .map(|n| Scene::builtin(n).map_err(anyhow::Error::from))
-            .collect::<anyhow::Result<Vec<_>>>()?
-    } else {
-        super::load_scenes(&a.scenes)?
-    };
+    let scenes = super::load_scenes_or_builtin(&a.scenes)?;
     let report = Report::create("textures", &a.out)?;
     let mut numbers = Vec::new();
     for scene in &scenes {

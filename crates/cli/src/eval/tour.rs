@@ -9,7 +9,6 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use anyhow::Context;
-use rayon::prelude::*;
 use serde_json::json;
 use world::Scene;
 
@@ -362,46 +361,59 @@ fn one_tour(
 
 pub fn run(a: TourArgs) -> anyhow::Result<()> {
     super::check_seeds(a.seeds)?;
-    let scenes = if a.scenes.is_empty() {
-        Scene::builtin_names()
-            .into_iter()
-            .map(|n| Scene::builtin(n).map_err(anyhow::Error::from))
-            .collect::<anyhow::Result<Vec<_>>>()?
-    } else {
-        super::load_scenes(&a.scenes)?
-    };
+    let scenes = super::load_scenes_or_builtin(&a.scenes)?;
     let overrides = a.pipeline.resolve()?;
     let pool = super::pool(a.jobs)?;
     let report = Report::create("tour", &a.out)?;
-    let jobs: Vec<(usize, u64)> = (0..scenes.len())
-        .flat_map(|i| (0..a.seeds).map(move |k| (i, 11 + k)))
-        .collect();
-    let bar = super::progress(jobs.len(), "tours");
-    let results: Vec<anyhow::Result<(Acc, Vec<String>)>> = pool.install(|| {
-        jobs.par_iter()
-            .map(|&(i, seed)| {
-                let r = one_tour(
-                    &scenes[i],
-                    seed,
-                    overrides.config(seed),
-                    a.verbose,
-                    a.icp_debug,
-                )
-                .with_context(|| format!("touring scene '{}' (seed {seed})", scenes[i].name));
-                bar.inc(1);
-                r
-            })
-            .collect()
+    let jobs = super::scene_seeds(scenes.len(), a.seeds, 11);
+    let results = super::run_jobs(&pool, &jobs, "tours", |&(i, seed)| {
+        one_tour(
+            &scenes[i],
+            seed,
+            overrides.config(seed),
+            a.verbose,
+            a.icp_debug,
+        )
+        .with_context(|| format!("touring scene '{}' (seed {seed})", scenes[i].name))
     });
-    bar.finish_and_clear();
     let mut per_scene: Vec<Acc> = (0..scenes.len()).map(|_| Acc::default()).collect();
     for (&(i, _), r) in jobs.iter().zip(results) {
         let (acc, lines) = r?;
-        for l in lines {
-            report.line(l);
-        }
+        report.lines(lines);
         per_scene[i].extend(acc);
     }
+    let (all, rows) = scene_table(&report, &scenes, per_scene);
+    let (lines, by_size) = detection_by_size(&all.detect);
+    report.line(lines.join("\n"));
+    let r_move = r_move_by_class(&report, &all);
+    let (lines, stages) = stage_lines(
+        &format!(
+            "320x240 (tour frames, all scenes; {} tour(s) at once)",
+            pool.current_num_threads().min(jobs.len())
+        ),
+        &all.stage,
+    );
+    report.line(lines.join("\n"));
+    let numbers = json!({
+        "seeds": a.seeds,
+        "pipeline_overrides": overrides.to_json(),
+        "scenes": rows,
+        "all": all.json("all"),
+        "detection_by_size": by_size,
+        "r_move_by_true_class": r_move,
+        "stage_ms": stages,
+    });
+    report.finish(&numbers)?;
+    Ok(())
+}
+
+/// The accuracy table: a row per scene and one over all of them; the
+/// scenes together, and each scene's numbers.
+fn scene_table(
+    report: &Report,
+    scenes: &[Scene],
+    per_scene: Vec<Acc>,
+) -> (Acc, Vec<serde_json::Value>) {
     report.line(TABLE_HEAD);
     let mut all = Acc::default();
     let mut rows = Vec::new();
@@ -411,9 +423,11 @@ pub fn run(a: TourArgs) -> anyhow::Result<()> {
         all.extend(acc);
     }
     report.line(all.row("**all**"));
-    let (lines, by_size) = detection_by_size(&all.detect);
-    report.line(lines.join("\n"));
-    // move-ability: estimate vs truth by true class
+    (all, rows)
+}
+
+/// Move-ability, estimate against truth, by true class: the lines and the numbers.
+fn r_move_by_class(report: &Report, all: &Acc) -> Vec<serde_json::Value> {
     let mut r_move = Vec::new();
     for lo in [0.0f32, 0.2, 0.5, 0.9] {
         let v: Vec<f32> = all
@@ -436,23 +450,5 @@ pub fn run(a: TourArgs) -> anyhow::Result<()> {
             "p90": num(quantile(&v, 0.9) as f64),
         }));
     }
-    let (lines, stages) = stage_lines(
-        &format!(
-            "320x240 (tour frames, all scenes; {} tour(s) at once)",
-            pool.current_num_threads().min(jobs.len())
-        ),
-        &all.stage,
-    );
-    report.line(lines.join("\n"));
-    let numbers = json!({
-        "seeds": a.seeds,
-        "pipeline_overrides": overrides.to_json(),
-        "scenes": rows,
-        "all": all.json("all"),
-        "detection_by_size": by_size,
-        "r_move_by_true_class": r_move,
-        "stage_ms": stages,
-    });
-    report.finish(&numbers)?;
-    Ok(())
+    r_move
 }
