@@ -93,6 +93,10 @@ pub struct SolverArgs {
     /// Keep tree particle sets only down to this depth (default: every depth).
     #[arg(long = "particle-depth")]
     pub particle_depth: Option<u32>,
+    /// Memory budget of the search trees in MiB, whatever the time or
+    /// simulation budget (default 2048, or the scene's `[solver] memory_mib`).
+    #[arg(long = "memory-mib")]
+    pub memory_mib: Option<u64>,
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
@@ -208,6 +212,9 @@ fn apply_memory_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result
             "--particle-depth must be at least 1 (the next root's particles)"
         );
         cfg.particle_depth = d;
+    }
+    if let Some(m) = s.memory_mib {
+        cfg.memory_mib = m;
     }
     Ok(())
 }

@@ -41,6 +41,8 @@ fn run_refuses_huge_budgets_and_particles() {
     assert!(e.contains("time_ms must be in 1..=600000"), "{e}");
     let e = refused(&["run", "--particles", "100000000", "--report", &rep]);
     assert!(e.contains("particles must be in 1..=1000000"), "{e}");
+    let e = refused(&["run", "--memory-mib", "8", "--report", &rep]);
+    assert!(e.contains("memory_mib must be in 16..=1048576"), "{e}");
     assert!(!dir.join("rep").exists(), "nothing ran");
 }
 

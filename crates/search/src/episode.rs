@@ -149,6 +149,14 @@ pub struct EpisodeConfig {
     /// Deepest tree level that keeps particle sets ([`PlannerConfig::particle_depth`]).
     #[serde(default = "particle_depth_default")]
     pub particle_depth: u32,
+    /// Memory budget of the search trees (MiB, all threads together): it
+    /// sets [`PlannerConfig::max_nodes`] at [`pomdp::BYTES_PER_NODE`] a node.
+    #[serde(default = "memory_mib_default")]
+    pub memory_mib: u64,
+}
+
+fn memory_mib_default() -> u64 {
+    EpisodeConfig::default().memory_mib
 }
 
 fn lazy_expansion_default() -> bool {
@@ -177,6 +185,7 @@ impl Default for EpisodeConfig {
             seed: 0,
             lazy_expansion: false,
             particle_depth: u32::MAX,
+            memory_mib: (pomdp::DEFAULT_TREE_BYTES >> 20) as u64,
         }
     }
 }
@@ -215,6 +224,7 @@ impl EpisodeConfig {
         set!(self.c_b, s.c_b);
         set!(self.particles, s.particles, usize);
         set!(self.grid_resolution, s.grid_resolution, f32);
+        set!(self.memory_mib, s.memory_mib);
         self
     }
 
@@ -223,6 +233,12 @@ impl EpisodeConfig {
             Some(ms) => Budget::Time(Duration::from_millis(ms)),
             None => Budget::Sims(self.sims),
         }
+    }
+
+    /// Nodes per tree that `memory_mib` pays for, shared by the threads' trees.
+    pub fn max_nodes(&self) -> usize {
+        let bytes = (self.memory_mib as usize).saturating_mul(1 << 20);
+        (bytes / pomdp::BYTES_PER_NODE / self.threads.max(1)).max(1)
     }
 
     /// The planner configuration this episode configuration implies.
@@ -253,6 +269,7 @@ impl EpisodeConfig {
             count_replayed: true,
             lazy_expansion: self.lazy_expansion,
             particle_depth: self.particle_depth,
+            max_nodes: self.max_nodes(),
             ..PlannerConfig::default()
         }
     }
@@ -818,5 +835,24 @@ impl ObjStateView {
         o.log_odds = k.log_odds;
         o.obstacle = k.obstacle;
         o
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `memory_mib` pays for `max_nodes` at 512 bytes a node, shared by the
+    /// threads' trees; the default is the planner's own 2 GiB.
+    #[test]
+    fn the_memory_budget_sets_the_node_cap_per_tree() {
+        let cfg = EpisodeConfig::default();
+        assert_eq!(cfg.planner_config().max_nodes, pomdp::DEFAULT_MAX_NODES);
+        let cfg = EpisodeConfig {
+            memory_mib: 512,
+            threads: 2,
+            ..EpisodeConfig::default()
+        };
+        assert_eq!(cfg.planner_config().max_nodes, 512 * 1024 * 1024 / 512 / 2);
     }
 }

@@ -181,6 +181,7 @@ pub fn check_limits(
     limits::particles(cfg.particles as u64)?;
     limits::threads("threads", cfg.threads as u64)?;
     limits::grid_resolution(f64::from(cfg.grid_resolution))?;
+    limits::memory_mib(cfg.memory_mib)?;
     limits::non_negative("exploration", cfg.exploration, limits::MAX_UCB_CONSTANT)?;
     limits::non_negative("c_b", cfg.c_b, limits::MAX_UCB_CONSTANT)?;
     let cells = grid_cell_count(&scene.surfaces, cfg.grid_resolution);

@@ -144,6 +144,20 @@ pub fn time_ms(t: u64) -> Result<u64, LimitError> {
     )
 }
 
+/// Most memory of the search trees (`--memory-mib`, `[solver] memory_mib`), MiB.
+pub const MEMORY_MIB: (u64, u64) = (16, 1 << 20);
+
+/// The search trees' memory budget in MiB (`--memory-mib`, `[solver] memory_mib`).
+pub fn memory_mib(n: u64) -> Result<u64, LimitError> {
+    int_in(
+        "memory_mib",
+        n,
+        MEMORY_MIB.0,
+        MEMORY_MIB.1,
+        "MiB for the search trees",
+    )
+}
+
 /// Belief particles (`--particles`, `[solver] particles`).
 pub fn particles(n: u64) -> Result<usize, LimitError> {
     int_in("particles", n, 1, MAX_PARTICLES, "belief particles").map(|n| n as usize)

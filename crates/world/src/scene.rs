@@ -95,6 +95,8 @@ pub struct SolverOverrides {
     pub c_b: Option<f64>,
     pub particles: Option<usize>,
     pub grid_resolution: Option<f64>,
+    /// Memory budget of the search trees, MiB.
+    pub memory_mib: Option<u64>,
 }
 
 /// The floor rectangle (axis-aligned) and wall height.
@@ -203,6 +205,7 @@ struct RawSolver {
     c_b: Option<Spanned<f64>>,
     particles: Option<Spanned<u64>>,
     grid_resolution: Option<Spanned<f64>>,
+    memory_mib: Option<Spanned<u64>>,
 }
 
 #[derive(Deserialize)]
@@ -938,6 +941,7 @@ fn check_solver(src: &Src, s: &RawSolver) -> Result<SolverOverrides, SceneError>
         grid_resolution: setting(src, &s.grid_resolution, "solver.grid_resolution", |v| {
             limits::grid_resolution(v).map(|_| v)
         })?,
+        memory_mib: setting(src, &s.memory_mib, "solver.memory_mib", limits::memory_mib)?,
     })
 }
 

@@ -313,6 +313,14 @@ fn zero_sims_and_time_and_tiny_grid_are_refused() {
         "solver.sims",
         "sims must be in 1..=10000000",
     );
+    let (t, r) = with_tail("[solver]\nmemory_mib = 4\n");
+    assert_refused(
+        &t,
+        r,
+        "memory_mib = 4",
+        "solver.memory_mib",
+        "memory_mib must be in 16..=1048576 (MiB for the search trees), got 4",
+    );
     let (t, r) = with_tail("[solver]\ntime_ms = 0\n");
     assert_refused(
         &t,
