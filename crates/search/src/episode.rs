@@ -270,7 +270,6 @@ impl EpisodeConfig {
             lazy_expansion: self.lazy_expansion,
             particle_depth: self.particle_depth,
             max_nodes: self.max_nodes(),
-            ..PlannerConfig::default()
         }
     }
 }
