@@ -582,12 +582,13 @@ impl<P: GrowingPomdp> SearchTree<P> {
                 break (NONE, 0.0, j + 1);
             }
             let c = self.tree.child_or_insert(ha, st.obs_id);
-            if (j as u32) < cfg.particle_depth
-                && self.tree.obs_nodes[c as usize].particles.len() < cfg.node_particles
-            {
-                let mut s = self.replay_states[j + 1].clone();
-                p.settle(&mut s);
-                self.tree.obs_nodes[c as usize].particles.push(s);
+            if (j as u32) < cfg.particle_depth {
+                let stored = &self.replay_states[j + 1];
+                self.tree.add_particle_with(c, cfg.node_particles, || {
+                    let mut s = stored.clone();
+                    p.settle(&mut s);
+                    s
+                });
             }
             h = c;
             j += 1;

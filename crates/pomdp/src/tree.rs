@@ -140,7 +140,7 @@ pub(crate) struct Tree<S, A> {
     /// Most nodes.
     max_nodes: usize,
     /// Most particles kept in all `B(h)` (from `max_nodes`, see [`Tree::set_max_nodes`]).
-    max_held: usize,
+    pub(crate) max_held: usize,
     /// The frontier leaf handed out once the tree is full: never linked to
     /// a parent (so never found, re-rooted at or copied by a re-root) and
     /// never expanded; its counts and particles are never read. `NONE`
@@ -331,12 +331,21 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// first; only a root's particles are ever read (after a re-root).
     #[inline]
     pub(crate) fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
+        self.add_particle_with(h, cap, || s.clone());
+    }
+
+    /// [`Self::add_particle`] for a state made only if it is kept (a replay
+    /// settles a copy of its stored state first). Both paths count against
+    /// the same cap: replays once pushed past it, and a rebuilt tree of a
+    /// long budget outgrew its memory budget.
+    #[inline]
+    pub(crate) fn add_particle_with(&mut self, h: u32, cap: usize, make: impl FnOnce() -> S) {
         if h == self.sink || self.held >= self.max_held {
             return;
         }
         let p = &mut self.obs_nodes[h as usize].particles;
         if p.len() < cap {
-            p.push(s.clone());
+            p.push(make());
             self.held += 1;
         }
     }

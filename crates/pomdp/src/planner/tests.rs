@@ -459,6 +459,11 @@ fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
                 blockers: None,
             });
             assert!(p.tree_nodes() <= 500 + 1 + 16, "{}", p.tree_nodes());
+            // ... and so do the particles the replays put back.
+            let t = &p.trees[0].tree;
+            let held: usize = t.obs_nodes.iter().map(|n| n.particles.len()).sum();
+            assert!(held <= t.max_held, "{held} particles, cap {}", t.max_held);
+            assert!(held > 0);
         }
     }
 }
