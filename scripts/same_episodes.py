@@ -3,7 +3,10 @@
 report folders pairwise, field by field, with wall-clock timings left out.
 Used to show that a refactoring changed no result (issue 16).
 
-    scripts/same_episodes.py reports/before reports/after
+    scripts/same_episodes.py reports/before reports/after [--log-only]
+
+With --log-only only each file's `log` (the steps and the outcome) is
+compared, for a change that adds a setting to the recorded configuration.
 
 Each argument is a folder of report folders (as `gpomcp run --report` or
 `gpomcp experiment --out` write them) or one report folder; folders are paired
@@ -70,16 +73,21 @@ def first_difference(a, b, path=""):
 
 
 def main():
-    if len(sys.argv) != 3:
+    args = [x for x in sys.argv[1:] if x != "--log-only"]
+    log_only = len(args) != len(sys.argv) - 1
+    if len(args) != 2:
         sys.exit(__doc__)
-    a, b = logs(sys.argv[1]), logs(sys.argv[2])
+    a, b = logs(args[0]), logs(args[1])
     bad = 0
     for k in sorted(set(a) | set(b)):
         if k not in a or k not in b:
             print(f"{k}: only in {'first' if k in a else 'second'}")
             bad += 1
             continue
-        d = first_difference(load(a[k]), load(b[k]))
+        x, y = load(a[k]), load(b[k])
+        if log_only and isinstance(x, dict) and isinstance(y, dict):
+            x, y = x.get("log"), y.get("log")
+        d = first_difference(x, y)
         if d:
             print(f"{k}: differs at {d}")
             bad += 1
