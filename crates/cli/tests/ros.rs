@@ -145,6 +145,30 @@ impl Ros {
         c
     }
 
+    /// `gpomcp run --robot ros` on hidden_1 with the simulated Fetch's
+    /// profile and the shared episode flags, reporting into `report`.
+    fn run_episode(&self, seed: &str, report: &std::path::Path) -> std::process::Output {
+        self.gpomcp()
+            .args([
+                "run",
+                "--robot",
+                "ros",
+                "--robot-profile",
+                "sim",
+                "--master-uri",
+                &self.uri,
+                "--scenario",
+                "hidden_1",
+                "--seed",
+                seed,
+                "--report",
+                report.to_str().unwrap(),
+            ])
+            .args(EPISODE)
+            .output()
+            .expect("run --robot ros")
+    }
+
     fn gpomcp(&self) -> Command {
         let mut c = bin();
         self.env(&mut c);
@@ -300,26 +324,7 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     ros.procs.0.push(("rosbag".into(), rec));
     std::thread::sleep(Duration::from_secs(2));
     let dir_ros = tmp("ros-episode-over-ros");
-    let out = ros
-        .gpomcp()
-        .args([
-            "run",
-            "--robot",
-            "ros",
-            "--robot-profile",
-            "sim",
-            "--master-uri",
-            &ros.uri,
-            "--scenario",
-            "hidden_1",
-            "--seed",
-            "3",
-            "--report",
-            dir_ros.to_str().unwrap(),
-        ])
-        .args(EPISODE)
-        .output()
-        .expect("run --robot ros");
+    let out = ros.run_episode("3", &dir_ros);
     let stdout = text(&out.stdout);
     assert!(
         out.status.success(),
@@ -483,26 +488,7 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
         ],
     );
     let dir = tmp("ros-faults");
-    let out = ros
-        .gpomcp()
-        .args([
-            "run",
-            "--robot",
-            "ros",
-            "--robot-profile",
-            "sim",
-            "--master-uri",
-            &ros.uri,
-            "--scenario",
-            "hidden_1",
-            "--seed",
-            "1",
-            "--report",
-            dir.to_str().unwrap(),
-        ])
-        .args(EPISODE)
-        .output()
-        .expect("run --robot ros");
+    let out = ros.run_episode("1", &dir);
     let log = episode(&dir);
     assert!(
         out.status.success(),

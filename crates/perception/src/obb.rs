@@ -270,6 +270,21 @@ pub fn clip_convex(subject: &[Point2<f32>], clip: &[Point2<f32>]) -> Vec<Point2<
     out
 }
 
+/// The candidate `b` overlaps most (by [`box_iou`]) among those `keep`
+/// admits, with that IoU; `None` when it overlaps none of them. Scoring
+/// reports against true boxes uses it.
+pub fn best_overlap(
+    b: &OBox,
+    candidates: &[OBox],
+    keep: impl Fn(usize) -> bool,
+) -> Option<(usize, f32)> {
+    (0..candidates.len())
+        .filter(|&i| keep(i))
+        .map(|i| (i, box_iou(b, &candidates[i])))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .filter(|&(_, v)| v > 0.0)
+}
+
 /// 3D intersection-over-union of two yaw boxes (footprint polygon overlap
 /// times z overlap).
 pub fn box_iou(a: &OBox, b: &OBox) -> f32 {

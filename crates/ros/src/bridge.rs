@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use nalgebra::Isometry3;
 use roslibrust::RosMessageType;
 use roslibrust::ros1::NodeHandle;
-use search::robot_io::{Command, Robot, RobotError, SensorFrame, SimTruth};
+use search::robot_io::{Command, Robot, RobotError, SensorFrame, SimTruth, check_index};
 use search::state::RobotConf;
 use tokio::sync::Notify;
 use tokio::task::JoinHandle;
@@ -381,17 +381,6 @@ impl RosRobot {
         self.shared.lock().arrivals
     }
 
-    fn check(&self, what: &str, i: usize, n: usize, command: Command) -> Result<(), RobotError> {
-        if i < n {
-            Ok(())
-        } else {
-            Err(RobotError::Refused {
-                command,
-                reason: format!("{what} index {i} out of range (have {n})"),
-            })
-        }
-    }
-
     fn joints(&mut self, head: bool, positions: Vec<f64>) -> Result<(bool, Time), RobotError> {
         let p = &self.profile;
         let (publisher, ns, names) = if head {
@@ -416,7 +405,7 @@ impl RosRobot {
     /// move_base to waypoint `i`; the configuration follows only when the
     /// goal succeeded. Returns the result's stamp.
     fn move_base(&mut self, i: usize, command: Command) -> Result<Time, RobotError> {
-        self.check("waypoint", i, self.model.waypoints.len(), command)?;
+        check_index("waypoint", i, self.model.waypoints.len(), command)?;
         let goal = MoveBaseGoal {
             target_pose: action::waypoint_goal(
                 &self.model.waypoints[i],
@@ -434,7 +423,7 @@ impl RosRobot {
 
     /// The torso to lift preset `k` (as [`Self::move_base`]).
     fn move_lift(&mut self, k: usize, command: Command) -> Result<Time, RobotError> {
-        self.check("lift", k, self.model.lifts.len(), command)?;
+        check_index("lift", k, self.model.lifts.len(), command)?;
         let (ok, t) = self.joints(false, vec![self.model.lifts[k] as f64])?;
         if ok {
             self.conf.lift = k as u8;
@@ -444,7 +433,7 @@ impl RosRobot {
 
     /// The head to preset `j` (as [`Self::move_base`]).
     fn move_head(&mut self, j: usize, command: Command) -> Result<Time, RobotError> {
-        self.check("head", j, self.model.heads.len(), command)?;
+        check_index("head", j, self.model.heads.len(), command)?;
         let h = self.model.heads[j];
         let (ok, t) = self.joints(true, vec![h.pan as f64, h.tilt as f64])?;
         if ok {

@@ -63,6 +63,20 @@ pub enum RobotError {
     Refused { command: Command, reason: String },
 }
 
+/// Refuses `command` when its `what` index `i` is not below `n` (the
+/// waypoints, lifts or heads the robot has): every robot checks a command
+/// against its own model the same way, with the same words.
+pub fn check_index(what: &str, i: usize, n: usize, command: Command) -> Result<(), RobotError> {
+    if i < n {
+        Ok(())
+    } else {
+        Err(RobotError::Refused {
+            command,
+            reason: format!("{what} index {i} out of range (have {n})"),
+        })
+    }
+}
+
 /// A robot, simulated or real.
 pub trait Robot {
     /// Executes one command and reports the new sensor frame.

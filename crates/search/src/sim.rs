@@ -9,7 +9,7 @@ use rand_pcg::Pcg64Mcg;
 use world::robot::{Config, PoseError};
 use world::{OBox, Scene};
 
-use crate::robot_io::{Command, Robot, RobotError, SensorFrame, SimTruth};
+use crate::robot_io::{Command, Robot, RobotError, SensorFrame, SimTruth, check_index};
 use crate::state::RobotConf;
 
 /// Noise of the simulated base localization.
@@ -153,17 +153,6 @@ impl SimRobot {
         );
         Some(f)
     }
-
-    fn check(&self, what: &str, i: usize, n: usize, command: Command) -> Result<(), RobotError> {
-        if i < n {
-            Ok(())
-        } else {
-            Err(RobotError::Refused {
-                command,
-                reason: format!("{what} index {i} out of range (have {n})"),
-            })
-        }
-    }
 }
 
 impl Robot for SimRobot {
@@ -172,7 +161,7 @@ impl Robot for SimRobot {
         let (nw, nl, nh) = (r.waypoints.len(), r.lifts.len(), r.heads.len());
         match command {
             Command::MoveBase(i) => {
-                self.check("waypoint", i, nw, command)?;
+                check_index("waypoint", i, nw, command)?;
                 self.conf.waypoint = i;
                 let (sx, sy) = (self.noise.sigma_xy, self.noise.sigma_yaw);
                 self.error = PoseError {
@@ -182,11 +171,11 @@ impl Robot for SimRobot {
                 };
             }
             Command::MoveLift(k) => {
-                self.check("lift", k, nl, command)?;
+                check_index("lift", k, nl, command)?;
                 self.conf.lift = k;
             }
             Command::MoveHead(j) => {
-                self.check("head", j, nh, command)?;
+                check_index("head", j, nh, command)?;
                 self.conf.head = j;
             }
             Command::Remove(b) => {

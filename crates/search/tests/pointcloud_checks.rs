@@ -79,16 +79,12 @@ fn hidden_1_at(scene: &Scene, (waypoint, head, lift): ViewIdx) -> FrameEval {
     let reports = obs
         .objects
         .iter()
-        .map(|r| {
-            let best = (0..boxes.len())
-                .filter(|&i| truth.present[i])
-                .map(|i| (i, iou(&r.obox, &boxes[i])))
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            match best {
-                Some((i, v)) if v > 0.0 => (Some(i), v, r.score),
-                _ => (None, 0.0, r.score),
-            }
-        })
+        .map(
+            |r| match perception::obb::best_overlap(&r.obox, &boxes, |i| truth.present[i]) {
+                Some((i, v)) => (Some(i), v, r.score),
+                None => (None, 0.0, r.score),
+            },
+        )
         .collect();
     FrameEval {
         icp_before: pose_error(&f.believed_camera, &truth.camera_pose),

@@ -137,16 +137,12 @@ impl Harness {
         let reports = obs
             .objects
             .iter()
-            .map(|r| {
-                let best = (0..boxes.len())
-                    .filter(|&i| truth.present[i])
-                    .map(|i| (i, iou(&r.obox, &boxes[i])))
-                    .max_by(|a, b| a.1.total_cmp(&b.1));
-                match best {
-                    Some((i, v)) if v > 0.0 => (r.id, Some(i), v, r.score, r.r_move),
-                    _ => (r.id, None, 0.0, r.score, r.r_move),
-                }
-            })
+            .map(
+                |r| match perception::obb::best_overlap(&r.obox, &boxes, |i| truth.present[i]) {
+                    Some((i, v)) => (r.id, Some(i), v, r.score, r.r_move),
+                    None => (r.id, None, 0.0, r.score, r.r_move),
+                },
+            )
             .collect();
         Ok(FrameEval {
             icp_before: pose_error(&f.believed_camera, &truth.camera_pose),
