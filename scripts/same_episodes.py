@@ -6,7 +6,9 @@ Used to show that a refactoring changed no result (issue 16).
     scripts/same_episodes.py reports/before reports/after [--log-only]
 
 With --log-only only each file's `log` (the steps and the outcome) is
-compared, for a change that adds a setting to the recorded configuration.
+compared, for a change that adds a setting to the recorded configuration;
+with --ignore KEY[,KEY...] those keys are left out wherever they appear, for
+a change that adds a recorded measurement (say, tree_bytes).
 
 Each argument is a folder of report folders (as `gpomcp run --report` or
 `gpomcp experiment --out` write them) or one report folder; folders are paired
@@ -20,7 +22,12 @@ import sys
 TIMING = ("_ms", "ms_", "wall", "elapsed", "seconds", "time", "timing", "per_s", "date", "commit")
 
 
+IGNORED = set()
+
+
 def timing_key(k):
+    if k in IGNORED:
+        return True
     k = k.lower()
     return any(t in k for t in TIMING)
 
@@ -73,8 +80,15 @@ def first_difference(a, b, path=""):
 
 
 def main():
-    args = [x for x in sys.argv[1:] if x != "--log-only"]
-    log_only = len(args) != len(sys.argv) - 1
+    argv = sys.argv[1:]
+    if "--ignore" in argv:
+        k = argv.index("--ignore")
+        if k + 1 >= len(argv):
+            sys.exit(__doc__)
+        IGNORED.update(argv[k + 1].split(","))
+        del argv[k : k + 2]
+    args = [x for x in argv if x != "--log-only"]
+    log_only = len(args) != len(argv)
     if len(args) != 2:
         sys.exit(__doc__)
     a, b = logs(args[0]), logs(args[1])

@@ -4,16 +4,8 @@ use std::time::Duration;
 
 /// Memory a search tree may take by default (bytes): 2 GiB.
 pub const DEFAULT_TREE_BYTES: usize = 2 << 30;
-/// A node's share of a tree's memory budget: the budget of a tree capped
-/// at `max_nodes` nodes is `max_nodes * BYTES_PER_NODE`. A node itself is
-/// 40-50 bytes; the rest pays for the particles `B(h)` the nodes keep,
-/// which may fill half the budget.
-/// Measured on the object search (hidden_1, 60,000 simulations per step,
-/// 1,920-byte particles): 1.27 million nodes in 534 MB with `pomcp`
-/// (420 B per node), and with a 40 s step, uncapped, 5.1 GB by 39 s.
-pub const BYTES_PER_NODE: usize = 512;
-/// Default [`PlannerConfig::max_nodes`]: 4,194,304 nodes.
-pub const DEFAULT_MAX_NODES: usize = DEFAULT_TREE_BYTES / BYTES_PER_NODE;
+/// The smallest memory budget a tree accepts (a root and a few actions).
+pub const MIN_TREE_BYTES: usize = 1024;
 
 /// How much the planner may spend on one decision.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,19 +67,20 @@ pub struct PlannerConfig {
     /// subtracted). Default on, so that planners that reuse their tree and
     /// planners that rebuild it spend the same budget per decision.
     pub count_replayed: bool,
-    /// Most nodes (observation plus action nodes) of one search tree; the
-    /// particles its nodes keep are bounded by half of `max_nodes *`
-    /// [`BYTES_PER_NODE`] bytes, the stored histories of tree reuse by a
-    /// quarter (once full, simulations are no longer stored for replay).
-    /// A budget of 1e12 simulations or an
-    /// hour-long time budget must not grow the tree until memory runs out.
-    /// When the tree is full, simulations go on but create no node: each
-    /// descends the existing tree by UCB and, where it would leave it,
-    /// rolls out from that frontier and backs the return up the path, so
-    /// the values of the existing nodes keep improving. Per tree:
-    /// root-parallel planners hold
-    /// `threads` trees. Default [`DEFAULT_MAX_NODES`] (about 2 GiB).
-    pub max_nodes: usize,
+    /// Memory budget of one search tree, in bytes, whatever the time or
+    /// simulation budget: its nodes, its particle sets `B(h)` (at their
+    /// capacity; at most half the budget), its observation table and the
+    /// histories stored for tree reuse (at most a quarter; once full,
+    /// simulations are no longer stored for replay). Re-roots and rebuilds
+    /// work in place, so nothing is held twice. A budget of 1e12
+    /// simulations or an hour-long time budget must not grow the tree until
+    /// memory runs out. When the tree is full, simulations go on but create
+    /// no node: each descends the existing tree by UCB and, where it would
+    /// leave it, rolls out from that frontier and backs the return up the
+    /// path, so the values of the existing nodes keep improving.
+    /// Root-parallel planners hold `threads` trees, each with this budget.
+    /// Default [`DEFAULT_TREE_BYTES`] (2 GiB).
+    pub memory_bytes: usize,
     /// Lazy expansion: a new observation node gets its action nodes at its
     /// second visit, not its first. Most nodes of a large tree are leaves
     /// visited once (expanded, rolled out, never reached again), and their
@@ -122,7 +115,7 @@ impl Default for PlannerConfig {
             prior_count: 10,
             prior_value: 1.0,
             count_replayed: true,
-            max_nodes: DEFAULT_MAX_NODES,
+            memory_bytes: DEFAULT_TREE_BYTES,
             lazy_expansion: true,
             particle_depth: u32::MAX,
         }
@@ -151,9 +144,9 @@ pub enum ConfigError {
     /// `prior_value` must be finite.
     #[error("prior value must be finite, got {0}")]
     PriorValue(f64),
-    /// `max_nodes` must be at least 1.
-    #[error("max_nodes (the tree's node cap) must be at least 1")]
-    MaxNodes,
+    /// `memory_bytes` must be at least [`MIN_TREE_BYTES`].
+    #[error("the tree's memory budget must be at least {MIN_TREE_BYTES} bytes, got {0}")]
+    Memory(usize),
 }
 
 impl PlannerConfig {
@@ -177,8 +170,8 @@ impl PlannerConfig {
         if !self.prior_value.is_finite() {
             return Err(ConfigError::PriorValue(self.prior_value));
         }
-        if self.max_nodes == 0 {
-            return Err(ConfigError::MaxNodes);
+        if self.memory_bytes < MIN_TREE_BYTES {
+            return Err(ConfigError::Memory(self.memory_bytes));
         }
         Ok(())
     }
@@ -209,11 +202,11 @@ mod tests {
     }
 
     #[test]
-    fn zero_max_nodes_is_refused() {
+    fn a_budget_below_the_minimum_is_refused() {
         let cfg = PlannerConfig {
-            max_nodes: 0,
+            memory_bytes: MIN_TREE_BYTES - 1,
             ..Default::default()
         };
-        assert_eq!(cfg.validate(), Err(ConfigError::MaxNodes));
+        assert_eq!(cfg.validate(), Err(ConfigError::Memory(MIN_TREE_BYTES - 1)));
     }
 }

@@ -74,8 +74,7 @@ pub mod util;
 
 pub use belief::{Belief, BeliefUpdate, BeliefUpdater, ParticleFilter};
 pub use config::{
-    BYTES_PER_NODE, Budget, ConfigError, DEFAULT_MAX_NODES, DEFAULT_TREE_BYTES, Knowledge,
-    PlannerConfig,
+    Budget, ConfigError, DEFAULT_TREE_BYTES, Knowledge, MIN_TREE_BYTES, PlannerConfig,
 };
 pub use model::{GrowingPomdp, Pomdp, Step};
 pub use planner::{

@@ -73,30 +73,50 @@ impl<S, A: Copy> Histories<S, A> {
         self.obs.clear();
     }
 
-    fn push(
-        &mut self,
-        start: S,
-        seed: u64,
-        offset: u32,
-        rollout: f64,
-        steps: impl Iterator<Item = (A, u32)>,
-    ) {
-        let first = self.actions.len() as u32;
-        for (a, o) in steps {
-            self.actions.push(a);
-            self.obs.push(o);
-        }
-        self.span.push((first, self.actions.len() as u32 - first));
-        self.start.push(start);
-        self.seed.push(seed);
-        self.offset.push(offset);
-        self.rollout.push(rollout);
-    }
-
     fn steps(&self, i: usize) -> (&[A], &[u32]) {
         let (f, n) = self.span[i];
         let r = f as usize..(f + n) as usize;
         (&self.actions[r.clone()], &self.obs[r])
+    }
+
+    /// Bytes the list holds: per history its start state, seed, offset,
+    /// rollout return and span; per tree step an action and an observation
+    /// id.
+    pub(crate) fn bytes(&self) -> usize {
+        self.len() * (core::mem::size_of::<S>() + 8 + 4 + 8 + 8)
+            + self.actions.len() * (core::mem::size_of::<A>() + 4)
+    }
+
+    /// Overwrites history `w` with a new start state, offset, rollout return
+    /// and steps (already written at `steps`). A re-root or a rebuild
+    /// rewrites the list in place, in order, each history to at most as
+    /// many steps as it had, so the writes never pass the reads and the list
+    /// is never held twice.
+    fn set(
+        &mut self,
+        w: usize,
+        start: S,
+        seed: u64,
+        offset: u32,
+        rollout: f64,
+        steps: (usize, usize),
+    ) {
+        self.start[w] = start;
+        self.seed[w] = seed;
+        self.offset[w] = offset;
+        self.rollout[w] = rollout;
+        self.span[w] = (steps.0 as u32, steps.1 as u32);
+    }
+
+    /// Keeps the first `n` histories and `steps` tree steps.
+    fn truncate(&mut self, n: usize, steps: usize) {
+        self.start.truncate(n);
+        self.seed.truncate(n);
+        self.offset.truncate(n);
+        self.rollout.truncate(n);
+        self.span.truncate(n);
+        self.actions.truncate(steps);
+        self.obs.truncate(steps);
     }
 }
 
@@ -153,6 +173,19 @@ impl<P: Pomdp> SearchTree<P> {
         self.tree.clear();
         self.table.clear();
         self.hist.clear();
+        self.count_outside_bytes();
+    }
+
+    /// Tells the tree what the observation table and the histories hold,
+    /// so that one budget bounds all three (refreshed once per simulation
+    /// or replay: one adds at most `C_max` steps).
+    fn count_outside_bytes(&mut self) {
+        self.tree.outside_bytes = self.table.bytes() + self.hist.bytes();
+    }
+
+    /// Bytes counted against the memory budget.
+    pub(crate) fn used_bytes(&self) -> usize {
+        self.tree.used_bytes()
     }
 
     /// Runs fresh simulations from particles of `belief` until `budget` is
@@ -166,7 +199,7 @@ impl<P: Pomdp> SearchTree<P> {
         budget: Budget,
         rng: &mut Pcg64Mcg,
     ) -> u64 {
-        self.tree.set_max_nodes(cfg.max_nodes);
+        self.tree.set_budget(cfg.memory_bytes);
         self.refresh_root_actions(p, cfg, &belief[0]);
         let mut sims = 0u64;
         match budget {
@@ -215,10 +248,11 @@ impl<P: Pomdp> SearchTree<P> {
         rng: &mut Pcg64Mcg,
     ) {
         let gamma = p.discount();
-        // The history store is bounded like the tree (a quarter of its memory
-        // budget): once full, simulations still update the tree but are not
-        // stored, so a later grow replays only the stored ones.
-        let record = cfg.reuse && self.hist.len() < history_cap::<P::State>(cfg.max_nodes);
+        // The history store may take a quarter of the memory budget: once
+        // full, simulations still update the tree but are not stored, so a
+        // later grow replays only the stored ones.
+        self.count_outside_bytes();
+        let record = cfg.reuse && self.hist.bytes() < self.tree.budget() / 4;
         let start = if record { Some(s.clone()) } else { None };
         let steps_before = self.hist.actions.len();
         self.path.clear();
@@ -401,27 +435,37 @@ impl<P: Pomdp> SearchTree<P> {
             self.clear();
             return false;
         };
-        self.tree = self.tree.take_subtree(c);
+        self.tree.keep_subtree(c);
         self.cut_histories(p, a, oid);
         true
     }
 
     /// Algorithm 2 line 2: keeps the histories that went through `(a, o)`;
     /// their start state becomes the state after step 0, re-run with its
-    /// own seed, and their depth offset grows by one.
+    /// own seed, and their depth offset grows by one (in place).
     fn cut_histories(&mut self, p: &P, a: P::Action, oid: u32) {
-        let old = core::mem::take(&mut self.hist);
-        for i in 0..old.len() {
-            let (acts, obs) = old.steps(i);
-            if acts.first() != Some(&a) || obs[0] != oid {
+        let (mut kept, mut at) = (0usize, 0usize);
+        for i in 0..self.hist.len() {
+            let (f, n) = self.hist.span[i];
+            let (f, n) = (f as usize, n as usize);
+            if n == 0 || self.hist.actions[f] != a || self.hist.obs[f] != oid {
                 continue;
             }
-            let mut s = old.start[i].clone();
-            let _ = p.step(&mut s, a, &mut tree_step_rng(old.seed[i], old.offset[i]));
-            let steps = acts[1..].iter().copied().zip(obs[1..].iter().copied());
+            let (seed, offset) = (self.hist.seed[i], self.hist.offset[i]);
+            let mut s = self.hist.start[i].clone();
+            let _ = p.step(&mut s, a, &mut tree_step_rng(seed, offset));
+            let rollout = self.hist.rollout[i];
+            // Steps 1.. move down to `at` (<= f): copy_within keeps them
+            // intact where the ranges overlap.
+            self.hist.actions.copy_within(f + 1..f + n, at);
+            self.hist.obs.copy_within(f + 1..f + n, at);
             self.hist
-                .push(s, old.seed[i], old.offset[i] + 1, old.rollout[i], steps);
+                .set(kept, s, seed, offset + 1, rollout, (at, n - 1));
+            at += n - 1;
+            kept += 1;
         }
+        self.hist.truncate(kept, at);
+        self.count_outside_bytes();
     }
 
     /// The most visited child `(a, o)` of the root with `matches(o)`, if any;
@@ -474,40 +518,39 @@ impl<P: GrowingPomdp> SearchTree<P> {
         cfg: &PlannerConfig,
         add: Option<&P::Addition>,
     ) -> RebuildCounts {
-        let old = core::mem::take(&mut self.hist);
         let round = self.grow_round;
         self.grow_round += 1;
         self.tree.clear();
-        self.tree.set_max_nodes(cfg.max_nodes);
+        self.tree.set_budget(cfg.memory_bytes);
         let mut counts = RebuildCounts::default();
-        for i in 0..old.len() {
-            let mut s = old.start[i].clone();
+        // History `i` is rewritten in place, its steps from `at` on.
+        let mut at = 0usize;
+        for i in 0..self.hist.len() {
+            let mut s = self.hist.start[i].clone();
             if let Some(add) = add {
-                p.add_substates(&mut s, add, &mut addition_rng(old.seed[i], round));
+                p.add_substates(&mut s, add, &mut addition_rng(self.hist.seed[i], round));
             }
-            self.replay_history(p, &old, i, s, &mut counts);
-            self.insert_replay(p, cfg, &old, i, &mut counts);
+            self.replay_history(p, i, s, &mut counts);
+            self.count_outside_bytes();
+            self.insert_replay(p, cfg, i, &mut at, &mut counts);
         }
-        counts.replayed = old.len() as u64;
+        let n = self.hist.len();
+        self.hist.truncate(n, at);
+        self.count_outside_bytes();
+        counts.replayed = n as u64;
         counts
     }
 
     /// Algorithm 2 lines 4-8 for history `i`: replays its tree part from
     /// `s` into the scratch buffers (states before/after each step).
-    fn replay_history(
-        &mut self,
-        p: &P,
-        old: &Histories<P::State, P::Action>,
-        i: usize,
-        mut s: P::State,
-        counts: &mut RebuildCounts,
-    ) {
+    fn replay_history(&mut self, p: &P, i: usize, mut s: P::State, counts: &mut RebuildCounts) {
         self.replay_steps.clear();
         self.replay_states.clear();
         self.replay_states.push(s.clone());
-        let (acts, _) = old.steps(i);
+        let (seed, offset) = (self.hist.seed[i], self.hist.offset[i]);
+        let (acts, _) = self.hist.steps(i);
         for (j, &a) in acts.iter().enumerate() {
-            let mut rng = tree_step_rng(old.seed[i], old.offset[i] + j as u32);
+            let mut rng = tree_step_rng(seed, offset + j as u32);
             let (step, differs) = p.replay_step(&mut s, a, &mut rng);
             let obs_id = self.table.intern(&step.obs);
             counts.steps += 1;
@@ -534,11 +577,13 @@ impl<P: GrowingPomdp> SearchTree<P> {
         &mut self,
         p: &P,
         cfg: &PlannerConfig,
-        old: &Histories<P::State, P::Action>,
         i: usize,
+        at: &mut usize,
         counts: &mut RebuildCounts,
     ) {
         let gamma = p.discount();
+        let (seed, offset, rollout) =
+            (self.hist.seed[i], self.hist.offset[i], self.hist.rollout[i]);
         self.path.clear();
         let mut start = self.replay_states[0].clone();
         p.settle(&mut start);
@@ -547,7 +592,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
         // Depths count from the root the simulation was first run at (the
         // replayed states are that far from a real belief), so a replay lists
         // the actions its fresh run saw.
-        let depth_of = |j: usize| old.offset[i] + j as u32;
+        let depth_of = |j: usize| offset + j as u32;
         let mut h = ROOT;
         let mut j = 0usize;
         let (leaf, leaf_value, kept) = loop {
@@ -563,7 +608,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
                     let s = self.replay_states[j].clone();
                     self.expand(p, cfg, h, &s, depth_of(j));
                 }
-                break (h, old.rollout[i], j);
+                break (h, rollout, j);
             }
             if !self.tree.obs_nodes[h as usize].is_expanded() {
                 let s = self.replay_states[j].clone();
@@ -572,7 +617,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
             let st = self.replay_steps[j];
             let Some(ha) = self.tree.find_action(h, st.action) else {
                 counts.truncated += 1;
-                break (h, self.tail_return(j, old.rollout[i], gamma), j);
+                break (h, self.tail_return(j, rollout, gamma), j);
             };
             self.path.push((h, ha, st.reward));
             if st.differs {
@@ -594,11 +639,14 @@ impl<P: GrowingPomdp> SearchTree<P> {
             j += 1;
         };
         self.tree.backup(&self.path, leaf, leaf_value, gamma);
-        let steps = self.replay_steps[..kept]
-            .iter()
-            .map(|s| (s.action, s.obs_id));
+        let first = *at;
+        for st in &self.replay_steps[..kept] {
+            self.hist.actions[*at] = st.action;
+            self.hist.obs[*at] = st.obs_id;
+            *at += 1;
+        }
         self.hist
-            .push(start, old.seed[i], old.offset[i], leaf_value, steps);
+            .set(i, start, seed, offset, leaf_value, (first, kept));
     }
 
     /// Algorithm 5, ROLLOUT_NEW_OBJECTS, from step `j`: the replayed rewards
@@ -615,13 +663,6 @@ impl<P: GrowingPomdp> SearchTree<P> {
         }
         ret
     }
-}
-
-/// Most histories a tree stores: a quarter of the memory budget of
-/// `max_nodes` nodes ([`crate::config::BYTES_PER_NODE`] each), counting a
-/// history as its start state plus about 64 bytes of seeds, spans and steps.
-pub(crate) fn history_cap<S>(max_nodes: usize) -> usize {
-    max_nodes.saturating_mul(crate::config::BYTES_PER_NODE) / 4 / (core::mem::size_of::<S>() + 64)
 }
 
 #[cfg(test)]

@@ -49,6 +49,8 @@ pub struct PlanOutcome<A> {
     pub elapsed: Duration,
     /// Observation plus action nodes over all trees.
     pub tree_nodes: usize,
+    /// Bytes the trees take after this call ([`Planner::memory_bytes`]).
+    pub tree_bytes: usize,
     /// Root statistics per action.
     pub root: Vec<ActionValue<A>>,
 }
@@ -170,6 +172,7 @@ impl<P: Pomdp> Planner<P> {
             replayed,
             elapsed: started.elapsed(),
             tree_nodes,
+            tree_bytes: self.memory_bytes(),
             root,
         })
     }
@@ -309,6 +312,13 @@ impl<P: Pomdp> Planner<P> {
     /// Observation plus action nodes over all trees.
     pub fn tree_nodes(&self) -> usize {
         self.trees.iter().map(|t| t.tree.len()).sum()
+    }
+
+    /// Bytes the trees take as their memory budget counts them (nodes,
+    /// particle sets, observation tables, stored histories), over all
+    /// trees: what `PlannerConfig::memory_bytes` bounds per tree.
+    pub fn memory_bytes(&self) -> usize {
+        self.trees.iter().map(|t| t.used_bytes()).sum()
     }
 
     /// Stored histories over all trees (0 with reuse off).

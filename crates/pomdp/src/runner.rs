@@ -61,6 +61,9 @@ pub struct EpisodeResult {
     pub elapsed: Duration,
     /// Where the belief particles came from, summed over steps.
     pub belief: BeliefUpdate,
+    /// The most bytes the planner's trees took after a plan
+    /// ([`Planner::memory_bytes`], what `PlannerConfig::memory_bytes` bounds).
+    pub peak_tree_bytes: usize,
 }
 
 impl EpisodeResult {
@@ -127,6 +130,7 @@ pub fn run_episode_with<P: Pomdp, U: BeliefUpdater<P>>(
         let plan = planner.plan(&belief.particles, ep.budget, &mut plan_rng)?;
         out.sims += plan.sims;
         out.plan_time += plan.elapsed;
+        out.peak_tree_bytes = out.peak_tree_bytes.max(plan.tree_bytes);
         let step = problem.step(&mut state, plan.action, &mut world_rng);
         if out.record(step.reward, step.terminal, &mut discount, gamma) {
             break;

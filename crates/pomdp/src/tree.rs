@@ -10,10 +10,12 @@
 //! Observations are interned in two tables, observation -> id and
 //! id -> observation, as appendix G prescribes; the tree stores ids only.
 //!
-//! The arena is capped ([`Tree::set_max_nodes`], from
-//! `PlannerConfig::max_nodes`): once full, no node is created and
-//! simulations roll out from the frontier instead (see [`Tree::expand`] and
-//! [`Tree::child_or_insert`]).
+//! The arena has a memory budget ([`Tree::set_budget`], from
+//! `PlannerConfig::memory_bytes`) that counts its nodes, the capacity of
+//! its particle sets and what the owner reports for the observation table
+//! and the stored histories ([`Tree::outside_bytes`]): once full, no node is
+//! created and simulations roll out from the frontier instead (see
+//! [`Tree::expand`] and [`Tree::child_or_insert`]).
 
 use core::hash::Hash;
 use rustc_hash::FxHashMap;
@@ -64,6 +66,13 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
     pub(crate) fn clear(&mut self) {
         self.ids.clear();
         self.obs.clear();
+    }
+
+    /// Bytes the two tables hold: the hash table's buckets (entry plus one
+    /// control byte each, at its capacity) and the id -> observation list.
+    pub(crate) fn bytes(&self) -> usize {
+        self.ids.capacity() * (core::mem::size_of::<(O, u32)>() + 1)
+            + self.obs.capacity() * core::mem::size_of::<O>()
     }
 }
 
@@ -137,27 +146,23 @@ pub(crate) struct Tree<S, A> {
     pub(crate) obs_nodes: Vec<ObsNode<S>>,
     /// Action nodes.
     pub(crate) action_nodes: Vec<ActionNode<A>>,
-    /// Most nodes.
-    max_nodes: usize,
-    /// Most particles kept in all `B(h)` (from `max_nodes`, see [`Tree::set_max_nodes`]).
-    pub(crate) max_held: usize,
+    /// Bytes this tree and its owner's tables may take
+    /// (`PlannerConfig::memory_bytes`).
+    budget: usize,
     /// The frontier leaf handed out once the tree is full: never linked to
     /// a parent (so never found, re-rooted at or copied by a re-root) and
     /// never expanded; its counts and particles are never read. `NONE`
     /// until first needed.
     sink: u32,
-    /// Particles kept in the nodes through [`Tree::add_particle`].
-    held: usize,
+    /// Bytes of the particle sets `B(h)`, at their capacity.
+    particle_bytes: usize,
+    /// Bytes the owner holds beside the arena (observation table, stored
+    /// histories), reported by it so that one budget covers everything.
+    pub(crate) outside_bytes: usize,
 }
 
 /// The root's index.
 pub(crate) const ROOT: u32 = 0;
-
-/// Particles of type `S` that fill half the memory budget of a tree of
-/// `max_nodes` nodes.
-fn held_cap<S>(max_nodes: usize) -> usize {
-    max_nodes.saturating_mul(crate::config::BYTES_PER_NODE) / 2 / core::mem::size_of::<S>().max(1)
-}
 
 impl<S: Clone, A: Copy + Eq> Default for Tree<S, A> {
     fn default() -> Self {
@@ -166,39 +171,57 @@ impl<S: Clone, A: Copy + Eq> Default for Tree<S, A> {
 }
 
 impl<S: Clone, A: Copy + Eq> Tree<S, A> {
-    /// A tree with a bare root, capped at [`crate::config::DEFAULT_MAX_NODES`].
+    /// A tree with a bare root and the default budget,
+    /// [`crate::config::DEFAULT_TREE_BYTES`].
     pub(crate) fn new() -> Self {
         Self {
             obs_nodes: vec![ObsNode::new(NONE)],
             action_nodes: Vec::new(),
-            max_nodes: crate::config::DEFAULT_MAX_NODES,
-            max_held: held_cap::<S>(crate::config::DEFAULT_MAX_NODES),
+            budget: crate::config::DEFAULT_TREE_BYTES,
             sink: NONE,
-            held: 0,
+            particle_bytes: 0,
+            outside_bytes: 0,
         }
     }
 
-    /// Back to a bare root, keeping the arenas' capacity and the cap.
+    /// Back to a bare root, keeping the arenas' capacity and the budget.
     pub(crate) fn clear(&mut self) {
         self.obs_nodes.clear();
         self.action_nodes.clear();
         self.obs_nodes.push(ObsNode::new(NONE));
         self.sink = NONE;
-        self.held = 0;
+        self.particle_bytes = 0;
     }
 
-    /// Sets the cap on nodes, `PlannerConfig::max_nodes`, and with it the
-    /// cap on particles kept: as many as fill half of `max_nodes *
-    /// BYTES_PER_NODE` bytes. Lowering it below the current size creates
-    /// nothing more; nothing is freed.
-    pub(crate) fn set_max_nodes(&mut self, max_nodes: usize) {
-        self.max_nodes = max_nodes.max(1);
-        self.max_held = held_cap::<S>(self.max_nodes);
+    /// Sets the memory budget, `PlannerConfig::memory_bytes`. Lowering it
+    /// below what is used creates nothing more; nothing is freed.
+    pub(crate) fn set_budget(&mut self, bytes: usize) {
+        self.budget = bytes;
     }
 
-    /// Whether the cap is reached: no more nodes are created.
+    /// Bytes counted against the budget: nodes, particle sets (at their
+    /// capacity) and the owner's tables.
+    pub(crate) fn used_bytes(&self) -> usize {
+        self.obs_nodes.len() * core::mem::size_of::<ObsNode<S>>()
+            + self.action_nodes.len() * core::mem::size_of::<ActionNode<A>>()
+            + self.particle_bytes
+            + self.outside_bytes
+    }
+
+    /// Whether `extra` more bytes fit in the budget.
+    #[inline]
+    pub(crate) fn fits(&self, extra: usize) -> bool {
+        self.used_bytes() + extra <= self.budget
+    }
+
+    /// The budget, in bytes.
+    pub(crate) fn budget(&self) -> usize {
+        self.budget
+    }
+
+    /// Whether the budget is spent: no more observation nodes are created.
     pub(crate) fn is_full(&self) -> bool {
-        self.len() >= self.max_nodes
+        !self.fits(core::mem::size_of::<ObsNode<S>>())
     }
 
     /// The frontier leaf of a full tree (see [`Tree::child_or_insert`]).
@@ -234,7 +257,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// dropped (their nodes stay in the arena, unreachable, until the next
     /// re-root compacts it) and new ones start fresh.
     ///
-    /// The node cap: a fresh expansion that would pass `max_nodes` does
+    /// The budget: a fresh expansion whose action nodes do not fit does
     /// nothing, so `h` stays a leaf and the simulation that reached it rolls
     /// out from there (the caller's `!is_expanded()` branch), as POMCP does
     /// at any new leaf. The root is always expanded and re-expansions (the
@@ -251,7 +274,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         let first = self.action_nodes.len() as u32;
         // Fresh nodes (every expansion inside a simulation) skip the lookup.
         let re_expanding = self.obs_nodes[h as usize].is_expanded();
-        let over_cap = self.len() + legal.len() > self.max_nodes;
+        let over_cap = !self.fits(legal.len() * core::mem::size_of::<ActionNode<A>>());
         if h == self.sink || (!re_expanding && h != ROOT && over_cap) {
             return;
         }
@@ -324,10 +347,10 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     }
 
     /// Adds `s` to `B(h)` unless it holds `cap` particles already, or the
-    /// tree's particles fill half its memory budget (a tree at its node cap
-    /// would otherwise go on filling its nodes' sets: object-search
-    /// particles are 1,920 bytes, 40 times a node), or `h` is the frontier
-    /// leaf. Nodes visited early, near the root (the next roots), fill
+    /// set's growth would take the particles past half the memory budget or
+    /// the tree past all of it (a full tree would otherwise go on filling
+    /// its nodes' sets: an object-search particle is about 40 times a
+    /// node), or `h` is the frontier leaf. Nodes visited early, near the root (the next roots), fill
     /// first; only a root's particles are ever read (after a re-root).
     #[inline]
     pub(crate) fn add_particle(&mut self, h: u32, s: &S, cap: usize) {
@@ -340,14 +363,27 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// long budget outgrew its memory budget.
     #[inline]
     pub(crate) fn add_particle_with(&mut self, h: u32, cap: usize, make: impl FnOnce() -> S) {
-        if h == self.sink || self.held >= self.max_held {
+        if h == self.sink {
+            return;
+        }
+        let size = core::mem::size_of::<S>();
+        let p = &self.obs_nodes[h as usize].particles;
+        if p.len() >= cap {
+            return;
+        }
+        // A full set doubles (at least 4 slots): charge what it will hold.
+        let growth = if p.len() < p.capacity() {
+            0
+        } else {
+            p.capacity().max(4) * size
+        };
+        if growth > 0 && (self.particle_bytes + growth > self.budget / 2 || !self.fits(growth)) {
             return;
         }
         let p = &mut self.obs_nodes[h as usize].particles;
-        if p.len() < cap {
-            p.push(make());
-            self.held += 1;
-        }
+        let before = p.capacity();
+        p.push(make());
+        self.particle_bytes += (p.capacity() - before) * size;
     }
 
     /// Monte Carlo backup of one simulation (Algorithm 4 lines 12-15):
@@ -375,74 +411,116 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         }
     }
 
-    /// A copy of the subtree under `h` as a new tree rooted at `h`; the
-    /// particles are moved out of `self` (which is about to be dropped).
-    pub(crate) fn take_subtree(&mut self, h: u32) -> Self {
-        let mut out = Tree {
-            obs_nodes: Vec::new(),
-            action_nodes: Vec::new(),
-            max_nodes: self.max_nodes,
-            max_held: self.max_held,
-            sink: NONE,
-            held: 0,
-        };
-        self.copy_linked(h, &mut out);
-        out.held = out.obs_nodes.iter().map(|n| n.particles.len()).sum();
-        out
+    /// Keeps only the subtree under `h`, which becomes the root (a
+    /// re-root), compacting both arenas in place: a copy would hold the old
+    /// and the new tree at once, twice the nodes at the moment memory is
+    /// fullest. Every node was created after its parent, so the subtree's
+    /// nodes keep their order and each moves down (never up); `h`, the
+    /// first of them, lands at index 0. Particles move with their node.
+    pub(crate) fn keep_subtree(&mut self, h: u32) {
+        let (obs_map, act_map) = self.subtree_maps(h);
+        debug_assert_eq!(
+            obs_map[h as usize], ROOT,
+            "a node older than the new root was kept"
+        );
+        for (i, &j) in obs_map.iter().enumerate() {
+            if j == NONE {
+                continue;
+            }
+            // Slot j < i holds a dropped node or one already moved: swap.
+            self.obs_nodes.swap(i, j as usize);
+            let n = &mut self.obs_nodes[j as usize];
+            n.first_action = remap(&act_map, n.first_action);
+            n.next_sibling = remap(&obs_map, n.next_sibling);
+        }
+        for (i, &j) in act_map.iter().enumerate() {
+            if j == NONE {
+                continue;
+            }
+            self.action_nodes.swap(i, j as usize);
+            let an = &mut self.action_nodes[j as usize];
+            an.first_child = remap(&obs_map, an.first_child);
+        }
+        let kept = |m: &[u32]| m.iter().filter(|&&j| j != NONE).count();
+        self.obs_nodes.truncate(kept(&obs_map));
+        self.action_nodes.truncate(kept(&act_map));
+        let root = &mut self.obs_nodes[ROOT as usize];
+        (root.obs_id, root.next_sibling) = (NONE, NONE);
+        self.sink = NONE;
+        self.reverse_children();
+        self.particle_bytes = self
+            .obs_nodes
+            .iter()
+            .map(|n| n.particles.capacity() * core::mem::size_of::<S>())
+            .sum();
     }
 
-    fn copy_linked(&mut self, h: u32, out: &mut Self) {
-        // Iterative DFS with an explicit stack of (old obs, new obs).
-        let mut root = ObsNode::new(NONE);
-        root.visits = self.obs_nodes[h as usize].visits;
-        out.obs_nodes.push(root);
-        let mut stack: Vec<(u32, u32)> = vec![(h, 0)];
-        while let Some((old, new)) = stack.pop() {
-            let range = self.actions_of(old);
-            if self.obs_nodes[old as usize].is_expanded() {
-                let first = out.action_nodes.len() as u32;
-                out.obs_nodes[new as usize].first_action = first;
-                out.obs_nodes[new as usize].n_actions = range.len() as u32;
-                for ha in range.clone() {
-                    let mut an = self.action_nodes[ha as usize].clone();
-                    an.first_child = NONE;
-                    out.action_nodes.push(an);
-                }
-            }
-            for (k, ha) in range.enumerate() {
-                let new_ha = out.obs_nodes[new as usize].first_action + k as u32;
+    /// New indices of the subtree under `h` (`NONE`: dropped), in arena
+    /// order, for observation and action nodes.
+    fn subtree_maps(&self, h: u32) -> (Vec<u32>, Vec<u32>) {
+        let mut obs_map = vec![NONE; self.obs_nodes.len()];
+        let mut act_map = vec![NONE; self.action_nodes.len()];
+        let mut stack = vec![h];
+        obs_map[h as usize] = 0;
+        while let Some(o) = stack.pop() {
+            for ha in self.actions_of(o) {
+                act_map[ha as usize] = 0;
                 let mut c = self.action_nodes[ha as usize].first_child;
                 while c != NONE {
-                    let src = &self.obs_nodes[c as usize];
-                    let mut node = ObsNode::new(src.obs_id);
-                    node.visits = src.visits;
-                    let next = src.next_sibling;
-                    let idx = out.obs_nodes.len() as u32;
-                    node.next_sibling = out.action_nodes[new_ha as usize].first_child;
-                    out.action_nodes[new_ha as usize].first_child = idx;
-                    out.obs_nodes.push(node);
-                    stack.push((c, idx));
-                    c = next;
+                    obs_map[c as usize] = 0;
+                    stack.push(c);
+                    c = self.obs_nodes[c as usize].next_sibling;
                 }
             }
-            out.obs_nodes[new as usize].particles =
-                core::mem::take(&mut self.obs_nodes[old as usize].particles);
+        }
+        for map in [&mut obs_map, &mut act_map] {
+            for (k, j) in map.iter_mut().filter(|j| **j != NONE).enumerate() {
+                *j = k as u32;
+            }
+        }
+        (obs_map, act_map)
+    }
+
+    /// Reverses every action node's list of children: the order a re-root
+    /// by copying left (it prepended each copied child), kept so that ties
+    /// between children (`advance_where`) and the order of their particles
+    /// fall as in every measured run.
+    fn reverse_children(&mut self) {
+        for ha in 0..self.action_nodes.len() {
+            let (mut prev, mut c) = (NONE, self.action_nodes[ha].first_child);
+            while c != NONE {
+                let next = self.obs_nodes[c as usize].next_sibling;
+                self.obs_nodes[c as usize].next_sibling = prev;
+                (prev, c) = (c, next);
+            }
+            self.action_nodes[ha].first_child = prev;
         }
     }
+}
+
+/// `i`'s new index under `map`, `NONE` staying `NONE`.
+#[inline]
+fn remap(map: &[u32], i: u32) -> u32 {
+    if i == NONE { NONE } else { map[i as usize] }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::mem::size_of;
 
     #[test]
     fn a_full_tree_creates_no_node_and_hands_out_the_frontier_leaf() {
+        let (obs, act) = (size_of::<ObsNode<u8>>(), size_of::<ActionNode<u8>>());
         let mut t: Tree<u8, u8> = Tree::new();
-        t.set_max_nodes(6);
+        t.set_budget(3 * obs + 3 * act);
         t.expand(ROOT, &[0, 1, 2], &[], 0, 0.0); // root + 3 action nodes
         let c0 = t.child_or_insert(0, 7);
         t.child_or_insert(1, 7);
-        assert_eq!((t.len(), t.is_full()), (6, true));
+        assert_eq!(
+            (t.len(), t.is_full(), t.used_bytes()),
+            (6, true, t.budget())
+        );
         // Expanding a leaf would pass the cap: it stays a leaf (a rollout start).
         t.expand(c0, &[0, 1, 2], &[], 0, 0.0);
         assert!(!t.obs_nodes[c0 as usize].is_expanded());
@@ -450,7 +528,7 @@ mod tests {
         let sink = t.child_or_insert(2, 9);
         assert_eq!(t.child_or_insert(0, 8), sink);
         assert_eq!(t.find_child(2, 9), None);
-        assert_eq!(t.len(), 7, "the cap plus the one frontier leaf");
+        assert_eq!(t.len(), 7, "the budget's nodes plus the one frontier leaf");
         t.expand(sink, &[0, 1], &[], 0, 0.0);
         assert!(!t.obs_nodes[sink as usize].is_expanded());
         t.add_particle(sink, &5, 100);
@@ -462,25 +540,41 @@ mod tests {
         // The root's actions can always be refreshed.
         t.expand(ROOT, &[0, 1, 2, 3], &[], 0, 0.0);
         assert_eq!(t.actions_of(ROOT).len(), 4);
-        // A re-root keeps the cap and drops the frontier leaf.
-        let sub = t.take_subtree(c0);
-        assert_eq!((sub.max_nodes, sub.len()), (6, 1));
+        // A re-root keeps the budget and drops the frontier leaf.
+        t.keep_subtree(c0);
+        assert_eq!((t.budget(), t.len()), (3 * obs + 3 * act, 1));
     }
 
     #[test]
     fn particles_kept_fill_at_most_half_the_budget() {
-        // 1 KiB particles: 10 nodes * 512 B / 2 = 2560 B, two particles.
+        // 1 KiB particles, half of 20,000 B for them: the set grows to 4
+        // slots (4,096 B), then 8 (8,192 B); 16 would pass 10,000 B.
         let mut t: Tree<[u8; 1024], u8> = Tree::new();
-        t.set_max_nodes(10);
+        t.set_budget(20_000);
         t.expand(ROOT, &[0], &[], 0, 0.0);
         let c = t.child_or_insert(0, 1);
         for _ in 0..50 {
             t.add_particle(c, &[0; 1024], 1000);
         }
-        assert_eq!(t.obs_nodes[c as usize].particles.len(), 2);
+        assert_eq!(t.obs_nodes[c as usize].particles.len(), 8);
+        assert_eq!(t.particle_bytes, 8 * 1024);
         // A re-root counts what the subtree holds.
-        let mut sub = t.take_subtree(c);
-        sub.add_particle(ROOT, &[0; 1024], 1000);
-        assert_eq!(sub.obs_nodes[0].particles.len(), 2);
+        t.keep_subtree(c);
+        assert_eq!(t.particle_bytes, 8 * 1024);
+        t.add_particle(ROOT, &[0; 1024], 1000);
+        assert_eq!(t.obs_nodes[0].particles.len(), 8);
+    }
+
+    #[test]
+    fn the_owners_tables_count_against_the_same_budget() {
+        let mut t: Tree<u8, u8> = Tree::new();
+        t.set_budget(10_000);
+        t.expand(ROOT, &[0], &[], 0, 0.0);
+        assert!(!t.is_full());
+        t.outside_bytes = 10_000;
+        assert!(t.is_full());
+        assert_eq!(t.child_or_insert(0, 1), t.sink());
+        t.add_particle(ROOT, &1, 1000);
+        assert!(t.obs_nodes[ROOT as usize].particles.is_empty());
     }
 }

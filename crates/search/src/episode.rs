@@ -150,7 +150,7 @@ pub struct EpisodeConfig {
     #[serde(default = "particle_depth_default")]
     pub particle_depth: u32,
     /// Memory budget of the search trees (MiB, all threads together): it
-    /// sets [`PlannerConfig::max_nodes`] at [`pomdp::BYTES_PER_NODE`] a node.
+    /// sets [`PlannerConfig::memory_bytes`], split over the threads' trees.
     #[serde(default = "memory_mib_default")]
     pub memory_mib: u64,
 }
@@ -235,10 +235,10 @@ impl EpisodeConfig {
         }
     }
 
-    /// Nodes per tree that `memory_mib` pays for, shared by the threads' trees.
-    pub fn max_nodes(&self) -> usize {
+    /// Bytes per tree of `memory_mib`, shared by the threads' trees.
+    pub fn tree_bytes(&self) -> usize {
         let bytes = (self.memory_mib as usize).saturating_mul(1 << 20);
-        (bytes / pomdp::BYTES_PER_NODE / self.threads.max(1)).max(1)
+        (bytes / self.threads.max(1)).max(pomdp::MIN_TREE_BYTES)
     }
 
     /// The planner configuration this episode configuration implies.
@@ -269,7 +269,7 @@ impl EpisodeConfig {
             count_replayed: true,
             lazy_expansion: self.lazy_expansion,
             particle_depth: self.particle_depth,
-            max_nodes: self.max_nodes(),
+            memory_bytes: self.tree_bytes(),
         }
     }
 }
@@ -324,6 +324,10 @@ pub struct StepLog {
     pub sims: u64,
     pub replayed: u64,
     pub tree_nodes: usize,
+    /// Bytes the search trees took after planning, as their memory budget
+    /// (`memory_mib`) counts them.
+    #[serde(default)]
+    pub tree_bytes: usize,
     pub seen: Vec<SeenObject>,
     pub removed: Option<bool>,
     /// Share of particles per target hypothesis ("guess", "object_i", "unknown").
@@ -665,6 +669,7 @@ impl<'s> Loop<'s> {
             sims: plan.sims,
             replayed: plan.replayed,
             tree_nodes: plan.tree_nodes,
+            tree_bytes: plan.tree_bytes,
             seen: obs
                 .objects
                 .iter()
@@ -841,17 +846,17 @@ impl ObjStateView {
 mod tests {
     use super::*;
 
-    /// `memory_mib` pays for `max_nodes` at 512 bytes a node, shared by the
-    /// threads' trees; the default is the planner's own 2 GiB.
+    /// `memory_mib` is shared by the threads' trees; the default is the
+    /// planner's own 2 GiB.
     #[test]
-    fn the_memory_budget_sets_the_node_cap_per_tree() {
+    fn the_memory_budget_is_split_over_the_trees() {
         let cfg = EpisodeConfig::default();
-        assert_eq!(cfg.planner_config().max_nodes, pomdp::DEFAULT_MAX_NODES);
+        assert_eq!(cfg.planner_config().memory_bytes, pomdp::DEFAULT_TREE_BYTES);
         let cfg = EpisodeConfig {
             memory_mib: 512,
             threads: 2,
             ..EpisodeConfig::default()
         };
-        assert_eq!(cfg.planner_config().max_nodes, 512 * 1024 * 1024 / 512 / 2);
+        assert_eq!(cfg.planner_config().memory_bytes, 512 * 1024 * 1024 / 2);
     }
 }

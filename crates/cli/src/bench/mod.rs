@@ -97,6 +97,10 @@ pub struct BenchArgs {
     /// its second).
     #[arg(long)]
     eager_expansion: bool,
+    /// Memory budget of the search trees in MiB, shared by the threads'
+    /// trees (default 2048): nodes, particle sets and stored histories.
+    #[arg(long)]
+    memory_mib: Option<u64>,
     /// Print JSON lines instead of text.
     #[arg(long)]
     json: bool,
@@ -121,6 +125,9 @@ struct Point {
     prior_fallbacks: usize,
     wall_s: f64,
     peak_mib: f64,
+    /// The most the planner's trees took after a plan, as their memory
+    /// budget counts them (MiB).
+    tree_mib: f64,
 }
 
 /// Refuses flags outside the bounds that `run` and scene files obey
@@ -143,6 +150,9 @@ fn check_flags(args: &BenchArgs) -> anyhow::Result<()> {
     limits::threads("jobs", args.jobs as u64).map_err(flag("jobs"))?;
     if let Some(n) = args.steps {
         limits::max_steps(n as u64).map_err(flag("steps"))?;
+    }
+    if let Some(m) = args.memory_mib {
+        limits::memory_mib(m).map_err(flag("memory-mib"))?;
     }
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
@@ -240,6 +250,9 @@ fn bench<P: Pomdp + Send + 'static>(
         lazy_expansion: !args.eager_expansion,
         prior_count: args.prior_count,
         prior_value: args.prior_value.unwrap_or(default_prior),
+        memory_bytes: args.memory_mib.map_or(pomdp::DEFAULT_TREE_BYTES, |m| {
+            (m as usize).saturating_mul(1 << 20) / args.threads.max(1)
+        }),
         ..Default::default()
     };
     cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -364,8 +377,10 @@ fn episodes<P: Pomdp + Send + 'static>(
     let mut steps = RunningStats::new();
     let mut all = Vec::new();
     let (mut sims, mut plan_time, mut prior) = (0u64, Duration::ZERO, 0usize);
+    let mut tree_bytes = 0usize;
     for r in results {
         let r = r?;
+        tree_bytes = tree_bytes.max(r.peak_tree_bytes);
         disc.push(r.discounted_return);
         undisc.push(r.undiscounted_return);
         steps.push(r.steps as f64);
@@ -396,7 +411,12 @@ fn episodes<P: Pomdp + Send + 'static>(
         prior_fallbacks: prior,
         wall_s: started.elapsed().as_secs_f64(),
         peak_mib: peak_mib(),
+        tree_mib: mib(tree_bytes),
     })
+}
+
+fn mib(bytes: usize) -> f64 {
+    bytes as f64 / f64::from(1 << 20)
 }
 
 /// Raw planning speed: `episodes` plans of `budget` from the initial belief,
@@ -412,13 +432,14 @@ fn throughput<P: Pomdp + Send + 'static>(
     let belief = Belief::from_prior(&**problem, args.particles, &mut rng);
     let mut planner =
         Planner::new(problem.clone(), cfg.clone()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (mut sims, mut time) = (0u64, Duration::ZERO);
+    let (mut sims, mut time, mut tree_bytes) = (0u64, Duration::ZERO, 0usize);
     let bar = progress(args.episodes);
     for _ in 0..args.episodes {
         planner.reset();
         let out = planner
             .plan(&belief.particles, budget, &mut rng)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        tree_bytes = tree_bytes.max(out.tree_bytes);
         sims += out.sims;
         time += out.elapsed;
         bar.inc(1);
@@ -444,6 +465,7 @@ fn throughput<P: Pomdp + Send + 'static>(
         prior_fallbacks: 0,
         wall_s: started.elapsed().as_secs_f64(),
         peak_mib: peak_mib(),
+        tree_mib: mib(tree_bytes),
     })
 }
 
@@ -467,12 +489,12 @@ fn report(p: &Point, args: &BenchArgs) {
         );
     } else if args.throughput {
         println!(
-            "{} [{}] {}: {:.0} simulations/s ({} threads), peak memory {:.1} MiB",
-            p.problem, p.knowledge, p.budget, p.sims_per_sec, p.threads, p.peak_mib
+            "{} [{}] {}: {:.0} simulations/s ({} threads), peak memory {:.1} MiB (trees {:.1} MiB)",
+            p.problem, p.knowledge, p.budget, p.sims_per_sec, p.threads, p.peak_mib, p.tree_mib
         );
     } else {
         println!(
-            "{} [{}] {} x {} episodes (c = {}, {} threads): discounted return {:.2} ± {:.2} (95 % CI), median {:.2}, undiscounted {:.2}, mean steps {:.1}, {:.0} simulations/s, peak memory {:.1} MiB, {:.1} s",
+            "{} [{}] {} x {} episodes (c = {}, {} threads): discounted return {:.2} ± {:.2} (95 % CI), median {:.2}, undiscounted {:.2}, mean steps {:.1}, {:.0} simulations/s, peak memory {:.1} MiB (trees {:.1} MiB), {:.1} s",
             p.problem,
             p.knowledge,
             p.budget,
@@ -486,6 +508,7 @@ fn report(p: &Point, args: &BenchArgs) {
             p.mean_steps,
             p.sims_per_sec,
             p.peak_mib,
+            p.tree_mib,
             p.wall_s
         );
     }

@@ -109,6 +109,10 @@ fn replay_without_addition_reproduces_the_tree() {
     assert_eq!(stats.histories_truncated, 0);
     assert_eq!(stats.differs_share, 0.0);
     assert_eq!(planner.snapshot(0).expect("tree 0"), before);
+    // The histories were rewritten in place: replaying them again still
+    // gives the same tree.
+    planner.replay(None);
+    assert_eq!(planner.snapshot(0).expect("tree 0"), before);
 }
 
 #[test]
@@ -276,22 +280,29 @@ fn growth_can_repeat_and_keeps_fresh_histories() {
 fn the_history_store_is_capped_with_the_tree() {
     // A budget of 1e12 simulations must not grow the stored histories
     // without bound: they stop at a quarter of the tree's memory budget.
-    let max_nodes = 64;
-    let cap = crate::mcts::history_cap::<Lamps>(max_nodes);
-    assert!(cap > 0 && cap < 300, "cap {cap}");
+    let memory_bytes = 16 * 1024;
     let cfg = PlannerConfig {
-        max_nodes,
+        memory_bytes,
         ..reuse_cfg()
     };
     let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
     planner
         .plan(&belief(100, 1), Budget::Sims(300), &mut rng_from_seed(1))
         .unwrap();
+    let stored = planner.histories();
+    assert!(stored > 20 && stored < 300, "{stored} histories stored");
+    // The last one stored may pass the quarter by its own size.
+    let one = core::mem::size_of::<Lamps>() + 28 + 20 * (core::mem::size_of::<LampAction>() + 4);
+    let bytes = planner.trees[0].hist.bytes();
+    assert!(
+        bytes <= memory_bytes / 4 + one,
+        "{bytes} bytes of histories"
+    );
     let stats = planner.grow(&AddLamps {
         count: 1,
         blockers: None,
     });
-    assert_eq!(stats.histories_replayed, cap as u64);
+    assert_eq!(stats.histories_replayed, stored as u64);
 }
 
 #[test]
@@ -421,17 +432,18 @@ fn grow_is_deterministic_on_two_threads() {
     assert_eq!(a, run());
 }
 
-/// `max_nodes` bounds what a planner grows under a budget far above it,
-/// and the planner goes on simulating (rollouts from the frontier).
+/// `memory_bytes` bounds what a planner grows under a budget far above it
+/// (nodes, particles, histories and observations together), and the planner
+/// goes on simulating (rollouts from the frontier).
 #[test]
 fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
     let belief = Belief::from_prior(&LampsProblem, 200, &mut rng_from_seed(1)).particles;
-    let plan = |max_nodes: usize, reuse: bool| {
+    let plan = |memory_bytes: usize, reuse: bool| {
         let cfg = PlannerConfig {
             exploration: 20.0,
             max_depth: 20,
             reuse,
-            max_nodes,
+            memory_bytes,
             ..Default::default()
         };
         let mut p = Planner::new(Arc::new(LampsProblem), cfg).expect("valid");
@@ -440,29 +452,41 @@ fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
             .expect("plans");
         (p, out)
     };
-    let (_, free) = plan(crate::config::DEFAULT_MAX_NODES, false);
-    // (1814 nodes with lazy expansion, 3000-odd without.)
-    assert!(free.tree_nodes > 1_500, "uncapped: {}", free.tree_nodes);
+    let (free, _) = plan(crate::config::DEFAULT_TREE_BYTES, false);
+    let free_bytes = free.memory_bytes();
+    assert!(free_bytes > 100_000, "uncapped: {free_bytes} bytes");
+    let budget = 20_000;
+    // Beyond the budget: the frontier leaf and one refresh of the root's
+    // actions, which always happen.
+    let slack = 64 + 16 * 48;
     for reuse in [false, true] {
-        let (mut p, out) = plan(500, reuse);
+        let (mut p, out) = plan(budget, reuse);
         assert_eq!(out.sims, 20_000);
-        // The cap, the frontier leaf and one refresh of the root's actions.
-        assert!(out.tree_nodes <= 500 + 1 + 16, "{}", out.tree_nodes);
+        assert!(
+            p.memory_bytes() <= budget + slack,
+            "{} bytes",
+            p.memory_bytes()
+        );
+        assert!(p.memory_bytes() > budget / 2, "{} bytes", p.memory_bytes());
         let root_visits: u64 = out.root.iter().map(|a| a.visits).sum();
         // Every simulation but the first (which expands the root and
         // rolls out) backs up through a root action.
         assert_eq!(root_visits, 19_999);
         if reuse {
-            // Replaying the stored histories into a new tree respects the cap too.
+            assert!(p.histories() > 0);
+            // Replaying the stored histories into a new tree respects the
+            // budget too, particles the replays put back included.
             p.grow(&AddLamps {
                 count: 1,
                 blockers: None,
             });
-            assert!(p.tree_nodes() <= 500 + 1 + 16, "{}", p.tree_nodes());
-            // ... and so do the particles the replays put back.
+            assert!(
+                p.memory_bytes() <= budget + slack,
+                "{} bytes",
+                p.memory_bytes()
+            );
             let t = &p.trees[0].tree;
             let held: usize = t.obs_nodes.iter().map(|n| n.particles.len()).sum();
-            assert!(held <= t.max_held, "{held} particles, cap {}", t.max_held);
             assert!(held > 0);
         }
     }
