@@ -94,7 +94,7 @@ pub struct SolverArgs {
     #[arg(long = "particle-depth")]
     pub particle_depth: Option<u32>,
     /// Memory budget of the search trees in MiB, whatever the time or
-    /// simulation budget (default 2048, or the scene's `[solver] memory_mib`).
+    /// simulation budget (default 640, or the scene's `[solver] memory_mib`).
     #[arg(long = "memory-mib")]
     pub memory_mib: Option<u64>,
 }

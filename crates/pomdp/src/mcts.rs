@@ -270,7 +270,7 @@ impl<P: Pomdp> SearchTree<P> {
                 }
                 // Without lazy expansion a node is expanded at its first
                 // visit, which rolls out; with it, the second visit expands
-                // and descends like any later one (unless the node cap left
+                // and descends like any later one (unless the memory budget left
                 // it without actions).
                 let descend = cfg.lazy_expansion
                     && !first_visit

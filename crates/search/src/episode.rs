@@ -185,10 +185,17 @@ impl Default for EpisodeConfig {
             seed: 0,
             lazy_expansion: false,
             particle_depth: u32::MAX,
-            memory_mib: (pomdp::DEFAULT_TREE_BYTES >> 20) as u64,
+            memory_mib: MEMORY_MIB_DEFAULT,
         }
     }
 }
+
+/// Default memory budget of the object search's trees (MiB): the planner's
+/// share of a robot computer that also runs perception, and what keeps the
+/// whole process near 1 GiB at 10 s per step on hidden_3 (docs/results.md,
+/// "Memory per simulation"). Budgets of a few thousand simulations per step
+/// never reach it.
+pub const MEMORY_MIB_DEFAULT: u64 = 640;
 
 impl EpisodeConfig {
     /// Applies a scene's `[reward]` and `[solver]` overrides.
@@ -846,12 +853,11 @@ impl ObjStateView {
 mod tests {
     use super::*;
 
-    /// `memory_mib` is shared by the threads' trees; the default is the
-    /// planner's own 2 GiB.
+    /// `memory_mib` is shared by the threads' trees.
     #[test]
     fn the_memory_budget_is_split_over_the_trees() {
         let cfg = EpisodeConfig::default();
-        assert_eq!(cfg.planner_config().memory_bytes, pomdp::DEFAULT_TREE_BYTES);
+        assert_eq!(cfg.planner_config().memory_bytes, 640 << 20);
         let cfg = EpisodeConfig {
             memory_mib: 512,
             threads: 2,

@@ -64,7 +64,7 @@ pub const MAX_TIME_MS: u64 = 600_000;
 /// Most belief particles. A particle of the object search is 1,920 bytes,
 /// so a million is 1.9 GB; `1e8` aborted the process on allocation.
 pub const MAX_PARTICLES: u64 = 1_000_000;
-/// Most search threads (root-parallel trees, each up to its node cap) or
+/// Most search threads (root-parallel trees, sharing the memory budget) or
 /// parallel episodes.
 pub const MAX_THREADS: u64 = 256;
 /// Longest episode (steps). MODEL.md uses 50.

@@ -1,5 +1,5 @@
 //! The planner's tests, on the lamps problem: re-rooting, tree reuse
-//! (replay, growth, the belief-difference term), budgets, the node cap and
+//! (replay, growth, the belief-difference term), budgets, the memory budget and
 //! determinism across thread counts.
 
 use crate::belief::Belief;
