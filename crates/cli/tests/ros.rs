@@ -204,23 +204,45 @@ impl Ros {
 
     /// Runs a ROS tool with a time limit (killed after `secs`), returns stdout+stderr.
     fn tool(&self, args: &[&str], secs: u64) -> String {
-        let mut c = self.cmd(args[0]);
-        c.args(&args[1..])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        let mut child = c.spawn().unwrap_or_else(|e| panic!("{}: {e}", args[0]));
+        self.tools(&[(args, secs)]).remove(0)
+    }
+
+    /// Runs several ROS tools at once (each a Python start-up of about a
+    /// second), each with its time limit in seconds; their stdout+stderr in
+    /// order.
+    fn tools(&self, each: &[(&[&str], u64)]) -> Vec<String> {
+        let children: Vec<(Child, u64)> = each
+            .iter()
+            .map(|&(args, secs)| {
+                let mut c = self.cmd(args[0]);
+                c.args(&args[1..])
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::piped());
+                (
+                    c.spawn().unwrap_or_else(|e| panic!("{}: {e}", args[0])),
+                    secs,
+                )
+            })
+            .collect();
         let t = Instant::now();
-        while child.try_wait().ok().flatten().is_none() && t.elapsed() < Duration::from_secs(secs) {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        if child.try_wait().ok().flatten().is_none() {
-            // rostopic hz prints its figures on SIGINT, as on Ctrl-C
-            let _ = signal(&child, "INT");
-            std::thread::sleep(Duration::from_millis(300));
-            let _ = child.kill();
-        }
-        let o = child.wait_with_output().expect("tool output");
-        format!("{}{}", text(&o.stdout), text(&o.stderr))
+        children
+            .into_iter()
+            .map(|(mut child, secs)| {
+                while child.try_wait().ok().flatten().is_none()
+                    && t.elapsed() < Duration::from_secs(secs)
+                {
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                if child.try_wait().ok().flatten().is_none() {
+                    // rostopic hz prints its figures on SIGINT, as on Ctrl-C
+                    let _ = signal(&child, "INT");
+                    std::thread::sleep(Duration::from_millis(300));
+                    let _ = child.kill();
+                }
+                let o = child.wait_with_output().expect("tool output");
+                format!("{}{}", text(&o.stdout), text(&o.stderr))
+            })
+            .collect()
     }
 }
 
@@ -259,51 +281,7 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     ros.sim("hidden_1", 3, &["--time-scale", "0.02"]);
     // Our md5 sums are the ROS tools' (Debian's packages; control_msgs is
     // not packaged: its sums are checked against the published ones in the crate).
-    for t in [
-        "sensor_msgs/Image",
-        "sensor_msgs/CameraInfo",
-        "tf2_msgs/TFMessage",
-        "move_base_msgs/MoveBaseActionGoal",
-        "move_base_msgs/MoveBaseActionResult",
-        "visualization_msgs/MarkerArray",
-        "geometry_msgs/PoseStamped",
-    ] {
-        let out = ros.tool(&["rosmsg", "md5", t], 20);
-        let ours = gpomcp_ros_md5(t);
-        assert_eq!(out.trim(), ours, "rosmsg md5 {t}");
-    }
-    let hz = ros.tool(
-        &["rostopic", "hz", "/head_camera/depth_registered/image_raw"],
-        4,
-    );
-    let rate: f64 = hz
-        .lines()
-        .rev()
-        .filter_map(|l| l.trim().strip_prefix("average rate: "))
-        .filter_map(|v| v.trim().parse().ok())
-        .next()
-        .unwrap_or_else(|| panic!("rostopic hz printed no rate: {hz}"));
-    assert!(
-        (10.0..=20.0).contains(&rate),
-        "depth at {rate} Hz, expected about 15: {hz}"
-    );
-    let echo = ros.tool(
-        &[
-            "rostopic",
-            "echo",
-            "-n",
-            "1",
-            "--noarr",
-            "/head_camera/depth_registered/image_raw",
-        ],
-        20,
-    );
-    assert!(
-        echo.contains("encoding: \"32FC1\"")
-            && echo.contains("frame_id: \"head_camera_rgb_optical_frame\""),
-        "{echo}"
-    );
-    // Record the episode.
+    // Record the episode (rosbag subscribes while the tools below run).
     let bag = ros.home.join("episode.bag");
     let mut rec = ros.cmd("rosbag");
     rec.args([
@@ -322,7 +300,62 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     .stderr(Stdio::null());
     let rec = rec.spawn().expect("rosbag record starts");
     ros.procs.0.push(("rosbag".into(), rec));
-    std::thread::sleep(Duration::from_secs(2));
+    // The tools at once: the depth rate over 4 s, one depth frame, and our
+    // md5 sums against the ROS tools' (Debian's packages; control_msgs is
+    // not packaged: its sums are checked against the published ones in the crate).
+    let types = [
+        "sensor_msgs/Image",
+        "sensor_msgs/CameraInfo",
+        "tf2_msgs/TFMessage",
+        "move_base_msgs/MoveBaseActionGoal",
+        "move_base_msgs/MoveBaseActionResult",
+        "visualization_msgs/MarkerArray",
+        "geometry_msgs/PoseStamped",
+    ];
+    let md5: Vec<[&str; 3]> = types.iter().map(|t| ["rosmsg", "md5", t]).collect();
+    let depth = "/head_camera/depth_registered/image_raw";
+    let hz_call = ["rostopic", "hz", depth];
+    let echo_call = ["rostopic", "echo", "-n", "1", "--noarr", depth];
+    let mut calls: Vec<(&[&str], u64)> = vec![(&hz_call[..], 4), (&echo_call[..], 20)];
+    calls.extend(md5.iter().map(|c| (&c[..], 20)));
+    let mut outs = ros.tools(&calls).into_iter();
+    let (hz, echo) = (outs.next().unwrap(), outs.next().unwrap());
+    for (t, out) in types.iter().zip(outs) {
+        assert_eq!(out.trim(), gpomcp_ros_md5(t), "rosmsg md5 {t}");
+    }
+    let rate: f64 = hz
+        .lines()
+        .rev()
+        .filter_map(|l| l.trim().strip_prefix("average rate: "))
+        .filter_map(|v| v.trim().parse().ok())
+        .next()
+        .unwrap_or_else(|| panic!("rostopic hz printed no rate: {hz}"));
+    assert!(
+        (10.0..=20.0).contains(&rate),
+        "depth at {rate} Hz, expected about 15: {hz}"
+    );
+    assert!(
+        echo.contains("encoding: \"32FC1\"")
+            && echo.contains("frame_id: \"head_camera_rgb_optical_frame\""),
+        "{echo}"
+    );
+    // The same episode in process, alongside.
+    let dir_sim = tmp("ros-episode-in-process");
+    let in_process = bin()
+        .args([
+            "run",
+            "--scenario",
+            "hidden_1",
+            "--seed",
+            "3",
+            "--report",
+            dir_sim.to_str().unwrap(),
+        ])
+        .args(EPISODE)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run starts");
     let dir_ros = tmp("ros-episode-over-ros");
     let out = ros.run_episode("3", &dir_ros);
     let stdout = text(&out.stdout);
@@ -332,25 +365,8 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
         text(&out.stderr)
     );
     assert!(stdout.contains("bridge-timing-json"), "{stdout}");
-    // The same episode in process.
-    let dir_sim = tmp("ros-episode-in-process");
-    ok(&[
-        "run",
-        "--scenario",
-        "hidden_1",
-        "--seed",
-        "3",
-        "--report",
-        dir_sim.to_str().unwrap(),
-        "--perception",
-        "pointcloud",
-        "--sims",
-        "60",
-        "--particles",
-        "200",
-        "--no-pictures",
-        "--quiet",
-    ]);
+    let sim_out = in_process.wait_with_output().expect("run ends");
+    assert!(sim_out.status.success(), "{}", text(&sim_out.stderr));
     let (a, b) = (episode(&dir_ros), episode(&dir_sim));
     assert!(a["error"].is_null(), "over ROS: {}", a["error"]);
     assert_eq!(actions(&a), actions(&b), "actions over ROS vs in process");
@@ -472,9 +488,10 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     }
     let mut ros = Ros::start("faults");
     // Aborted goals (the 1st and 3rd), 200 ms latency, 1 frame in 5 dropped, 16-bit depth.
+    // Seed 2: hidden_1's shortest episode of the first few (10 steps in process).
     ros.sim(
         "hidden_1",
-        1,
+        2,
         &[
             "--time-scale",
             "0.02",
@@ -488,7 +505,7 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
         ],
     );
     let dir = tmp("ros-faults");
-    let out = ros.run_episode("1", &dir);
+    let out = ros.run_episode("2", &dir);
     let log = episode(&dir);
     assert!(
         out.status.success(),
@@ -499,17 +516,27 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     assert!(log["error"].is_null(), "{}", log["error"]);
     assert!(log["n_steps"].as_u64().unwrap_or(0) >= 2, "{log}");
 
-    // Killed mid-episode: slow actions (a Fetch's pace), kill after the first step.
+    // Killed mid-episode: actions at a quarter of a Fetch's pace, so one is
+    // in flight; kill after the first step. The robot profile is a file (the
+    // simulated Fetch's topics, and a 2 s frame timeout instead of 5 s).
     let mut ros = Ros::start("killed");
-    let sim = ros.sim("hidden_2", 0, &["--time-scale", "1.0"]);
+    let sim = ros.sim("hidden_2", 0, &["--time-scale", "0.25"]);
     let dir = tmp("ros-killed");
+    let profile = dir.join("sim_fetch.toml");
+    std::fs::write(
+        &profile,
+        "capture_topic = \"/gpomcp_sim/capture\"\n\
+         sim_truth_topic = \"/gpomcp_sim/declared_target\"\n\
+         frame_timeout_s = 2.0\n",
+    )
+    .unwrap();
     let mut run = ros.gpomcp();
     run.args([
         "run",
         "--robot",
         "ros",
         "--robot-profile",
-        "sim",
+        profile.to_str().unwrap(),
         "--master-uri",
         &ros.uri,
         "--scenario",
@@ -549,8 +576,8 @@ fn faults_are_survived_and_a_killed_robot_is_a_clear_error() {
     use std::io::Read;
     let _ = child.stderr.take().unwrap().read_to_string(&mut err);
     assert!(!status.success(), "a killed robot must fail the run");
-    // frame_timeout_s (5 s) plus one action in flight at a Fetch's pace
-    assert!(took < Duration::from_secs(25), "took {took:?} to notice");
+    // frame_timeout_s (2 s) plus one action in flight
+    assert!(took < Duration::from_secs(15), "took {took:?} to notice");
     assert!(
         err.contains("robot connection lost: nothing on /head_camera/rgb/image_raw"),
         "stderr: {err}\nstdout: {rest:?}"
