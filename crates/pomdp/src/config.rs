@@ -7,6 +7,15 @@ pub const DEFAULT_TREE_BYTES: usize = 2 << 30;
 /// The smallest memory budget a tree accepts (a root and a few actions).
 pub const MIN_TREE_BYTES: usize = 1024;
 
+/// Each tree's [`PlannerConfig::memory_bytes`] when `mib` MiB are shared by
+/// `threads` root-parallel trees (at least [`MIN_TREE_BYTES`]).
+pub fn tree_bytes(mib: u64, threads: usize) -> usize {
+    let bytes = usize::try_from(mib)
+        .unwrap_or(usize::MAX)
+        .saturating_mul(1 << 20);
+    (bytes / threads.max(1)).max(MIN_TREE_BYTES)
+}
+
 /// How much the planner may spend on one decision.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]

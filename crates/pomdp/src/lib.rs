@@ -74,7 +74,7 @@ pub mod util;
 
 pub use belief::{Belief, BeliefUpdate, BeliefUpdater, ParticleFilter};
 pub use config::{
-    Budget, ConfigError, DEFAULT_TREE_BYTES, Knowledge, MIN_TREE_BYTES, PlannerConfig,
+    Budget, ConfigError, DEFAULT_TREE_BYTES, Knowledge, MIN_TREE_BYTES, PlannerConfig, tree_bytes,
 };
 pub use model::{GrowingPomdp, Pomdp, Step};
 pub use planner::{

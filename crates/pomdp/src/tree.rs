@@ -423,27 +423,13 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             obs_map[h as usize], ROOT,
             "a node older than the new root was kept"
         );
-        for (i, &j) in obs_map.iter().enumerate() {
-            if j == NONE {
-                continue;
-            }
-            // Slot j < i holds a dropped node or one already moved: swap.
-            self.obs_nodes.swap(i, j as usize);
-            let n = &mut self.obs_nodes[j as usize];
+        compact(&mut self.obs_nodes, &obs_map, |n| {
             n.first_action = remap(&act_map, n.first_action);
             n.next_sibling = remap(&obs_map, n.next_sibling);
-        }
-        for (i, &j) in act_map.iter().enumerate() {
-            if j == NONE {
-                continue;
-            }
-            self.action_nodes.swap(i, j as usize);
-            let an = &mut self.action_nodes[j as usize];
+        });
+        compact(&mut self.action_nodes, &act_map, |an| {
             an.first_child = remap(&obs_map, an.first_child);
-        }
-        let kept = |m: &[u32]| m.iter().filter(|&&j| j != NONE).count();
-        self.obs_nodes.truncate(kept(&obs_map));
-        self.action_nodes.truncate(kept(&act_map));
+        });
         let root = &mut self.obs_nodes[ROOT as usize];
         (root.obs_id, root.next_sibling) = (NONE, NONE);
         self.sink = NONE;
@@ -496,6 +482,24 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             self.action_nodes[ha].first_child = prev;
         }
     }
+}
+
+/// Moves every kept node of `nodes` to its new index under `map` (`NONE`:
+/// dropped), fixing its links with `relink`, and drops the rest. New
+/// indices are in arena order and never above the old ones, so at node `i`
+/// the slot `map[i] <= i` holds a dropped node or one already moved: a swap
+/// moves it out of the way.
+fn compact<T>(nodes: &mut Vec<T>, map: &[u32], mut relink: impl FnMut(&mut T)) {
+    let mut kept = 0;
+    for (i, &j) in map.iter().enumerate() {
+        if j == NONE {
+            continue;
+        }
+        nodes.swap(i, j as usize);
+        relink(&mut nodes[j as usize]);
+        kept += 1;
+    }
+    nodes.truncate(kept);
 }
 
 /// `i`'s new index under `map`, `NONE` staying `NONE`.

@@ -244,8 +244,7 @@ impl EpisodeConfig {
 
     /// Bytes per tree of `memory_mib`, shared by the threads' trees.
     pub fn tree_bytes(&self) -> usize {
-        let bytes = (self.memory_mib as usize).saturating_mul(1 << 20);
-        (bytes / self.threads.max(1)).max(pomdp::MIN_TREE_BYTES)
+        pomdp::tree_bytes(self.memory_mib, self.threads)
     }
 
     /// The planner configuration this episode configuration implies.

@@ -251,7 +251,7 @@ fn bench<P: Pomdp + Send + 'static>(
         prior_count: args.prior_count,
         prior_value: args.prior_value.unwrap_or(default_prior),
         memory_bytes: args.memory_mib.map_or(pomdp::DEFAULT_TREE_BYTES, |m| {
-            (m as usize).saturating_mul(1 << 20) / args.threads.max(1)
+            pomdp::tree_bytes(m, args.threads)
         }),
         ..Default::default()
     };
