@@ -23,7 +23,6 @@ const GREY_BINS: usize = 3;
 pub const BINS: usize = HUE_BINS * SAT_BANDS + GREY_BINS;
 const S_CHROMA: f32 = 0.15;
 const V_DARK: f32 = 0.15;
-
 /// A normalised hue-saturation histogram (sums to 1, or all zero when empty).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ColorHistogram {
@@ -138,6 +137,196 @@ impl ColorHistogram {
             .sum::<f32>()
             .min(1.0)
     }
+}
+
+/// Colours darker than this sum of channels (0..765) say little about
+/// their paint: sensor noise and rounding move their chromaticity far.
+const MIN_BRIGHTNESS: u32 = 90;
+/// Side of the chromaticity grid cell (in `r / S`, `g / S`) that seeds an
+/// object's colour modes.
+const MODE_CELL: f32 = 0.02;
+/// Colours within this chromaticity distance of a mode's mean belong to it.
+const MODE_RADIUS: f32 = 0.03;
+/// Modes with less of an object's colours than this are left out: voxels
+/// that straddle two paints blend them into colours neither has.
+const MIN_MODE_SHARE: f32 = 0.01;
+/// Fewest colours a mode needs: a share of a handful of voxels is noise.
+const MIN_MODE_MEMBERS: usize = 4;
+/// Most modes an object is split into.
+const MAX_MODES: usize = 8;
+/// A mode is one of the target's paints when a palette colour lies this
+/// close in chromaticity.
+const HELD_DISTANCE: f32 = 0.025;
+/// Share of an object's colours, as pseudo-colours half of which the target
+/// holds, that pulls [`Palette::containment`] towards 1/2 when the object
+/// shows little beside its dominant colour.
+const SECONDARY_PRIOR: f32 = 0.05;
+/// Share of the references' colours a palette entry needs.
+const PALETTE_SHARE: f32 = 0.002;
+
+/// Shading-invariant chromaticity `(r / S, g / S)`, `S = r + g + b`, or
+/// `None` for a colour too dark to tell ([`MIN_BRIGHTNESS`]).
+fn chromaticity(p: [u8; 3]) -> Option<[f32; 2]> {
+    let s = p.iter().map(|&c| c as u32).sum::<u32>();
+    (s >= MIN_BRIGHTNESS).then(|| [p[0] as f32 / s as f32, p[1] as f32 / s as f32])
+}
+
+fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
+}
+
+/// The target's paints: the chromaticities its reference views show, each
+/// on at least [`PALETTE_SHARE`] of their target pixels.
+///
+/// Why beside the [`ColorHistogram`]: a look-alike with the target's main
+/// colour scores high on the whole histogram, which that colour dominates,
+/// but its stripes and prints are other paints. The palette asks the
+/// asymmetric question "does the target have each colour this object
+/// shows?", which a partial view of the target passes (it shows some of the
+/// target's paints) and a look-alike fails.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Palette {
+    colors: Vec<[f32; 2]>,
+}
+
+impl Palette {
+    /// The palette of the masked pixels of reference views.
+    pub fn of_target(views: &[ReferenceView]) -> Self {
+        let xs = views.iter().flat_map(|v| {
+            v.image
+                .pixels
+                .iter()
+                .enumerate()
+                .filter_map(move |(i, &p)| {
+                    let masked = v
+                        .mask
+                        .as_ref()
+                        .is_none_or(|m| m.get(i).copied().unwrap_or(false));
+                    masked.then(|| chromaticity(p)).flatten()
+                })
+        });
+        let cells = cell_means(xs, 0.005);
+        let n: u32 = cells.values().map(|c| c.0).sum();
+        let min = (PALETTE_SHARE * n as f32).max(1.0) as u32;
+        let mut colors: Vec<[f32; 2]> = cells
+            .into_values()
+            .filter(|(c, _)| *c >= min)
+            .map(|(_, mean)| mean)
+            .collect();
+        colors.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+        Self { colors }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.colors.is_empty()
+    }
+
+    fn holds(&self, x: [f32; 2]) -> bool {
+        self.colors
+            .iter()
+            .any(|&c| dist2(c, x) <= HELD_DISTANCE * HELD_DISTANCE)
+    }
+
+    /// Palette containment in [0, 1]: how much of an object's secondary
+    /// colour modes (all but its dominant one, by their colours) are paints
+    /// of the target, shrunk towards 1/2 by [`SECONDARY_PRIOR`]; 0 when its
+    /// dominant colour is not one; `None` when the object shows no mode
+    /// bright enough to tell or the palette is empty.
+    pub fn containment<'a>(&self, colors: impl IntoIterator<Item = &'a [u8; 3]>) -> Option<f32> {
+        if self.colors.is_empty() {
+            return None;
+        }
+        let mut xs: Vec<[f32; 2]> = colors
+            .into_iter()
+            .filter_map(|&p| chromaticity(p))
+            .collect();
+        let n = xs.len() as f32;
+        let mut modes: Vec<([f32; 2], f32, bool)> = Vec::with_capacity(MAX_MODES);
+        while modes.len() < MAX_MODES {
+            let Some((mean, members)) = densest_mode(&xs) else {
+                break;
+            };
+            let share = members as f32 / n;
+            if share < MIN_MODE_SHARE || members < MIN_MODE_MEMBERS {
+                break;
+            }
+            modes.push((mean, share, self.holds(mean)));
+            xs.retain(|&x| dist2(x, mean) > MODE_RADIUS * MODE_RADIUS);
+        }
+        let paints: Vec<[f32; 2]> = modes.iter().filter(|m| m.2).map(|m| m.0).collect();
+        let (dominant, secondary) = modes.split_first()?;
+        if !dominant.2 {
+            return Some(0.0);
+        }
+        // The dominant colour is the one a look-alike shares; the verdict
+        // is in the others. A voxel across the border of two paints
+        // averages them: its chromaticity lies between theirs.
+        let (mut total, mut held) = (0.0f32, 0.0f32);
+        // Sensor noise spreads the dominant paint's few voxels past its radius.
+        let tail = |x: [f32; 2]| dist2(x, dominant.0) <= 4.0 * MODE_RADIUS * MODE_RADIUS;
+        for &(x, share, h) in secondary.iter().filter(|m| !tail(m.0)) {
+            total += share;
+            if h || blends(&paints, x) {
+                held += share;
+            }
+        }
+        Some((held + 0.5 * SECONDARY_PRIOR) / (total + SECONDARY_PRIOR))
+    }
+}
+
+/// Whether `x` lies within [`HELD_DISTANCE`] of the segment between two of
+/// `paints` (an average of the two colours).
+fn blends(paints: &[[f32; 2]], x: [f32; 2]) -> bool {
+    paints.iter().enumerate().any(|(i, &a)| {
+        paints[i + 1..].iter().any(|&b| {
+            let ab = [b[0] - a[0], b[1] - a[1]];
+            let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+            let t = if l2 > 0.0 {
+                (((x[0] - a[0]) * ab[0] + (x[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            dist2(x, [a[0] + t * ab[0], a[1] + t * ab[1]]) <= HELD_DISTANCE * HELD_DISTANCE
+        })
+    })
+}
+
+/// The mean of the colours near the densest [`MODE_CELL`] cell, and how
+/// many there are (one mean-shift step from the cell's centroid).
+fn densest_mode(xs: &[[f32; 2]]) -> Option<([f32; 2], usize)> {
+    let (_, (_, seed)) = cell_means(xs.iter().copied(), MODE_CELL)
+        .into_iter()
+        .max_by_key(|(k, (c, _))| (*c, std::cmp::Reverse(*k)))?;
+    let (mut sum, mut m) = ([0.0f32; 2], 0usize);
+    for &x in xs {
+        if dist2(x, seed) <= MODE_RADIUS * MODE_RADIUS {
+            sum[0] += x[0];
+            sum[1] += x[1];
+            m += 1;
+        }
+    }
+    (m > 0).then(|| ([sum[0] / m as f32, sum[1] / m as f32], m))
+}
+
+/// Chromaticities binned on a grid of side `cell`: per cell, how many and
+/// their mean.
+fn cell_means(
+    xs: impl IntoIterator<Item = [f32; 2]>,
+    cell: f32,
+) -> rustc_hash::FxHashMap<(i32, i32), (u32, [f32; 2])> {
+    let mut cells: rustc_hash::FxHashMap<(i32, i32), (u32, [f32; 2])> = Default::default();
+    for x in xs {
+        let e = cells
+            .entry(((x[0] / cell) as i32, (x[1] / cell) as i32))
+            .or_insert((0, [0.0; 2]));
+        e.0 += 1;
+        e.1[0] += x[0];
+        e.1[1] += x[1];
+    }
+    for (c, s) in cells.values_mut() {
+        *s = [s[0] / *c as f32, s[1] / *c as f32];
+    }
+    cells
 }
 
 /// A reference view of the target: an image and, where known, which of its
@@ -260,6 +449,49 @@ mod tests {
         assert_eq!(a.similarity(&ColorHistogram::default()), 0.0);
         let s: f32 = a.bins.iter().sum();
         assert!((s - 1.0).abs() < 1e-5);
+    }
+
+    /// `n` copies of each colour, shaded by factors from 0.6 to 1.0.
+    fn shaded(paints: &[([u8; 3], usize)]) -> Vec<[u8; 3]> {
+        paints
+            .iter()
+            .flat_map(|&(p, n)| (0..n).map(move |i| shade(p, 0.6 + 0.4 * i as f32 / n as f32)))
+            .collect()
+    }
+
+    #[test]
+    fn the_palette_tells_a_look_alike_from_a_partial_view() {
+        let base = [200u8, 170, 150];
+        let (red, blue, green) = ([210u8, 40, 40], [40u8, 60, 200], [50u8, 190, 60]);
+        let target = shaded(&[(base, 300), (red, 40), (blue, 40), (green, 40)]);
+        let refs = [ReferenceView::from(RgbImage::new(42, 10, target).unwrap())];
+        let palette = Palette::of_target(&refs);
+        // One face of the target: its main colour, one print, and voxels
+        // that straddle the two.
+        let mix = [205u8, 105, 95];
+        let partial = shaded(&[(base, 60), (red, 15), (mix, 6)]);
+        // A look-alike: the same main colour, other prints.
+        let (orange, violet) = ([230u8, 140, 20], [150u8, 40, 190]);
+        let look_alike = shaded(&[(base, 60), (orange, 12), (violet, 12)]);
+        let (p, l) = (
+            palette.containment(&partial).unwrap(),
+            palette.containment(&look_alike).unwrap(),
+        );
+        assert!(p > 0.8, "partial view {p}");
+        assert!(l < 0.2, "look-alike {l}");
+        // The whole histogram cannot tell them apart.
+        let h = ColorHistogram::of_target(&refs).unwrap();
+        let hl = ColorHistogram::from_colors(&look_alike).similarity(&h);
+        assert!(hl > 0.7, "{hl}");
+        // Another main colour is not the target whatever its prints.
+        let other = shaded(&[([60u8, 170, 160], 60), (red, 15)]);
+        assert_eq!(palette.containment(&other), Some(0.0));
+        // Nothing beside the main colour: the prior's 1/2.
+        let plain = shaded(&[(base, 60)]);
+        assert!((palette.containment(&plain).unwrap() - 0.5).abs() < 1e-6);
+        // Too dark to tell, or no references.
+        assert_eq!(palette.containment(&[[10u8, 10, 10]; 20]), None);
+        assert_eq!(Palette::default().containment(&partial), None);
     }
 
     #[test]

@@ -39,6 +39,10 @@ pub struct AssociationConfig {
     pub min_cell_points: usize,
     /// Margin by which boxes are grown when collecting their frame points (m).
     pub box_margin: f32,
+    /// A known object this thin (its smallest full extent, m) that lies
+    /// mostly inside a bigger box matched in a later frame is a sliver of
+    /// that object tracked on its own ([`ObjectTracker::absorb_slivers`]).
+    pub sliver_thickness: f32,
 }
 
 impl Default for AssociationConfig {
@@ -51,6 +55,7 @@ impl Default for AssociationConfig {
             face_tolerance: 0.02,
             min_cell_points: 1,
             box_margin: 0.015,
+            sliver_thickness: 0.03,
         }
     }
 }
@@ -76,6 +81,9 @@ pub struct KnownObject {
     /// another part of the same object seen later (the top over an occluder
     /// after the side from across the room) keeps the object's id.
     pub completed: Option<OBox>,
+    /// The object this one turned out to be a sliver of
+    /// ([`ObjectTracker::absorb_slivers`]): no object of its own.
+    pub absorbed_into: Option<usize>,
 }
 
 impl KnownObject {
@@ -113,6 +121,9 @@ pub struct ObjectTracker {
 pub struct Association {
     pub id: usize,
     pub is_new: bool,
+    /// A second box of an object another box of this frame matched (a
+    /// cluster split in two): not reported on its own.
+    pub duplicate: bool,
 }
 
 impl ObjectTracker {
@@ -176,7 +187,8 @@ impl ObjectTracker {
         pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
         let mut out: Vec<Option<Association>> = vec![None; boxes.len()];
         let mut taken = vec![false; self.objects.len()];
-        for (_, i, j) in pairs {
+        let before: Vec<OBox> = self.objects.iter().map(|o| o.obox).collect();
+        for &(_, i, j) in &pairs {
             if out[i].is_none() && !taken[j] {
                 taken[j] = true;
                 let o = &mut self.objects[j];
@@ -185,6 +197,18 @@ impl ObjectTracker {
                 out[i] = Some(Association {
                     id: o.id,
                     is_new: false,
+                    duplicate: false,
+                });
+            }
+        }
+        // Objects do not interpenetrate: a box left over that lies mostly
+        // inside a known object is a second piece of it, not a new object.
+        for &(_, i, j) in &pairs {
+            if out[i].is_none() && containment(&boxes[i], &before[j]) >= self.cfg.min_containment {
+                out[i] = Some(Association {
+                    id: self.objects[j].id,
+                    is_new: false,
+                    duplicate: true,
                 });
             }
         }
@@ -203,12 +227,58 @@ impl ObjectTracker {
                         first_frame: frame,
                         last_frame: frame,
                         completed: None,
+                        absorbed_into: None,
                     });
-                    Association { id, is_new: true }
+                    Association {
+                        id,
+                        is_new: true,
+                        duplicate: false,
+                    }
                 })
             })
             .collect()
     }
+}
+
+impl ObjectTracker {
+    /// Known objects found, this frame, to be slivers of another: a thin box
+    /// (below [`AssociationConfig::sliver_thickness`]), not matched this
+    /// frame, lying mostly ([`AssociationConfig::min_containment`]) inside a
+    /// bigger box that was. One view of an object can split into a face and
+    /// the rest; once a fuller view merges them, the frame's one box matches
+    /// one of the two and the other stays behind, never seen again, and the
+    /// belief would keep it as a candidate target forever. Objects do not
+    /// interpenetrate, so a thin box inside another is part of it. Each is
+    /// returned once, as `(sliver id, id it is part of)`.
+    pub fn absorb_slivers(&mut self, matched: &[Association]) -> Vec<(usize, usize)> {
+        let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
+        let mut out = Vec::new();
+        for k in 0..self.objects.len() {
+            let o = &self.objects[k];
+            let thin = 2.0 * o.obox.half.min() < self.cfg.sliver_thickness;
+            if !thin || o.absorbed_into.is_some() || matched.iter().any(|a| a.id == k) {
+                continue;
+            }
+            let host = matched.iter().map(|a| &self.objects[a.id]).find(|m| {
+                m.absorbed_into.is_none()
+                    && vol(&m.obox) > vol(&o.obox)
+                    && containment(&o.obox, &m.obox) >= self.cfg.min_containment
+            });
+            if let Some(m) = host.map(|m| m.id) {
+                self.objects[k].absorbed_into = Some(m);
+                out.push((k, m));
+            }
+        }
+        out
+    }
+}
+
+/// The share of `a`'s volume inside `b`.
+fn containment(a: &OBox, b: &OBox) -> f32 {
+    let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
+    let (va, vb) = (vol(a), vol(b));
+    let iou = box_iou(a, b);
+    iou * (va + vb) / (1.0 + iou) / va.max(1e-12)
 }
 
 /// `b` re-expressed with the yaw (among `b.yaw + k pi/2`, half extents
@@ -278,6 +348,55 @@ mod tests {
 
     fn b(x: f32, y: f32, yaw: f32, s: f32) -> OBox {
         OBox::new(Point3::new(x, y, 0.8), yaw, Vector3::new(s, s * 0.8, 0.1))
+    }
+
+    fn sized(x: f32, y: f32, size: [f32; 3]) -> OBox {
+        OBox::new(Point3::new(x, y, 0.9), 0.0, Vector3::from(size))
+    }
+
+    #[test]
+    fn a_split_cluster_is_one_object_and_a_left_over_sliver_is_absorbed() {
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        // Frame 1: a machine's front and, 12 cm behind, a 1 cm sliver of its
+        // back seen past its side; a cup stands 30 cm away.
+        let front = sized(0.0, -0.05, [0.25, 0.2, 0.35]);
+        let sliver = sized(0.0, 0.1, [0.2, 0.01, 0.3]);
+        let cup = sized(0.0, 0.4, [0.08, 0.08, 0.1]);
+        let ids = t.associate(&[front, sliver, cup], 1);
+        assert!(ids.iter().all(|a| a.is_new), "{ids:?}");
+        assert!(
+            t.absorb_slivers(&ids).is_empty(),
+            "nothing bigger holds them yet"
+        );
+        // Frame 2: the whole machine, and the cup split into two pieces.
+        let whole = sized(0.0, 0.0, [0.25, 0.3, 0.35]);
+        let (cup_a, cup_b) = (
+            sized(0.0, 0.38, [0.08, 0.04, 0.1]),
+            sized(0.0, 0.42, [0.08, 0.04, 0.1]),
+        );
+        let ids = t.associate(&[whole, cup_a, cup_b], 2);
+        assert_eq!(t.objects.len(), 3, "no new object: {ids:?}");
+        assert_eq!((ids[1].id, ids[2].id), (2, 2));
+        assert_eq!(
+            ids.iter().filter(|a| a.duplicate).count(),
+            1,
+            "one piece is reported, the other is a duplicate: {ids:?}"
+        );
+        assert_eq!(ids[0].id, 0);
+        assert_eq!(
+            t.absorb_slivers(&ids),
+            vec![(1, 0)],
+            "the sliver is part of the machine"
+        );
+        assert_eq!(t.objects[1].absorbed_into, Some(0));
+        assert!(t.absorb_slivers(&ids).is_empty(), "reported once");
+        // A thin object next to the machine, not inside it, stays an object.
+        let mut t = ObjectTracker::new(AssociationConfig::default());
+        let phone = sized(0.3, 0.0, [0.08, 0.16, 0.02]);
+        let ids = t.associate(&[phone, whole], 1);
+        let ids2 = t.associate(&[whole], 2);
+        assert!(ids.iter().all(|a| a.is_new));
+        assert!(t.absorb_slivers(&ids2).is_empty());
     }
 
     #[test]
@@ -366,7 +485,8 @@ mod tests {
             t.associate(&[front], 2)[0],
             Association {
                 id: 0,
-                is_new: false
+                is_new: false,
+                duplicate: false,
             }
         );
         // a can standing beside it (centres 6.6 cm apart) is another object

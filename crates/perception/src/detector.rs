@@ -148,12 +148,12 @@ impl Default for DetectorConfig {
             min_iou: 0.3,
             unmatched_semantic: 0.0,
             calib_combined: Calibration {
-                slope: 23.0,
-                center: 0.22,
+                slope: 31.0,
+                center: 0.08,
             },
             calib_semantic: Calibration {
-                slope: 16.0,
-                center: 0.46,
+                slope: 30.0,
+                center: 0.10,
             },
             score_min: 0.05,
             size_sigma: 0.4,
@@ -382,19 +382,16 @@ pub trait SemanticScorer: Send {
 pub struct SizeColorScorer {
     pub size_sigma: f32,
     ref_hist: Option<ColorHistogram>,
+    palette: crate::appearance::Palette,
 }
 
 impl SizeColorScorer {
     /// `refs` may be empty: then only the size prior counts.
     pub fn new(refs: &[ReferenceView], size_sigma: f32) -> Self {
-        Self::with_histogram(ColorHistogram::of_target(refs), size_sigma)
-    }
-
-    /// From the references' histogram (`None`: only the size prior counts).
-    pub fn with_histogram(ref_hist: Option<ColorHistogram>, size_sigma: f32) -> Self {
         Self {
             size_sigma,
-            ref_hist,
+            ref_hist: ColorHistogram::of_target(refs),
+            palette: crate::appearance::Palette::of_target(refs),
         }
     }
 
@@ -416,7 +413,13 @@ impl SizeColorScorer {
             } else {
                 ColorHistogram::from_colors(c.colors)
             };
-        (h.count > 0).then(|| h.similarity(rh))
+        // The palette needs the fused points: a sub-image is half background.
+        let contained = if c.colors.is_empty() {
+            None
+        } else {
+            self.palette.containment(c.colors)
+        };
+        (h.count > 0).then(|| h.similarity(rh) * contained.unwrap_or(0.5))
     }
 }
 

@@ -30,4 +30,8 @@ pub struct Observation {
     pub objects: Vec<ObjectReport>,
     /// Ids (among `objects`) seen for the first time in this frame: the growing state.
     pub new_objects: Vec<usize>,
+    /// Ids of known objects found in this frame to be slivers of another
+    /// (`association::ObjectTracker::absorb_slivers`): not objects of their
+    /// own, so not the target. Each id is listed once.
+    pub absorbed: Vec<usize>,
 }

@@ -271,10 +271,8 @@ impl Pipeline {
         let matcher = SiftMatcher::new(cfg.detector.clone(), target_refs.iter().map(|r| &r.image))?;
         let target_hist = ColorHistogram::of_target(&target_refs);
         let semantic: Option<Box<dyn SemanticScorer>> = target_class.as_ref().map(|_| {
-            Box::new(SizeColorScorer::with_histogram(
-                target_hist,
-                cfg.detector.size_sigma,
-            )) as Box<dyn SemanticScorer>
+            Box::new(SizeColorScorer::new(&target_refs, cfg.detector.size_sigma))
+                as Box<dyn SemanticScorer>
         });
         Ok(Self {
             fused: VoxelCloud::new(cfg.fusion_voxel),

@@ -791,6 +791,12 @@ impl<'s> Loop<'s> {
                 key.set(ObsKey::object_slot(idx), o);
             }
         }
+        // A sliver of another object is no object of its own: not the target.
+        for &id in &obs.absorbed {
+            if let Some(Some(i)) = self.ids.get(id) {
+                self.known.objects[*i].obstacle = true;
+            }
+        }
         self.update_grid(&obs.camera_pose, &seen_boxes);
         key
     }

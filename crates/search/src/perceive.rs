@@ -104,6 +104,7 @@ impl Perceiver for OraclePerception {
             camera_pose: truth.camera_pose,
             objects: Vec::new(),
             new_objects: Vec::new(),
+            absorbed: Vec::new(),
         };
         for i in 0..boxes.len() {
             if !truth.present.get(i).copied().unwrap_or(false) {

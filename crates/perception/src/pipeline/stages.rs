@@ -88,6 +88,8 @@ pub(super) struct Tracked {
     ids: Vec<Association>,
     /// The boxes reported this frame (indices into `boxes.views`).
     reported: Vec<usize>,
+    /// Known objects found to be slivers of a box matched this frame.
+    absorbed: Vec<usize>,
 }
 
 /// Line 6's output, per reported box.
@@ -291,18 +293,27 @@ impl Pipeline {
     pub(super) fn associate(&mut self, mut boxes: Boxes) -> Tracked {
         let oboxes: Vec<OBox> = boxes.views.iter().map(|v| v.obox).collect();
         let ids = self.tracker.associate(&oboxes, self.frame_index);
+        let absorbed = self
+            .tracker
+            .absorb_slivers(&ids)
+            .into_iter()
+            .map(|(k, _)| k)
+            .collect();
         for (v, a) in boxes.views.iter_mut().zip(&ids) {
             v.obox = self.tracker.objects[a.id].obox; // yaw aligned with the known box
         }
         let reported: Vec<usize> = (0..boxes.views.len())
             .filter(|&c| {
-                boxes.views[c].frame_points.len() >= self.cfg.min_frame_points || ids[c].is_new
+                !ids[c].duplicate
+                    && (boxes.views[c].frame_points.len() >= self.cfg.min_frame_points
+                        || ids[c].is_new)
             })
             .collect();
         Tracked {
             boxes,
             ids,
             reported,
+            absorbed,
         }
     }
 
@@ -507,6 +518,7 @@ impl Pipeline {
             camera_pose: m.camera_pose,
             objects,
             new_objects,
+            absorbed: tracked.absorbed.clone(),
         }
     }
 
