@@ -67,6 +67,13 @@ pub struct SolverArgs {
     /// which cannot detect slivers).
     #[arg(long = "min-cells-seen")]
     pub min_cells_seen: Option<u32>,
+    /// Whether an object's score is a running estimate that views refine
+    /// rather than an independent draw per view: then each cell's log-odds is
+    /// capped at two looks at the object's latest score, so that a look-alike
+    /// seen many times cannot be declared (default: true with `pointcloud`,
+    /// whose score is a moving average; false with the oracle)
+    #[arg(long = "correlated-scores", value_name = "BOOL")]
+    pub correlated_scores: Option<bool>,
     /// Rollout policy beyond the tree: `random` (Algorithm 6),
     /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
     /// of the particle's target that sees the most cells still needed).
@@ -125,6 +132,9 @@ pub fn episode_config(
     apply_search_flags(&mut cfg, s)?;
     apply_memory_flags(&mut cfg, s)?;
     cfg.params.min_cells_seen = min_cells_seen(s, cfg.params.min_cells_seen)?;
+    cfg.params.correlated_scores = s
+        .correlated_scores
+        .unwrap_or(s.perception_kind() == PerceptionKind::Pointcloud);
     search::params::check_limits(&cfg, scene)
         .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
     cfg.params

@@ -35,6 +35,8 @@ pub struct TrackedObject {
     #[serde(default)]
     pub decisiveness: f32,
     pub reports: u32,
+    /// Ceiling of the log-odds from the latest score ([`ObjState::ceiling`]).
+    pub ceiling: u8,
 }
 
 /// Chance that a grasp of a movable object fails anyway: the arm's reach is
@@ -73,10 +75,14 @@ impl TrackedObject {
             return;
         }
         let d = logit(score).clamp(-p.delta(), p.delta());
+        self.ceiling = p.score_ceiling(score);
+        let top = self.as_state().max_log_odds(p.l_max);
         for (c, lo) in self.log_odds.iter_mut().enumerate() {
             if seen_cells & (1 << c) != 0 {
-                *lo = (*lo + d).clamp(-p.l_max, p.l_max);
+                *lo += d;
             }
+            // The latest score revises the object's evidence as a whole.
+            *lo = lo.clamp(-p.l_max, top);
         }
         self.decisiveness += (score.max(1.0 - score) - self.decisiveness) / self.reports as f32;
         self.obstacle = p.is_obstacle(&self.log_odds);
@@ -122,7 +128,17 @@ impl TrackedObject {
             grasp_from: self.removable_from(),
             log_odds: self.log_odds,
             p_detect: self.detection_probability(),
+            ceiling: self.ceiling,
         }
+    }
+
+    /// Its particle sub-state's known parts (what the declaring rule reads).
+    pub fn as_state(&self) -> ObjState {
+        let mut o = ObjState::fresh(self.grasp_from, self.movable.unwrap_or(false));
+        o.log_odds = self.log_odds;
+        o.obstacle = self.obstacle;
+        o.ceiling = self.ceiling;
+        o
     }
 }
 
@@ -260,6 +276,7 @@ fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
         o.obstacle = k.obstacle;
         o.grasp_from = k.removable_from();
         o.p_detect = k.detection_probability();
+        o.ceiling = k.ceiling;
         if let Some(m) = k.movable {
             o.movable = m;
         }
@@ -401,7 +418,58 @@ mod tests {
             mean_score: 0.5,
             decisiveness: 0.5,
             reports: 1,
+            ceiling: u8::MAX,
         }
+    }
+
+    #[test]
+    fn with_correlated_scores_a_middling_look_alike_never_becomes_declarable() {
+        let (scene, problem, _, _) = setup();
+        let p = SearchParams {
+            correlated_scores: true,
+            ..SearchParams::default()
+        };
+        let fresh = || TrackedObject {
+            log_odds: [0.0; 8],
+            reports: 0,
+            ..known_object(&scene, 0, 0.0)
+        };
+        // Ten views at 0.65: independent evidence would sum to 6.2 a cell.
+        let mut look_alike = fresh();
+        for _ in 0..10 {
+            look_alike.report(0.65, 0xFF, &p);
+        }
+        let top = 2.0 * logit(0.65);
+        assert!(
+            look_alike.log_odds.iter().all(|&l| (l - top).abs() < 0.1),
+            "{:?}",
+            look_alike.log_odds
+        );
+        assert!(!problem.declarable(&look_alike.as_state()));
+        // Its score falls: the evidence already gathered falls with it.
+        look_alike.report(0.55, 0x01, &p);
+        assert!(
+            look_alike
+                .log_odds
+                .iter()
+                .all(|&l| l <= 2.0 * logit(0.55) + 1e-6)
+        );
+        // The target at 0.95 passes after the two looks the tree expects.
+        let mut target = fresh();
+        target.report(0.95, 0xFF, &p);
+        assert!(!problem.declarable(&target.as_state()));
+        target.report(0.95, 0xFF, &p);
+        assert!(
+            problem.declarable(&target.as_state()),
+            "{:?}",
+            target.log_odds
+        );
+        // Without correlated scores (the oracle) the views add up.
+        let mut oracle = fresh();
+        for _ in 0..10 {
+            oracle.report(0.65, 0xFF, &SearchParams::default());
+        }
+        assert!(problem.declarable(&oracle.as_state()));
     }
 
     #[test]

@@ -564,7 +564,7 @@ impl<'s> Loop<'s> {
         let (frame, reward, done) = match a {
             Action::DeclareObject(i) => {
                 let k = &self.known.objects[i as usize];
-                if self.problem.declarable(&ObjStateView::of(k)) {
+                if self.problem.declarable(&k.as_state()) {
                     let f = robot.execute(Command::Declare(k.obox))?;
                     let hit = f
                         .truth
@@ -756,6 +756,7 @@ impl<'s> Loop<'s> {
                         mean_score: 0.0,
                         decisiveness: 0.0,
                         reports: 0,
+                        ceiling: u8::MAX,
                     });
                     self.ids[r.id] = Some(self.known.objects.len() - 1);
                     self.known.objects.len() - 1
@@ -839,18 +840,6 @@ impl<'s> Loop<'s> {
             ));
         }
         out
-    }
-}
-
-/// The declaring rule applies to real log-odds as to particle ones.
-struct ObjStateView;
-
-impl ObjStateView {
-    fn of(k: &TrackedObject) -> crate::state::ObjState {
-        let mut o = crate::state::ObjState::fresh(k.grasp_from, k.movable.unwrap_or(false));
-        o.log_odds = k.log_odds;
-        o.obstacle = k.obstacle;
-        o
     }
 }
 

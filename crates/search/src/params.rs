@@ -41,6 +41,15 @@ pub struct SearchParams {
     /// tree) rather than the one global `p_detect`.
     #[serde(default)]
     pub per_object_detection: bool,
+    /// Whether perception's score of an object is a running estimate that
+    /// each view refines (the point cloud's moving average) rather than an
+    /// independent draw per view (the oracle). Then the views of one object
+    /// are not independent evidence: each cell's log-odds is capped at
+    /// [`Self::score_ceiling`] of the object's latest score, in the belief
+    /// and in the tree, so that a look-alike seen view after view at a
+    /// middling score cannot pass the declaring rule.
+    #[serde(default)]
+    pub correlated_scores: bool,
 }
 
 /// Which of an object's 8 log-odds the obstacle rule compares with `C_d`.
@@ -77,6 +86,7 @@ impl Default for SearchParams {
             min_cells_seen: default_min_cells_seen(),
             obstacle_rule: ObstacleRule::Largest,
             per_object_detection: false,
+            correlated_scores: false,
         }
     }
 }
@@ -146,6 +156,21 @@ impl SearchParams {
     /// The log-odds step of one simulated detection, `log(p_d / (1 - p_d))`.
     pub fn delta(&self) -> f32 {
         logit(self.p_detect)
+    }
+
+    /// The log-odds ceiling of the cells of an object scored `score`, as
+    /// [`crate::state::ObjState::ceiling`] stores it: as many looks at that
+    /// score as the tree needs at `p_d` to pass `C_t` (`ceil(C_t / Delta)`,
+    /// 2 by default), never below 0. The declaring rule then needs a score
+    /// above `sigmoid(C_t / looks)` (0.73 by default), whatever the number of
+    /// views; `u8::MAX` (none) without [`Self::correlated_scores`].
+    pub fn score_ceiling(&self, score: f32) -> u8 {
+        if !self.correlated_scores {
+            return u8::MAX;
+        }
+        let looks = (self.c_t / self.delta()).ceil().max(1.0);
+        let c = (looks * logit(score)).clamp(0.0, self.l_max);
+        ((c * 10.0).floor() as u8).min(u8::MAX - 1)
     }
 }
 
@@ -243,6 +268,15 @@ mod tests {
         assert!(p.validate().is_ok());
         assert!((p.delta() - (0.8f32 / 0.2).ln()).abs() < 1e-6);
         assert!((sigmoid(logit(0.3)) - 0.3).abs() < 1e-5);
+        let mut p = SearchParams::default();
+        assert_eq!(p.score_ceiling(0.95), u8::MAX, "off by default");
+        p.correlated_scores = true;
+        // Two looks (ceil(2.0 / logit(0.8))) at the score, in tenths.
+        assert_eq!(p.score_ceiling(0.95), (20.0 * logit(0.95)).floor() as u8);
+        assert_eq!(p.score_ceiling(0.6), 8);
+        assert_eq!(p.score_ceiling(0.3), 0, "never below 0");
+        p.p_detect = 0.95;
+        assert_eq!(p.score_ceiling(0.6), 4, "one look suffices at p_d 0.95");
     }
 
     #[test]

@@ -108,6 +108,7 @@ pub fn reuse_cost(scene: &Scene, sims: u64, added: usize, seed: u64) -> ReuseCos
                 grasp_from,
                 log_odds: [0.0; 8],
                 p_detect: 0.0,
+                ceiling: u8::MAX,
             }
         })
         .collect();
@@ -190,6 +191,7 @@ pub fn time_budget_sims(
                 grasp_from: crate::problem::grasp_mask(&scene.robot, &o.obox),
                 log_odds: [0.0; 8],
                 p_detect: 0.0,
+                ceiling: u8::MAX,
             })
             .collect(),
     };

@@ -57,6 +57,8 @@ pub struct NewObject {
     /// Its own detection probability (0: the global `p_d`), see
     /// [`SearchParams::per_object_detection`].
     pub p_detect: f32,
+    /// Its log-odds ceiling ([`ObjState::ceiling`]).
+    pub ceiling: u8,
 }
 
 /// What perception discovered in one real step: the `Addition` of GPOMCP.
@@ -226,9 +228,10 @@ impl ObjectSearch {
             (-step, Outcome::NonTarget)
         };
         let l = self.params.l_max;
+        let top = o.max_log_odds(l);
         for (c, lo) in o.log_odds.iter_mut().enumerate() {
             if seen & (1 << c) != 0 {
-                *lo = (*lo + delta).clamp(-l, l);
+                *lo = (*lo + delta).clamp(-l, top);
             }
         }
         if self.is_obstacle(o) {
@@ -400,6 +403,7 @@ impl ObjectSearch {
         let mut st = ObjState::fresh(o.grasp_from, movable);
         st.log_odds = o.log_odds;
         st.p_detect = o.p_detect;
+        st.ceiling = o.ceiling;
         s.objects[i] = st;
         s.boxes[i] = o.obox;
         s.n += 1;
@@ -703,6 +707,7 @@ mod tests {
             grasp_from,
             log_odds: [0.0; 8],
             p_detect: 0.0,
+            ceiling: u8::MAX,
         }
     }
 
@@ -965,6 +970,33 @@ mod tests {
         out.clear();
         p.actions(&s, 2, &mut out);
         assert!(out.contains(&Action::RemoveObject(0)));
+    }
+
+    #[test]
+    fn simulated_detections_stop_at_the_objects_ceiling() {
+        let (_, p) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(3);
+        let mut o = ObjState::fresh(0, true);
+        o.ceiling = 8; // 0.8: a look-alike scored 0.6
+        for _ in 0..20 {
+            p.detect(&mut o, 0xFF, true, &mut rng);
+        }
+        assert!(
+            o.log_odds.iter().all(|&l| l <= 0.8 + 1e-6),
+            "{:?}",
+            o.log_odds
+        );
+        assert!(!p.declarable(&o), "the tree never declares it either");
+        let mut free = ObjState::fresh(0, true);
+        for _ in 0..20 {
+            p.detect(&mut free, 0xFF, true, &mut rng);
+        }
+        assert!(p.declarable(&free));
+        assert_eq!(
+            std::mem::size_of::<ObjState>(),
+            48,
+            "the ceiling lives in padding"
+        );
     }
 
     #[test]

@@ -76,6 +76,10 @@ pub struct ObjState {
     /// The object's own detection probability (0: use the global `p_d`);
     /// read only with `SearchParams::per_object_detection`.
     pub p_detect: f32,
+    /// Ceiling of the cells' log-odds in tenths (`u8::MAX`: none), from the
+    /// object's latest score (`SearchParams::score_ceiling`). A byte, so that
+    /// the struct keeps its size.
+    pub ceiling: u8,
 }
 
 impl ObjState {
@@ -88,6 +92,17 @@ impl ObjState {
             removed: false,
             obstacle: false,
             p_detect: 0.0,
+            ceiling: u8::MAX,
+        }
+    }
+
+    /// The highest log-odds a cell may hold ([`Self::ceiling`]), `l_max` at most.
+    #[inline]
+    pub fn max_log_odds(&self, l_max: f32) -> f32 {
+        if self.ceiling == u8::MAX {
+            l_max
+        } else {
+            (self.ceiling as f32 * 0.1).min(l_max)
         }
     }
 }

@@ -75,6 +75,7 @@ fn discovery(scene: &Scene, n: usize) -> Discovery {
             grasp_from: 0,
             log_odds: [0.0; 8],
             p_detect: 0.0,
+            ceiling: u8::MAX,
         })
         .collect();
     Discovery { objects }

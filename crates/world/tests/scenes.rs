@@ -39,3 +39,27 @@ fn builtins_are_hard_but_fair() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// The held-out tuning scenes (`scenarios/tuning/`) load and are fair: every
+/// target cell is seen from some configuration, after removals.
+#[test]
+fn tuning_scenes_load_and_are_fair() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/tuning");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).expect("scenarios/tuning") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let s = Scene::from_path(&path).unwrap_or_else(|e| panic!("{e}"));
+            let c = target_coverage(&s);
+            assert_eq!(c.with_removal, 0xFF, "{}: cells never seen", path.display());
+            assert_ne!(
+                c.start,
+                0xFF,
+                "{}: target in full view at the start",
+                path.display()
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 6, "{n} tuning scenes");
+}

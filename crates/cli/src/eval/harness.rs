@@ -177,6 +177,7 @@ pub fn episode_config(
     .with_scene_overrides(scene);
     if pointcloud {
         cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
+        cfg.params.correlated_scores = true;
     }
     if let Some(k) = min_cells_seen {
         cfg.params.min_cells_seen = k;
