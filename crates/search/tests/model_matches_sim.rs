@@ -56,6 +56,7 @@ fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
             mean_score: 0.5,
             decisiveness: 0.5,
             reports: 1,
+            ceiling: u8::MAX,
         };
         p.add_object(&mut s, &k.as_new_object(), &mut rng);
     }
