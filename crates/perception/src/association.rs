@@ -121,9 +121,6 @@ pub struct ObjectTracker {
 pub struct Association {
     pub id: usize,
     pub is_new: bool,
-    /// A second box of an object another box of this frame matched (a
-    /// cluster split in two): not reported on its own.
-    pub duplicate: bool,
 }
 
 impl ObjectTracker {
@@ -187,8 +184,7 @@ impl ObjectTracker {
         pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
         let mut out: Vec<Option<Association>> = vec![None; boxes.len()];
         let mut taken = vec![false; self.objects.len()];
-        let before: Vec<OBox> = self.objects.iter().map(|o| o.obox).collect();
-        for &(_, i, j) in &pairs {
+        for (_, i, j) in pairs {
             if out[i].is_none() && !taken[j] {
                 taken[j] = true;
                 let o = &mut self.objects[j];
@@ -197,18 +193,6 @@ impl ObjectTracker {
                 out[i] = Some(Association {
                     id: o.id,
                     is_new: false,
-                    duplicate: false,
-                });
-            }
-        }
-        // Objects do not interpenetrate: a box left over that lies mostly
-        // inside a known object is a second piece of it, not a new object.
-        for &(_, i, j) in &pairs {
-            if out[i].is_none() && containment(&boxes[i], &before[j]) >= self.cfg.min_containment {
-                out[i] = Some(Association {
-                    id: self.objects[j].id,
-                    is_new: false,
-                    duplicate: true,
                 });
             }
         }
@@ -229,11 +213,7 @@ impl ObjectTracker {
                         completed: None,
                         absorbed_into: None,
                     });
-                    Association {
-                        id,
-                        is_new: true,
-                        duplicate: false,
-                    }
+                    Association { id, is_new: true }
                 })
             })
             .collect()
@@ -259,8 +239,11 @@ impl ObjectTracker {
             if !thin || o.absorbed_into.is_some() || matched.iter().any(|a| a.id == k) {
                 continue;
             }
+            // A sliver that looks more like the target than its host is
+            // another object standing close (a target boxed in by bigger ones).
             let host = matched.iter().map(|a| &self.objects[a.id]).find(|m| {
                 m.absorbed_into.is_none()
+                    && o.score_ema <= m.score_ema.max(0.5)
                     && vol(&m.obox) > vol(&o.obox)
                     && containment(&o.obox, &m.obox) >= self.cfg.min_containment
             });
@@ -355,34 +338,23 @@ mod tests {
     }
 
     #[test]
-    fn a_split_cluster_is_one_object_and_a_left_over_sliver_is_absorbed() {
+    fn a_left_over_sliver_is_absorbed_unless_it_looks_like_the_target() {
         let mut t = ObjectTracker::new(AssociationConfig::default());
         // Frame 1: a machine's front and, 12 cm behind, a 1 cm sliver of its
-        // back seen past its side; a cup stands 30 cm away.
+        // back seen past its side.
         let front = sized(0.0, -0.05, [0.25, 0.2, 0.35]);
         let sliver = sized(0.0, 0.1, [0.2, 0.01, 0.3]);
-        let cup = sized(0.0, 0.4, [0.08, 0.08, 0.1]);
-        let ids = t.associate(&[front, sliver, cup], 1);
+        let ids = t.associate(&[front, sliver], 1);
         assert!(ids.iter().all(|a| a.is_new), "{ids:?}");
         assert!(
             t.absorb_slivers(&ids).is_empty(),
-            "nothing bigger holds them yet"
+            "nothing bigger holds it yet"
         );
-        // Frame 2: the whole machine, and the cup split into two pieces.
+        // Frame 2: the whole machine.
         let whole = sized(0.0, 0.0, [0.25, 0.3, 0.35]);
-        let (cup_a, cup_b) = (
-            sized(0.0, 0.38, [0.08, 0.04, 0.1]),
-            sized(0.0, 0.42, [0.08, 0.04, 0.1]),
-        );
-        let ids = t.associate(&[whole, cup_a, cup_b], 2);
-        assert_eq!(t.objects.len(), 3, "no new object: {ids:?}");
-        assert_eq!((ids[1].id, ids[2].id), (2, 2));
-        assert_eq!(
-            ids.iter().filter(|a| a.duplicate).count(),
-            1,
-            "one piece is reported, the other is a duplicate: {ids:?}"
-        );
+        let ids = t.associate(&[whole], 2);
         assert_eq!(ids[0].id, 0);
+        let mut target_like = t.clone();
         assert_eq!(
             t.absorb_slivers(&ids),
             vec![(1, 0)],
@@ -390,6 +362,9 @@ mod tests {
         );
         assert_eq!(t.objects[1].absorbed_into, Some(0));
         assert!(t.absorb_slivers(&ids).is_empty(), "reported once");
+        // A sliver scored as the target is another object boxed in close.
+        target_like.objects[1].add_score(0.9, 0.5);
+        assert!(target_like.absorb_slivers(&ids).is_empty());
         // A thin object next to the machine, not inside it, stays an object.
         let mut t = ObjectTracker::new(AssociationConfig::default());
         let phone = sized(0.3, 0.0, [0.08, 0.16, 0.02]);
@@ -486,7 +461,6 @@ mod tests {
             Association {
                 id: 0,
                 is_new: false,
-                duplicate: false,
             }
         );
         // a can standing beside it (centres 6.6 cm apart) is another object

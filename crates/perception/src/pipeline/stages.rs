@@ -304,9 +304,7 @@ impl Pipeline {
         }
         let reported: Vec<usize> = (0..boxes.views.len())
             .filter(|&c| {
-                !ids[c].duplicate
-                    && (boxes.views[c].frame_points.len() >= self.cfg.min_frame_points
-                        || ids[c].is_new)
+                boxes.views[c].frame_points.len() >= self.cfg.min_frame_points || ids[c].is_new
             })
             .collect();
         Tracked {
