@@ -459,9 +459,15 @@ fn a_trial_reproduces_as_a_run() {
     assert!(out.status.success(), "{}", text(&out.stderr));
     let row = &json_lines(&exp.join("trials.jsonl"))[0];
     let seed = row["seed"].as_u64().unwrap().to_string();
+    // `run` defaults to the point cloud, `experiment` to the oracle: the
+    // trial's row says which one to reproduce it with.
+    let perception = row["perception"].as_str().unwrap().to_string();
+    assert_eq!(perception, "oracle");
     let rep = dir.join("rep");
     let out = run(&[
         "run",
+        "--perception",
+        &perception,
         "--planner",
         "gpomcp_b",
         "--scenario",
