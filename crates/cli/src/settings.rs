@@ -132,9 +132,10 @@ pub fn episode_config(
     apply_search_flags(&mut cfg, s)?;
     apply_memory_flags(&mut cfg, s)?;
     cfg.params.min_cells_seen = min_cells_seen(s, cfg.params.min_cells_seen)?;
-    cfg.params.correlated_scores = s
-        .correlated_scores
-        .unwrap_or(s.perception_kind() == PerceptionKind::Pointcloud);
+    cfg.params.correlated_scores = s.correlated_scores.unwrap_or(match s.perception_kind() {
+        PerceptionKind::Pointcloud => search::pointcloud::CORRELATED_SCORES,
+        PerceptionKind::Oracle => false,
+    });
     search::params::check_limits(&cfg, scene)
         .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
     cfg.params

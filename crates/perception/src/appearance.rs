@@ -217,10 +217,6 @@ impl Palette {
         Self { colors }
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.colors.is_empty()
-    }
-
     fn holds(&self, x: [f32; 2]) -> bool {
         self.colors
             .iter()

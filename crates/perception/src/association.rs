@@ -14,7 +14,7 @@ use std::f32::consts::FRAC_PI_2;
 use nalgebra::{Point3, Vector3};
 use world::OBox;
 
-use crate::obb::{box_iou, wrap_pi};
+use crate::obb::{box_iou, inside_share, smaller_inside_share, wrap_pi};
 
 /// Association parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -133,8 +133,7 @@ impl ObjectTracker {
 
     /// Match quality in (0, 1], `None` when `a` and `b` cannot be the same object.
     fn affinity(&self, a: &OBox, b: &OBox) -> Option<f32> {
-        let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
-        if vol(a).min(vol(b)) < self.cfg.tiny_volume {
+        if a.volume().min(b.volume()) < self.cfg.tiny_volume {
             let d = (a.center - b.center).norm();
             if d < self.cfg.max_center_distance {
                 return Some(1.0 - d / self.cfg.max_center_distance);
@@ -149,9 +148,7 @@ impl ObjectTracker {
         // One box mostly inside the other: the same object seen from one side
         // first (a thin front slab) and from around it later (the whole box).
         // IoU is small there (0.1 for a 2 cm slab of a 20 cm deep box).
-        let (va, vb) = (vol(a), vol(b));
-        let inter = iou * (va + vb) / (1.0 + iou);
-        let contained = inter / va.min(vb).max(1e-12);
+        let contained = smaller_inside_share(a, b, iou);
         if contained >= self.cfg.min_containment {
             return Some(self.cfg.min_iou * contained);
         }
@@ -218,9 +215,7 @@ impl ObjectTracker {
             })
             .collect()
     }
-}
 
-impl ObjectTracker {
     /// Known objects found, this frame, to be slivers of another: a thin box
     /// (below [`AssociationConfig::sliver_thickness`]), not matched this
     /// frame, lying mostly ([`AssociationConfig::min_containment`]) inside a
@@ -231,7 +226,6 @@ impl ObjectTracker {
     /// interpenetrate, so a thin box inside another is part of it. Each is
     /// returned once, as `(sliver id, id it is part of)`.
     pub fn absorb_slivers(&mut self, matched: &[Association]) -> Vec<(usize, usize)> {
-        let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
         let mut out = Vec::new();
         for k in 0..self.objects.len() {
             let o = &self.objects[k];
@@ -244,8 +238,8 @@ impl ObjectTracker {
             let host = matched.iter().map(|a| &self.objects[a.id]).find(|m| {
                 m.absorbed_into.is_none()
                     && o.score_ema <= m.score_ema.max(0.5)
-                    && vol(&m.obox) > vol(&o.obox)
-                    && containment(&o.obox, &m.obox) >= self.cfg.min_containment
+                    && m.obox.volume() > o.obox.volume()
+                    && inside_share(&o.obox, &m.obox) >= self.cfg.min_containment
             });
             if let Some(m) = host.map(|m| m.id) {
                 self.objects[k].absorbed_into = Some(m);
@@ -254,14 +248,6 @@ impl ObjectTracker {
         }
         out
     }
-}
-
-/// The share of `a`'s volume inside `b`.
-fn containment(a: &OBox, b: &OBox) -> f32 {
-    let vol = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
-    let (va, vb) = (vol(a), vol(b));
-    let iou = box_iou(a, b);
-    iou * (va + vb) / (1.0 + iou) / va.max(1e-12)
 }
 
 /// `b` re-expressed with the yaw (among `b.yaw + k pi/2`, half extents

@@ -18,7 +18,7 @@ use nalgebra::{Point3, Vector3};
 
 use crate::appearance::ColorHistogram;
 use crate::detector::size_prior;
-use crate::obb::{ObbConfig, box_iou, fit_obox};
+use crate::obb::{ObbConfig, fit_obox, inside_share};
 use crate::segment::{ClusterConfig, euclidean_clusters};
 use crate::{PerceptionError, PointIndex, Workspace};
 
@@ -217,14 +217,6 @@ fn absorb_inside(
     candidate.extend(inside);
     candidate.sort_unstable();
     rest
-}
-
-/// Share of `a`'s volume inside `b`.
-fn inside_share(a: &world::OBox, b: &world::OBox) -> f32 {
-    let v = |x: &world::OBox| 8.0 * x.half.x * x.half.y * x.half.z;
-    let iou = box_iou(a, b);
-    let inter = iou * (v(a) + v(b)) / (1.0 + iou);
-    inter / v(a).max(1e-12)
 }
 
 #[cfg(test)]

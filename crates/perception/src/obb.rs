@@ -295,14 +295,28 @@ pub fn box_iou(a: &OBox, b: &OBox) -> f32 {
         return 0.0;
     }
     let inter = polygon_area(&clip_convex(&footprint(a), &footprint(b))).max(0.0) * z;
-    let va = 8.0 * a.half.x * a.half.y * a.half.z;
-    let vb = 8.0 * b.half.x * b.half.y * b.half.z;
-    let u = va + vb - inter;
+    let u = a.volume() + b.volume() - inter;
     if u <= 0.0 {
         0.0
     } else {
         (inter / u).clamp(0.0, 1.0)
     }
+}
+
+/// The volume two boxes share, from their [`box_iou`] `iou`.
+pub fn overlap_volume(a: &OBox, b: &OBox, iou: f32) -> f32 {
+    iou * (a.volume() + b.volume()) / (1.0 + iou)
+}
+
+/// The share of `a`'s volume inside `b`.
+pub fn inside_share(a: &OBox, b: &OBox) -> f32 {
+    overlap_volume(a, b, box_iou(a, b)) / a.volume().max(1e-12)
+}
+
+/// The share of the smaller box's volume inside the other, from their
+/// [`box_iou`] `iou`.
+pub fn smaller_inside_share(a: &OBox, b: &OBox, iou: f32) -> f32 {
+    overlap_volume(a, b, iou) / a.volume().min(b.volume()).max(1e-12)
 }
 
 #[cfg(test)]

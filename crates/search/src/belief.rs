@@ -76,7 +76,7 @@ impl TrackedObject {
         }
         let d = logit(score).clamp(-p.delta(), p.delta());
         self.ceiling = p.score_ceiling(score);
-        let top = self.as_state().max_log_odds(p.l_max);
+        let top = crate::state::max_log_odds(self.ceiling, p.l_max);
         for (c, lo) in self.log_odds.iter_mut().enumerate() {
             if seen_cells & (1 << c) != 0 {
                 *lo += d;

@@ -21,6 +21,10 @@ pub const MAP_SPACING: f32 = 0.02;
 /// object from a sliver of one or two cells (the oracle reports any sliver,
 /// and keeps 1): see docs/results.md, "Sensor model".
 pub const MIN_CELLS_SEEN: u32 = 3;
+/// [`crate::SearchParams::correlated_scores`] when planning with this
+/// perception: its score of an object is a moving average over the frames
+/// (`perception::PipelineConfig::score_ema`), not a fresh draw per view.
+pub const CORRELATED_SCORES: bool = true;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
 /// Their size: large enough that the target covers enough pixels in the

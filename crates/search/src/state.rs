@@ -96,14 +96,20 @@ impl ObjState {
         }
     }
 
-    /// The highest log-odds a cell may hold ([`Self::ceiling`]), `l_max` at most.
+    /// The highest log-odds a cell may hold ([`Self::ceiling`]).
     #[inline]
     pub fn max_log_odds(&self, l_max: f32) -> f32 {
-        if self.ceiling == u8::MAX {
-            l_max
-        } else {
-            (self.ceiling as f32 * 0.1).min(l_max)
-        }
+        max_log_odds(self.ceiling, l_max)
+    }
+}
+
+/// The log-odds a [`ObjState::ceiling`] allows, `l_max` at most.
+#[inline]
+pub fn max_log_odds(ceiling: u8, l_max: f32) -> f32 {
+    if ceiling == u8::MAX {
+        l_max
+    } else {
+        (ceiling as f32 * 0.1).min(l_max)
     }
 }
 

@@ -25,6 +25,11 @@ impl OBox {
         self.half * 2.0
     }
 
+    /// Volume (m^3).
+    pub fn volume(&self) -> f32 {
+        8.0 * self.half.x * self.half.y * self.half.z
+    }
+
     /// A world point expressed in the box frame (origin at the centre, axes along the box).
     pub fn to_local(&self, p: &Point3<f32>) -> Point3<f32> {
         let (s, c) = self.yaw.sin_cos();

@@ -33,9 +33,7 @@ pub fn iou(a: &OBox, b: &OBox) -> f32 {
 
 /// Share of the smaller box inside the larger one.
 pub fn containment(a: &OBox, b: &OBox) -> f32 {
-    let v = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
-    let i = iou(a, b);
-    i * (v(a) + v(b)) / (1.0 + i) / v(a).min(v(b)).max(1e-12)
+    perception::obb::smaller_inside_share(a, b, iou(a, b))
 }
 
 /// Whether a reported box stands for the true target `truth` (most of it
@@ -177,7 +175,7 @@ pub fn episode_config(
     .with_scene_overrides(scene);
     if pointcloud {
         cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
-        cfg.params.correlated_scores = true;
+        cfg.params.correlated_scores = search::pointcloud::CORRELATED_SCORES;
     }
     if let Some(k) = min_cells_seen {
         cfg.params.min_cells_seen = k;

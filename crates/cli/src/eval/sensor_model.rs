@@ -237,9 +237,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// tables of docs/results.md count a detection).
 fn covers(r: &OBox, t: &OBox) -> bool {
     let iou = perception::obb::box_iou(r, t);
-    let v = |x: &OBox| 8.0 * x.half.x * x.half.y * x.half.z;
-    // the intersection's share of the smaller box
-    let contained = iou * (v(r) + v(t)) / (1.0 + iou) / v(r).min(v(t)).max(1e-12);
+    let contained = perception::obb::smaller_inside_share(r, t, iou);
     iou > 0.1 || (contained > 0.6 && iou > 0.0)
 }
 
