@@ -79,6 +79,10 @@ pub struct SolverArgs {
     /// of the particle's target that sees the most cells still needed).
     #[arg(long, value_parser = parse_rollout)]
     pub rollout: Option<search::RolloutPolicy>,
+    /// `C_r`: a rollout stops once gamma^depth falls below it, depth counted
+    /// from the plan's root (default 0.3: 23 steps at gamma 0.95).
+    #[arg(long = "rollout-cutoff")]
+    pub rollout_cutoff: Option<f64>,
     /// Model choices: `default` (ours) or `paper` (the appendix's: per-object
     /// detection probability in the tree, its obstacle rule, uniform
     /// rollouts). Flags such as `--rollout` override the profile.
@@ -182,6 +186,13 @@ fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<
     s.profile.apply(cfg);
     if let Some(r) = s.rollout {
         cfg.rollout = r;
+    }
+    if let Some(c) = s.rollout_cutoff {
+        anyhow::ensure!(
+            (0.0..1.0).contains(&c),
+            "--rollout-cutoff must be in [0, 1), got {c}"
+        );
+        cfg.rollout_cutoff = c;
     }
     Ok(())
 }

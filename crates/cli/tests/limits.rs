@@ -121,3 +121,19 @@ fn bench_refuses_zero_sims_naming_the_flag() {
     assert!(e.contains("--sims: sims must be in 1..=10000000"), "{e}");
     assert!(!e.contains("no legal action"), "{e}");
 }
+
+#[test]
+fn run_refuses_a_rollout_cutoff_outside_0_1() {
+    for c in ["1", "-0.1", "NaN"] {
+        let e = refused(&[
+            "run",
+            "--scenario",
+            "hidden_1",
+            "--sims",
+            "10",
+            &format!("--rollout-cutoff={c}"),
+            "--no-pictures",
+        ]);
+        assert!(e.contains("--rollout-cutoff must be in [0, 1)"), "{c}: {e}");
+    }
+}

@@ -1102,6 +1102,47 @@ mod tests {
         assert!(picks.len() > 5, "random moves for the guess, got {picks:?}");
     }
 
+    /// On two_deep the target's back cells show only once occluders before it
+    /// are put away: the seeking rollout must find the removal and then the
+    /// views, so that rollouts from the start reach the declare (a random
+    /// walk almost never does).
+    #[test]
+    fn the_seek_rollout_removes_two_occluders_and_declares() {
+        let scene = Scene::builtin("two_deep").unwrap();
+        let declares = |rollout| {
+            let p = ObjectSearch::new(&scene, SearchParams::default(), rollout, true).unwrap();
+            let objs: Vec<_> = scene
+                .objects
+                .iter()
+                .map(|o| new_object(&scene, &o.name))
+                .collect();
+            let mut s = with_objects(&p, &objs);
+            s.target = Target::Object(scene.target as u8);
+            let mut rng = Pcg64Mcg::seed_from_u64(3);
+            let mut found = 0;
+            for _ in 0..40 {
+                let mut x = s;
+                for k in 0..30 {
+                    let mut legal = Vec::new();
+                    p.actions(&x, 1 + k, &mut legal);
+                    let a = p.rollout_action(&x, 1 + k, &legal, &mut rng);
+                    if p.step(&mut x, a, &mut rng).terminal {
+                        found += u32::from(a == Action::DeclareObject(scene.target as u8));
+                        break;
+                    }
+                }
+            }
+            found
+        };
+        let seek = declares(RolloutPolicy::SeekDetected);
+        let random = declares(RolloutPolicy::DeclareOrMove);
+        assert!(
+            seek >= 24,
+            "seek declared the target in {seek} of 40 rollouts"
+        );
+        assert!(random <= 4, "a random walk declared it in {random} of 40");
+    }
+
     #[test]
     fn detection_moves_seen_cells_by_delta_and_marks_obstacles() {
         let (_, p) = setup();
