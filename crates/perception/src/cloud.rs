@@ -91,67 +91,228 @@ pub fn smooth_depth(
         return;
     }
     let height = depth.len() / width;
-    let valid = |z: f32| z.is_finite() && z > 0.0;
-    let inverse: Vec<f32> = depth
-        .iter()
-        .map(|&z| if valid(z) { 1.0 / z } else { 0.0 })
-        .collect();
+    let pad = Padded::new(depth, width, height, radius);
     let full = ((2 * radius + 1) * (2 * radius + 1)) as f32;
     for v in 0..height {
-        let (v0, v1) = (v.saturating_sub(radius), (v + radius + 1).min(height));
-        for u in 0..width {
-            let z = depth[v * width + u];
-            if !valid(z) {
-                continue;
-            }
-            let tol = (tol_k * z * z).max(min_tol);
-            let (u0, u1) = (u.saturating_sub(radius), (u + radius + 1).min(width));
-            // sums of the plane fit's normal equations, offsets relative to (u, v)
-            let (mut n, mut su, mut sv, mut suu, mut svv, mut suv) =
-                (0.0f32, 0.0, 0.0, 0.0, 0.0, 0.0);
-            let (mut r0, mut ru, mut rv) = (0.0f32, 0.0, 0.0);
-            for vv in v0..v1 {
-                let dv = vv as f32 - v as f32;
-                let row = vv * width;
-                for uu in u0..u1 {
-                    let zn = depth[row + uu];
-                    if valid(zn) && (zn - z).abs() <= tol {
-                        let (du, w) = (uu as f32 - u as f32, inverse[row + uu]);
-                        n += 1.0;
-                        su += du;
-                        sv += dv;
-                        suu += du * du;
-                        svv += dv * dv;
-                        suv += du * dv;
-                        r0 += w;
-                        ru += w * du;
-                        rv += w * dv;
-                    }
-                }
-            }
-            let inv = if n == full {
-                // a whole window is symmetric: the fit's centre value is the mean
-                r0 / n
-            } else {
-                // the neighbours' offsets span a plane when their covariance
-                // is not degenerate (3 pixels in an L: determinant 0.037)
-                let (mu, mv) = (su / n, sv / n);
-                let cov_det =
-                    (suu / n - mu * mu) * (svv / n - mv * mv) - (suv / n - mu * mv).powi(2);
-                if cov_det <= 0.01 {
+        for u0 in (0..width).step_by(LANES) {
+            let sums = pad.window_sums(u0, v, tol_k, min_tol);
+            for (lane, s) in sums.iter().enumerate().take(width - u0) {
+                let i = v * width + u0 + lane;
+                if !valid_depth(depth[i]) {
                     continue;
                 }
-                // Cramer's rule for the intercept of [n su sv; su suu suv; sv suv svv] x = r
-                let det = n * (suu * svv - suv * suv) - su * (su * svv - suv * sv)
-                    + sv * (su * suv - suu * sv);
-                let num = r0 * (suu * svv - suv * suv) - su * (ru * svv - suv * rv)
-                    + sv * (ru * suv - suu * rv);
-                num / det
-            };
-            if inv > 0.0 && inv.is_finite() {
-                out[v * width + u] = 1.0 / inv;
+                if let Some(z) = s.fitted_depth(full) {
+                    out[i] = z;
+                }
             }
         }
+    }
+}
+
+/// Pixels whose windows [`smooth_depth`] sums side by side: the lanes are
+/// independent, so the adds vectorise while each lane keeps the window's
+/// row-major order of adds.
+const LANES: usize = 4;
+
+fn valid_depth(z: f32) -> bool {
+    z.is_finite() && z > 0.0
+}
+
+/// The depth frame and its inverse with `radius` invalid pixels (depth 0)
+/// around it and `LANES` more on the right, so that every window reads in
+/// bounds and a neighbour outside the frame fails the depth test like a hole.
+struct Padded {
+    depth: Vec<f32>,
+    inverse: Vec<f32>,
+    stride: usize,
+    radius: usize,
+}
+
+impl Padded {
+    fn new(depth: &[f32], width: usize, height: usize, radius: usize) -> Self {
+        let stride = width + 2 * radius + LANES;
+        let mut pd = vec![0.0f32; stride * (height + 2 * radius)];
+        let mut pi = vec![0.0f32; pd.len()];
+        for v in 0..height {
+            let row = (v + radius) * stride + radius;
+            for u in 0..width {
+                let z = depth[v * width + u];
+                if valid_depth(z) {
+                    pd[row + u] = z;
+                    pi[row + u] = 1.0 / z;
+                }
+            }
+        }
+        Self {
+            depth: pd,
+            inverse: pi,
+            stride,
+            radius,
+        }
+    }
+
+    /// The fit's sums for the pixels `(u0 .. u0 + LANES, v)`. A neighbour that
+    /// fails the depth test adds an exact zero, so the sums equal those of
+    /// the kept neighbours alone; the offset sums are small integers (exact
+    /// in f32, in any order) and the inverse-depth sums keep the row-major
+    /// order. On x86_64 the lanes are one SSE2 register (LLVM left them
+    /// scalar, branching per lane); the same IEEE adds and multiplies in the
+    /// same order, so both paths give the same bits.
+    #[inline]
+    fn window_sums(&self, u0: usize, v: usize, tol_k: f32, min_tol: f32) -> [FitSums; LANES] {
+        let centre = (v + self.radius) * self.stride + self.radius + u0;
+        let z: [f32; LANES] = std::array::from_fn(|l| self.depth[centre + l]);
+        let tol: [f32; LANES] = std::array::from_fn(|l| (tol_k * z[l] * z[l]).max(min_tol));
+        // SAFETY: SSE2 is part of the x86_64 baseline, always present.
+        #[cfg(target_arch = "x86_64")]
+        let acc = unsafe { self.lane_sums_sse2(centre, z, tol) };
+        #[cfg(not(target_arch = "x86_64"))]
+        let acc = self.lane_sums(centre, z, tol);
+        std::array::from_fn(|l| FitSums {
+            n: acc[0][l],
+            su: acc[1][l],
+            sv: acc[2][l],
+            suu: acc[3][l],
+            svv: acc[4][l],
+            suv: acc[5][l],
+            r0: acc[6][l],
+            ru: acc[7][l],
+            rv: acc[8][l],
+        })
+    }
+
+    /// The offsets of a window, row-major, with the neighbour's index delta.
+    fn offsets(&self) -> impl Iterator<Item = (isize, f32, f32)> + use<> {
+        let (r, stride) = (self.radius as i32, self.stride as isize);
+        (-r..=r).flat_map(move |dv| {
+            (-r..=r).map(move |du| (dv as isize * stride + du as isize, du as f32, dv as f32))
+        })
+    }
+
+    /// The sums `[n, su, sv, suu, svv, suv, r0, ru, rv]` per lane, portably.
+    #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+    fn lane_sums(&self, centre: usize, z: [f32; LANES], tol: [f32; LANES]) -> [[f32; LANES]; 9] {
+        let mut acc = [[0.0f32; LANES]; 9];
+        for (delta, du, dv) in self.offsets() {
+            let at = (centre as isize + delta) as usize;
+            for l in 0..LANES {
+                let (zn, w) = (self.depth[at + l], self.inverse[at + l]);
+                // `zn > 0` and the tolerance imply a finite, valid depth
+                let take = (zn > 0.0) & ((zn - z[l]).abs() <= tol[l]);
+                let (t, w) = if take { (1.0f32, w) } else { (0.0, 0.0) };
+                for (a, x) in acc.iter_mut().zip([
+                    t,
+                    t * du,
+                    t * dv,
+                    t * (du * du),
+                    t * (dv * dv),
+                    t * (du * dv),
+                    w,
+                    w * du,
+                    w * dv,
+                ]) {
+                    a[l] += x;
+                }
+            }
+        }
+        acc
+    }
+
+    /// [`Self::lane_sums`] with the lanes in one SSE2 register.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "sse2")]
+    fn lane_sums_sse2(
+        &self,
+        centre: usize,
+        z: [f32; LANES],
+        tol: [f32; LANES],
+    ) -> [[f32; LANES]; 9] {
+        use std::arch::x86_64::*;
+        let load = |s: &[f32]| _mm_set_ps(s[3], s[2], s[1], s[0]);
+        let (zc, tolc) = (load(&z), load(&tol));
+        let (zero, one, sign) = (_mm_setzero_ps(), _mm_set1_ps(1.0), _mm_set1_ps(-0.0));
+        let mut acc = [zero; 9];
+        for (delta, du, dv) in self.offsets() {
+            let at = (centre as isize + delta) as usize;
+            let zn = load(&self.depth[at..at + LANES]);
+            let w = load(&self.inverse[at..at + LANES]);
+            let near = _mm_cmple_ps(_mm_andnot_ps(sign, _mm_sub_ps(zn, zc)), tolc);
+            let take = _mm_and_ps(_mm_cmpgt_ps(zn, zero), near);
+            let (t, w) = (_mm_and_ps(take, one), _mm_and_ps(take, w));
+            let (du, dv) = (_mm_set1_ps(du), _mm_set1_ps(dv));
+            let terms = [
+                t,
+                _mm_mul_ps(t, du),
+                _mm_mul_ps(t, dv),
+                _mm_mul_ps(t, _mm_mul_ps(du, du)),
+                _mm_mul_ps(t, _mm_mul_ps(dv, dv)),
+                _mm_mul_ps(t, _mm_mul_ps(du, dv)),
+                w,
+                _mm_mul_ps(w, du),
+                _mm_mul_ps(w, dv),
+            ];
+            for (a, x) in acc.iter_mut().zip(terms) {
+                *a = _mm_add_ps(*a, x);
+            }
+        }
+        acc.map(|a| {
+            [
+                _mm_cvtss_f32(a),
+                _mm_cvtss_f32(_mm_shuffle_ps::<0b01_01_01_01>(a, a)),
+                _mm_cvtss_f32(_mm_shuffle_ps::<0b10_10_10_10>(a, a)),
+                _mm_cvtss_f32(_mm_shuffle_ps::<0b11_11_11_11>(a, a)),
+            ]
+        })
+    }
+}
+
+/// The normal equations of one pixel's plane fit, offsets relative to it.
+struct FitSums {
+    n: f32,
+    su: f32,
+    sv: f32,
+    suu: f32,
+    svv: f32,
+    suv: f32,
+    r0: f32,
+    ru: f32,
+    rv: f32,
+}
+
+impl FitSums {
+    /// The fitted plane's depth at the pixel; `None` when the neighbours do
+    /// not span a plane or the fit is not a depth.
+    fn fitted_depth(&self, full: f32) -> Option<f32> {
+        let FitSums {
+            n,
+            su,
+            sv,
+            suu,
+            svv,
+            suv,
+            r0,
+            ru,
+            rv,
+        } = *self;
+        let inv = if n == full {
+            // a whole window is symmetric: the fit's centre value is the mean
+            r0 / n
+        } else {
+            // the neighbours' offsets span a plane when their covariance
+            // is not degenerate (3 pixels in an L: determinant 0.037)
+            let (mu, mv) = (su / n, sv / n);
+            let cov_det = (suu / n - mu * mu) * (svv / n - mv * mv) - (suv / n - mu * mv).powi(2);
+            if cov_det <= 0.01 {
+                return None;
+            }
+            // Cramer's rule for the intercept of [n su sv; su suu suv; sv suv svv] x = r
+            let det = n * (suu * svv - suv * suv) - su * (su * svv - suv * sv)
+                + sv * (su * suv - suu * sv);
+            let num = r0 * (suu * svv - suv * suv) - su * (ru * svv - suv * rv)
+                + sv * (ru * suv - suu * rv);
+            num / det
+        };
+        (inv > 0.0 && inv.is_finite()).then(|| 1.0 / inv)
     }
 }
 
@@ -330,6 +491,123 @@ mod tests {
         smooth_depth(&depth, w, 2, 0.0045, 0.01, &mut out);
         for (i, (a, b)) in depth.iter().zip(&out).enumerate() {
             assert!((a - b).abs() < 2e-4 * a, "pixel {i}: {a} -> {b}");
+        }
+    }
+
+    /// The plain form of the fit (branch per neighbour, float sums of the
+    /// offsets), as it stood before the branch-free loop.
+    fn smooth_depth_plain(depth: &[f32], width: usize, radius: usize) -> Vec<f32> {
+        let (tol_k, min_tol) = (0.0045f32, 0.01f32);
+        let mut out = depth.to_vec();
+        let height = depth.len() / width;
+        let valid = |z: f32| z.is_finite() && z > 0.0;
+        let full = ((2 * radius + 1) * (2 * radius + 1)) as f32;
+        for v in 0..height {
+            for u in 0..width {
+                let z = depth[v * width + u];
+                if !valid(z) {
+                    continue;
+                }
+                let tol = (tol_k * z * z).max(min_tol);
+                let mut a = [0.0f32; 9];
+                for vv in v.saturating_sub(radius)..(v + radius + 1).min(height) {
+                    for uu in u.saturating_sub(radius)..(u + radius + 1).min(width) {
+                        let zn = depth[vv * width + uu];
+                        if valid(zn) && (zn - z).abs() <= tol {
+                            let (du, dv, w) =
+                                (uu as f32 - u as f32, vv as f32 - v as f32, 1.0 / zn);
+                            for (x, d) in a.iter_mut().zip([
+                                1.0,
+                                du,
+                                dv,
+                                du * du,
+                                dv * dv,
+                                du * dv,
+                                w,
+                                w * du,
+                                w * dv,
+                            ]) {
+                                *x += d;
+                            }
+                        }
+                    }
+                }
+                let [n, su, sv, suu, svv, suv, r0, ru, rv] = a;
+                let inv = if n == full {
+                    r0 / n
+                } else {
+                    let (mu, mv) = (su / n, sv / n);
+                    let cov_det =
+                        (suu / n - mu * mu) * (svv / n - mv * mv) - (suv / n - mu * mv).powi(2);
+                    if cov_det <= 0.01 {
+                        continue;
+                    }
+                    let det = n * (suu * svv - suv * suv) - su * (su * svv - suv * sv)
+                        + sv * (su * suv - suu * sv);
+                    let num = r0 * (suu * svv - suv * suv) - su * (ru * svv - suv * rv)
+                        + sv * (ru * suv - suu * rv);
+                    num / det
+                };
+                if inv > 0.0 && inv.is_finite() {
+                    out[v * width + u] = 1.0 / inv;
+                }
+            }
+        }
+        out
+    }
+
+    /// The branch-free loop gives the plain fit's depths bit for bit on a
+    /// frame with noise, steps, slivers, holes and non-finite pixels.
+    #[test]
+    fn smoothing_matches_the_plain_fit_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let (w, h) = (64usize, 48usize);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(21);
+        let depth: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (u, v) = (i % w, i / w);
+                match rng.random_range(0..40) {
+                    0 => 0.0,
+                    1 => f32::NAN,
+                    2 => f32::INFINITY,
+                    3 => -1.0,
+                    _ => {
+                        let base = if (u / 7 + v / 5) % 3 == 0 { 1.2 } else { 2.9 };
+                        base + 0.002 * u as f32 + 0.02 * rng.random::<f32>()
+                    }
+                }
+            })
+            .collect();
+        let mut out = Vec::new();
+        smooth_depth(&depth, w, 2, 0.0045, 0.01, &mut out);
+        let plain = smooth_depth_plain(&depth, w, 2);
+        let changed = plain
+            .iter()
+            .zip(&depth)
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count();
+        assert!(changed > w * h / 2, "the fit moved only {changed} pixels");
+        for (i, (a, b)) in out.iter().zip(&plain).enumerate() {
+            assert_eq!(a.to_bits(), b.to_bits(), "pixel {i}: {a} against {b}");
+        }
+        // the portable lanes and the SSE2 ones agree bit for bit
+        let pad = Padded::new(&depth, w, h, 2);
+        for v in 0..h {
+            for u0 in (0..w).step_by(LANES) {
+                let centre = (v + 2) * pad.stride + 2 + u0;
+                let z: [f32; LANES] = std::array::from_fn(|l| pad.depth[centre + l]);
+                let tol = z.map(|z| (0.0045 * z * z).max(0.01));
+                let portable = pad.lane_sums(centre, z, tol);
+                #[cfg(target_arch = "x86_64")]
+                {
+                    let simd = unsafe { pad.lane_sums_sse2(centre, z, tol) };
+                    assert_eq!(
+                        portable.map(|a| a.map(f32::to_bits)),
+                        simd.map(|a| a.map(f32::to_bits))
+                    );
+                }
+                assert!(portable[0].iter().all(|&n| n <= 25.0));
+            }
         }
     }
 

@@ -89,12 +89,18 @@ pub struct PriorMap {
     pub normals: Vec<Vector3<f32>>,
 }
 
+/// The prior map's grid cell (m): the largest radius whose nearest-point
+/// queries go through the grid rather than the tree. ICP's correspondence
+/// threshold takes the radius path from 6 cm down to its 3 cm end, and the
+/// map filter asks within 4-6 cm.
+const MAP_GRID_CELL: f32 = 0.06;
+
 impl PriorMap {
     /// Builds the tree and the normals (PCA of neighbours within `normal_radius`).
     /// Non-finite points are dropped.
     pub fn new(mut points: Vec<Point3<f32>>, normal_radius: f32) -> Result<Self, PerceptionError> {
         points.retain(|p| p.coords.iter().all(|c| c.is_finite()));
-        let index = PointIndex::new(&points)?;
+        let index = PointIndex::with_grid(&points, MAP_GRID_CELL)?;
         let normals = pca_normals(&points, &index, normal_radius)
             .into_iter()
             .map(|n| n.unwrap_or_else(Vector3::zeros))
