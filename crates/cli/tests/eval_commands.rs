@@ -162,6 +162,57 @@ fn one_episode_prints_every_step() {
     assert!(out.lines().last().unwrap().starts_with("success "), "{out}");
 }
 
+/// `--as-run` replays a `gpomcp run` episode step for step (its seeds
+/// derive as run's), where the eval derivation plays another episode.
+#[test]
+fn as_run_replays_the_run_of_that_seed() {
+    let dir = tmp("eval-as-run");
+    let run_dir = dir.join("run");
+    ok(&[
+        "run",
+        "--scenario",
+        "hidden_1",
+        "--seed",
+        "3",
+        "--sims",
+        "60",
+        "--perception",
+        "oracle",
+        "--no-pictures",
+        "--quiet",
+        "--report",
+        run_dir.to_str().unwrap(),
+    ]);
+    let log = json_file(&run_dir.join("episode.json"));
+    let actions = |steps: &serde_json::Value| -> Vec<String> {
+        steps
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["action"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let run_actions = actions(&log["log"]["steps"]);
+    let replay = |extra: &[&str], name: &str| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "eval", "episode", "--scene", "hidden_1", "--seed", "3", "--sims", "60", "--oracle",
+            "--out",
+        ];
+        args.push(out.to_str().unwrap());
+        args.extend_from_slice(extra);
+        ok(&args);
+        let j = json_file(&out.join("episode.json"));
+        actions(&j["step_lines"])
+    };
+    assert_eq!(replay(&["--as-run"], "as-run"), run_actions);
+    assert_ne!(
+        replay(&[], "eval"),
+        run_actions,
+        "the eval seeds play another episode"
+    );
+}
+
 #[test]
 fn without_out_the_report_folder_is_dated() {
     let dir = tmp("eval-dated");

@@ -17,7 +17,7 @@ use serde_json::json;
 use world::{OBox, Scene};
 
 use super::harness::{
-    episode, episode_config, episode_perceiver, episode_pointcloud, episode_robot, iou,
+    Seeds, episode, episode_config, episode_perceiver, episode_pointcloud, episode_robot, iou,
 };
 use super::output::OutArgs;
 use super::{PipelineArgs, PipelineOverrides, Report};
@@ -30,6 +30,11 @@ pub struct EpisodeArgs {
     /// The episode seed (robot seed ^ 1, perception seed ^ 2, as `eval episodes`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Derive the robot's and the perception's seeds as `gpomcp run --seed`
+    /// does (an experiment trial's `seed` too), to replay that episode with
+    /// these details.
+    #[arg(long)]
+    pub as_run: bool,
     /// Simulations per step.
     #[arg(long, default_value_t = 1000)]
     pub sims: u64,
@@ -67,17 +72,17 @@ pub struct Recording<'a> {
 }
 
 impl<'a> Recording<'a> {
-    /// The point-cloud perception of episode `seed` on `scene`, recording
+    /// The point-cloud perception of an episode on `scene`, recording
     /// (and with `detail` printing) its reports.
     pub fn new(
         scene: &'a Scene,
         overrides: &PipelineOverrides,
-        seed: u64,
+        seeds: Seeds,
         detail: Option<&'a Report>,
         local: bool,
     ) -> anyhow::Result<Self> {
         Ok(Self {
-            inner: episode_pointcloud(scene, overrides, seed)?,
+            inner: episode_pointcloud(scene, overrides, seeds)?,
             scene,
             rows: Vec::new(),
             detail,
@@ -251,6 +256,7 @@ pub fn run(a: EpisodeArgs) -> anyhow::Result<()> {
     report.finish(&json!({
         "scene": scene.name,
         "seed": a.seed,
+        "seeds_as_run": a.as_run,
         "sims": a.sims,
         "perception": if a.oracle { "oracle" } else { "pointcloud" },
         "pipeline_overrides": overrides.to_json(),
@@ -272,7 +278,7 @@ fn play(
     overrides: &PipelineOverrides,
     report: &Report,
 ) -> anyhow::Result<(EpisodeLog, Vec<serde_json::Value>)> {
-    let mut robot = episode_robot(scene, !a.oracle, a.seed);
+    let mut robot = episode_robot(scene, !a.oracle, seeds(a));
     let mut perc = perceiver(a, scene, overrides, report)?;
     let mut steps = Vec::new();
     let log = episode(scene, cfg, &mut robot, perc.as_mut(), &mut |v| {
@@ -303,12 +309,24 @@ fn perceiver<'a>(
     report: &'a Report,
 ) -> anyhow::Result<Box<dyn Perceiver + 'a>> {
     if a.oracle {
-        return episode_perceiver(scene, false, overrides, a.seed);
+        return episode_perceiver(scene, false, overrides, seeds(a));
     }
     let detail = a.detail.then_some(report);
     Ok(Box::new(Recording::new(
-        scene, overrides, a.seed, detail, a.local,
+        scene,
+        overrides,
+        seeds(a),
+        detail,
+        a.local,
     )?))
+}
+
+fn seeds(a: &EpisodeArgs) -> Seeds {
+    if a.as_run {
+        Seeds::run(a.seed)
+    } else {
+        Seeds::eval(a.seed)
+    }
 }
 
 /// One step's line and its numbers: the action and reward, each report

@@ -12,7 +12,7 @@ use world::visibility::{Occluders, visible_cells};
 use world::{Intrinsics, OBox, Scene, View};
 
 use super::harness::{
-    episode, episode_config, episode_perceiver, episode_robot, iou, num, on_target,
+    Seeds, episode, episode_config, episode_perceiver, episode_robot, iou, num, on_target,
 };
 use super::output::OutArgs;
 use super::{PipelineArgs, PipelineOverrides, Report};
@@ -85,8 +85,8 @@ fn run_one(
     x: Extras,
 ) -> anyhow::Result<(EpisodeLog, Vec<String>, serde_json::Value)> {
     let cfg = episode_config(scene, sims, seed, pointcloud, min_cells_seen)?;
-    let mut robot = episode_robot(scene, pointcloud, seed);
-    let mut perc = episode_perceiver(scene, pointcloud, overrides, seed)?;
+    let mut robot = episode_robot(scene, pointcloud, Seeds::eval(seed));
+    let mut perc = episode_perceiver(scene, pointcloud, overrides, Seeds::eval(seed))?;
     let mut lines = Vec::new();
     let mut last: Option<Known> = None;
     let mut counts = CellCounts::new(scene);

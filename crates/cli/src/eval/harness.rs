@@ -185,42 +185,68 @@ pub fn episode_config(
     Ok(cfg)
 }
 
-/// The simulated robot of episode `seed` (robot seed `seed ^ 1`), rendering
-/// frames when `rendering` (the point cloud needs them).
-pub fn episode_robot(scene: &Scene, rendering: bool, seed: u64) -> SimRobot {
+/// The robot's and the perception's seeds, derived from the episode's seed
+/// (which the planner takes as it is).
+#[derive(Clone, Copy, Debug)]
+pub struct Seeds {
+    pub robot: u64,
+    pub perception: u64,
+}
+
+impl Seeds {
+    /// The eval commands' derivation: robot `seed ^ 1`, perception `seed ^ 2`.
+    pub fn eval(seed: u64) -> Self {
+        Self {
+            robot: seed ^ 1,
+            perception: seed ^ 2,
+        }
+    }
+
+    /// `gpomcp run --seed`'s (an experiment trial's `seed`), to replay one of
+    /// its episodes.
+    pub fn run(seed: u64) -> Self {
+        Self {
+            robot: crate::settings::robot_seed(seed),
+            perception: crate::settings::perception_seed(seed),
+        }
+    }
+}
+
+/// The simulated robot of an episode, rendering frames when `rendering`
+/// (the point cloud needs them).
+pub fn episode_robot(scene: &Scene, rendering: bool, seeds: Seeds) -> SimRobot {
     SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
         rendering,
-        seed ^ 1,
+        seeds.robot,
     )
 }
 
-/// The point-cloud perception of episode `seed` (pipeline seed `seed ^ 2`).
+/// The point-cloud perception of an episode.
 pub fn episode_pointcloud(
     scene: &Scene,
     overrides: &PipelineOverrides,
-    seed: u64,
+    seeds: Seeds,
 ) -> anyhow::Result<PointCloudPerception> {
-    PointCloudPerception::with_config(scene, overrides.config(seed ^ 2))
+    PointCloudPerception::with_config(scene, overrides.config(seeds.perception))
         .with_context(|| format!("point-cloud perception for scene '{}'", scene.name))
 }
 
-/// The perceiver of an arm of episode `seed`: the point cloud or the oracle
-/// (perception seed `seed ^ 2`).
+/// The perceiver of an arm of an episode: the point cloud or the oracle.
 pub fn episode_perceiver(
     scene: &Scene,
     pointcloud: bool,
     overrides: &PipelineOverrides,
-    seed: u64,
+    seeds: Seeds,
 ) -> anyhow::Result<Box<dyn Perceiver>> {
     Ok(if pointcloud {
-        Box::new(episode_pointcloud(scene, overrides, seed)?)
+        Box::new(episode_pointcloud(scene, overrides, seeds)?)
     } else {
         Box::new(OraclePerception::new(
             scene.clone(),
             OracleNoise::default(),
-            seed ^ 2,
+            seeds.perception,
         ))
     })
 }

@@ -8,7 +8,7 @@ use serde_json::json;
 use world::Scene;
 
 use super::episode::{Recording, ScoreRow};
-use super::harness::{auc, episode, episode_config, episode_robot, num};
+use super::harness::{Seeds, auc, episode, episode_config, episode_robot, num};
 use super::output::OutArgs;
 use super::{PipelineArgs, PipelineOverrides, Report};
 
@@ -75,8 +75,8 @@ fn record(
 ) -> anyhow::Result<Vec<ScoreRow>> {
     // the planner's default sensor model, as the calibration was fitted with
     let cfg = episode_config(scene, sims, seed, false, None)?;
-    let mut robot = episode_robot(scene, true, seed);
-    let mut rec = Recording::new(scene, overrides, seed, None, false)?;
+    let mut robot = episode_robot(scene, true, Seeds::eval(seed));
+    let mut rec = Recording::new(scene, overrides, Seeds::eval(seed), None, false)?;
     // an episode that cannot start records nothing (as the harness did)
     let _ = episode(scene, &cfg, &mut robot, &mut rec, &mut |_| {});
     Ok(rec.rows)
