@@ -13,7 +13,10 @@
 mod common;
 
 /// Instructions per simulation, uniform rollouts, from the initial belief.
-const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_991.0), ("tag", 18_553.0)];
+/// Tag was 18,553 until its step became table lookups (the opponent's flight
+/// and the robot's move; 15,395, and half the time: the branches it dropped
+/// were mispredicted ones).
+const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_991.0), ("tag", 15_395.0)];
 /// Allowed relative change either way.
 const TOLERANCE: f64 = 0.05;
 

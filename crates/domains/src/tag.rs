@@ -51,8 +51,17 @@ pub struct TagState {
 #[derive(Clone, Debug)]
 pub struct Tag {
     coords: Vec<(u8, u8)>,
-    /// `next[cell][dir]` for N, S, E, W; the cell itself when blocked.
-    next: Vec<[u8; 4]>,
+    /// `next[cell][action]` for N, S, E, W, Tag (in [`TagAction`]'s order):
+    /// the cell itself when blocked or tagging. A lookup: a `match` on the
+    /// action compiled to an indirect jump that random rollouts mispredict.
+    next: Vec<[u8; 5]>,
+    /// `flee[robot * CELLS + opponent][k]`: where the opponent goes when the
+    /// uniform draw falls in the `k`-th fifth of [0, 1) ([`Tag::flee_rule`]),
+    /// so that a step is a lookup, not a chain of unpredictable branches.
+    flee: Vec<[u8; 5]>,
+    /// `chase[robot * CELLS + opponent]`: the preferred actions
+    /// ([`Tag::chase_rule`]) and how many there are, looked up per rollout step.
+    chase: Vec<([TagAction; 4], u8)>,
 }
 
 impl Default for Tag {
@@ -91,10 +100,36 @@ impl Tag {
                     NO_CELL => i as u8,
                     j => j,
                 };
-                [step(0, -1), step(0, 1), step(1, 0), step(-1, 0)]
+                [step(0, -1), step(0, 1), step(1, 0), step(-1, 0), i as u8]
             })
             .collect();
-        Self { coords, next }
+        let mut tag = Self {
+            coords,
+            next,
+            flee: Vec::new(),
+            chase: Vec::new(),
+        };
+        tag.flee = (0..CELLS * CELLS)
+            .map(|i| {
+                let (r, o) = ((i / CELLS) as u8, (i % CELLS) as u8);
+                std::array::from_fn(|k| tag.flee_rule(r, o, 0.1 + 0.2 * k as f64))
+            })
+            .collect();
+        tag.chase = (0..CELLS * CELLS)
+            .map(|i| {
+                let s = TagState {
+                    robot: (i / CELLS) as u8,
+                    opponent: (i % CELLS) as u8,
+                };
+                let mut out = ([TagAction::Tag; 4], 0u8);
+                tag.chase_rule(&s, |a| {
+                    out.0[usize::from(out.1)] = a;
+                    out.1 += 1;
+                });
+                out
+            })
+            .collect();
+        tag
     }
 
     /// `(column, row)` of a cell.
@@ -116,24 +151,30 @@ impl Tag {
     }
 
     /// Where a move from `cell` leads (itself when blocked).
+    #[inline]
     pub fn moved(&self, cell: u8, a: TagAction) -> u8 {
-        let d = match a {
-            TagAction::North => 0,
-            TagAction::South => 1,
-            TagAction::East => 2,
-            TagAction::West => 3,
-            TagAction::Tag => return cell,
-        };
-        self.next[usize::from(cell)][d]
+        self.next[usize::from(cell)][a as usize]
     }
 
     /// The opponent's move away from the robot: per axis where they differ,
     /// a step away with probability 0.4; where they share the coordinate, a
     /// step either way with 0.2 each; it stays with 0.2; blocked steps stay.
+    #[inline]
     pub fn opponent_move<R: Rng + ?Sized>(&self, robot: u8, opponent: u8, rng: &mut R) -> u8 {
+        let u = rng.random::<f64>();
+        // the fifth of [0, 1) that `u` falls in, by the rule's own thresholds
+        let k = usize::from(u >= 0.2)
+            + usize::from(u >= 0.4)
+            + usize::from(u >= 0.6)
+            + usize::from(u >= 0.8);
+        self.flee[usize::from(robot) * CELLS + usize::from(opponent)][k]
+    }
+
+    /// [`Self::opponent_move`] for the draw `u`: below 0.4 along x, below 0.8
+    /// along y, else stay.
+    fn flee_rule(&self, robot: u8, opponent: u8, u: f64) -> u8 {
         let (rc, rr) = self.coords(robot);
         let (oc, or) = self.coords(opponent);
-        let u = rng.random::<f64>();
         let dir = if u < 0.4 {
             match oc.cmp(&rc) {
                 core::cmp::Ordering::Greater => TagAction::East,
@@ -161,8 +202,19 @@ impl Tag {
     }
 
     /// Preferred: tag when co-located, else the moves that bring the robot
-    /// closer (Manhattan) to this particle's opponent.
+    /// closer (Manhattan) to this particle's opponent; the lookup of
+    /// [`Self::chase_rule`].
+    #[inline]
     fn for_each_preferred(&self, s: &TagState, mut f: impl FnMut(TagAction)) {
+        let (acts, n) = &self.chase[usize::from(s.robot) * CELLS + usize::from(s.opponent)];
+        for &a in &acts[..usize::from(*n)] {
+            f(a);
+        }
+    }
+
+    /// The preferred actions in [`MOVES`] order (at most 2 moves bring the
+    /// robot closer; one tag when co-located).
+    fn chase_rule(&self, s: &TagState, mut f: impl FnMut(TagAction)) {
         if s.robot == s.opponent {
             f(TagAction::Tag);
             return;
@@ -199,18 +251,16 @@ impl Pomdp for Tag {
     /// (unless terminal) the opponent moves away from the robot's old cell,
     /// the robot moves, and the robot observes its cell or `SAME_CELL`.
     fn step<R: Rng + ?Sized>(&self, s: &mut TagState, a: TagAction, rng: &mut R) -> Step<u8> {
-        let reward = if a == TagAction::Tag {
-            if s.robot == s.opponent {
-                return Step {
-                    obs: SAME_CELL,
-                    reward: TAG_REWARD,
-                    terminal: true,
-                };
-            }
-            -TAG_REWARD
-        } else {
-            MOVE_COST
-        };
+        // one rarely taken branch (a successful tag); the rest are selects
+        let tag = a == TagAction::Tag;
+        if tag & (s.robot == s.opponent) {
+            return Step {
+                obs: SAME_CELL,
+                reward: TAG_REWARD,
+                terminal: true,
+            };
+        }
+        let reward = if tag { -TAG_REWARD } else { MOVE_COST };
         s.opponent = self.opponent_move(s.robot, s.opponent, rng);
         s.robot = self.moved(s.robot, a);
         let obs = if s.robot == s.opponent {
@@ -289,6 +339,50 @@ impl Pomdp for Tag {
 mod tests {
     use super::*;
     use rand_pcg::Pcg64Mcg;
+
+    /// The lookup moves the opponent where the rule does, for every pair of
+    /// cells and draws on both sides of each threshold.
+    #[test]
+    fn the_flee_table_is_the_rule() {
+        struct Fixed(u64);
+        impl rand::TryRng for Fixed {
+            type Error = core::convert::Infallible;
+            fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
+                Ok(self.0 as u32)
+            }
+            fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
+                Ok(self.0)
+            }
+            fn try_fill_bytes(&mut self, dst: &mut [u8]) -> Result<(), Self::Error> {
+                dst.fill(0);
+                Ok(())
+            }
+        }
+        let t = Tag::new();
+        let mut checked = 0;
+        for bits in
+            [0u64, 1 << 11, u64::MAX]
+                .into_iter()
+                .chain([0.2f64, 0.4, 0.6, 0.8].iter().flat_map(|&x| {
+                    // the draws just below and at each threshold (rand's f64 is the top 53 bits / 2^53)
+                    let at = (x * (1u64 << 53) as f64) as u64;
+                    [at - 1, at, at + 1].map(|m| m << 11)
+                }))
+        {
+            let u = Fixed(bits).random::<f64>();
+            for r in 0..CELLS as u8 {
+                for o in 0..CELLS as u8 {
+                    assert_eq!(
+                        t.opponent_move(r, o, &mut Fixed(bits)),
+                        t.flee_rule(r, o, u),
+                        "{r} {o} {u}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 15 * CELLS * CELLS);
+    }
 
     #[test]
     fn map_has_29_cells_in_the_right_places() {
