@@ -19,7 +19,32 @@ use std::time::Instant;
 #[inline]
 pub(crate) fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b: f64) -> f64 {
     let n = f64::from(n);
-    q + c * (log_nh / n).sqrt() + c_b * f64::from(n_differs) / n
+    let ucb = q + c * (log_nh / n).sqrt();
+    // a fresh visit's term is an exact zero: skip its division
+    if n_differs == 0 {
+        ucb
+    } else {
+        ucb + c_b * f64::from(n_differs) / n
+    }
+}
+
+/// Visit counts whose logarithm [`ln_visits`] looks up.
+const LN_TABLE: usize = 1 << 12;
+
+/// `ln(n)` (`n` at least 1), from a table of `f64::ln` below [`LN_TABLE`]:
+/// every selection takes the log of its node's visits, and below the top
+/// of the tree the counts are small.
+#[inline]
+fn ln_visits(n: u32) -> f64 {
+    static TABLE: std::sync::OnceLock<Box<[f64]>> = std::sync::OnceLock::new();
+    let n = n.max(1);
+    match TABLE
+        .get_or_init(|| (0..LN_TABLE).map(|i| (i.max(1) as f64).ln()).collect())
+        .get(n as usize)
+    {
+        Some(&l) => l,
+        None => f64::from(n).ln(),
+    }
 }
 
 /// The stored simulations `H` (struct of arrays; the steps of all histories
@@ -358,7 +383,7 @@ impl<P: Pomdp> SearchTree<P> {
     /// never tried goes first. `None` when `h` has no actions.
     fn select(&self, h: u32, cfg: &PlannerConfig) -> Option<u32> {
         let range = self.tree.actions_of(h);
-        let log_nh = f64::from(self.tree.obs_nodes[h as usize].visits.max(1)).ln();
+        let log_nh = ln_visits(self.tree.obs_nodes[h as usize].visits);
         let mut best = None;
         let mut best_score = f64::NEG_INFINITY;
         for ha in range {
@@ -668,6 +693,17 @@ impl<P: GrowingPomdp> SearchTree<P> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn logs_of_visits_are_the_logs() {
+        for n in [0u32, 1, 2, 3, 100, 4095, 4096, 4097, 1 << 20] {
+            assert_eq!(
+                ln_visits(n).to_bits(),
+                f64::from(n.max(1)).ln().to_bits(),
+                "{n}"
+            );
+        }
+    }
 
     #[test]
     fn ucb_score_matches_the_formula() {
