@@ -487,20 +487,7 @@ mod tests {
         }
     }
 
-    struct Fixed(u64);
-    impl rand::TryRng for Fixed {
-        type Error = core::convert::Infallible;
-        fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
-            Ok(self.0 as u32)
-        }
-        fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
-            Ok(self.0)
-        }
-        fn try_fill_bytes(&mut self, d: &mut [u8]) -> Result<(), Self::Error> {
-            d.fill(0);
-            Ok(())
-        }
-    }
+    use crate::Fixed;
 
     #[test]
     fn check_accuracy_formula() {

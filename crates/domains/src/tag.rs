@@ -344,20 +344,7 @@ mod tests {
     /// cells and draws on both sides of each threshold.
     #[test]
     fn the_flee_table_is_the_rule() {
-        struct Fixed(u64);
-        impl rand::TryRng for Fixed {
-            type Error = core::convert::Infallible;
-            fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
-                Ok(self.0 as u32)
-            }
-            fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
-                Ok(self.0)
-            }
-            fn try_fill_bytes(&mut self, dst: &mut [u8]) -> Result<(), Self::Error> {
-                dst.fill(0);
-                Ok(())
-            }
-        }
+        use crate::Fixed;
         let t = Tag::new();
         let mut checked = 0;
         for bits in

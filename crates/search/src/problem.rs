@@ -1036,6 +1036,19 @@ mod tests {
         );
     }
 
+    /// One step of a rollout at `depth`: the policy's action and its outcome.
+    fn rollout_step(
+        p: &ObjectSearch,
+        x: &mut SearchState,
+        depth: u32,
+        rng: &mut Pcg64Mcg,
+    ) -> (Action, pomdp::Step<ObsKey>) {
+        let mut legal = Vec::new();
+        p.actions(x, depth, &mut legal);
+        let a = p.rollout_action(x, depth, &legal, rng);
+        (a, p.step(x, a, rng))
+    }
+
     /// The seeking rollout drives the robot, within three moves, to a
     /// configuration that sees the particle's (detected) target, where a
     /// random walk from the start usually does not get.
@@ -1083,10 +1096,7 @@ mod tests {
         for _ in 0..20 {
             let mut x = s;
             for k in 0..3 {
-                let mut legal = Vec::new();
-                p.actions(&x, 1 + k, &mut legal);
-                let a = p.rollout_action(&x, 1 + k, &legal, &mut rng);
-                p.step(&mut x, a, &mut rng);
+                rollout_step(&p, &mut x, 1 + k, &mut rng);
             }
             reached += u32::from(sees(&x) != 0);
         }
@@ -1107,7 +1117,7 @@ mod tests {
     /// views, so that rollouts from the start reach the declare (a random
     /// walk almost never does).
     #[test]
-    fn the_seek_rollout_removes_two_occluders_and_declares() {
+    fn the_seek_rollout_reaches_two_deeps_declare() {
         let scene = Scene::builtin("two_deep").unwrap();
         let declares = |rollout| {
             let p = ObjectSearch::new(&scene, SearchParams::default(), rollout, true).unwrap();
@@ -1123,10 +1133,8 @@ mod tests {
             for _ in 0..40 {
                 let mut x = s;
                 for k in 0..30 {
-                    let mut legal = Vec::new();
-                    p.actions(&x, 1 + k, &mut legal);
-                    let a = p.rollout_action(&x, 1 + k, &legal, &mut rng);
-                    if p.step(&mut x, a, &mut rng).terminal {
+                    let (a, step) = rollout_step(&p, &mut x, 1 + k, &mut rng);
+                    if step.terminal {
                         found += u32::from(a == Action::DeclareObject(scene.target as u8));
                         break;
                     }
