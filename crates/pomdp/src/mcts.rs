@@ -28,6 +28,21 @@ pub(crate) fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b
     }
 }
 
+/// Most particles of a node below the root that a terminal action's value
+/// averages ([`Pomdp::terminal_reward`]): enough for a share of a few
+/// per cent, few enough that a declare at a busy node stays cheap.
+const TERMINAL_SAMPLE: usize = 256;
+
+/// Mean of [`Pomdp::terminal_reward`] over the states of `set` for which
+/// `a` is terminal; `None` when there are none.
+fn mean_terminal<P: Pomdp>(p: &P, set: &[P::State], a: P::Action) -> Option<f64> {
+    let (sum, n) = set
+        .iter()
+        .filter_map(|s| p.terminal_reward(s, a))
+        .fold((0.0, 0u32), |(sum, n), r| (sum + r, n + 1));
+    (n > 0).then(|| sum / f64::from(n))
+}
+
 /// Visit counts whose logarithm [`ln_visits`] looks up.
 const LN_TABLE: usize = 1 << 12;
 
@@ -176,6 +191,9 @@ pub(crate) struct SearchTree<P: Pomdp> {
     preferred: Vec<P::Action>,
     replay_steps: Vec<ReplayedStep<P::Action>>,
     replay_states: Vec<P::State>,
+    /// [`Pomdp::terminal_reward`] averaged over the plan's real belief, per
+    /// root action node that has one (the belief is fixed for a plan).
+    root_terminal: Vec<(u32, f64)>,
 }
 
 impl<P: Pomdp> SearchTree<P> {
@@ -190,6 +208,7 @@ impl<P: Pomdp> SearchTree<P> {
             preferred: Vec::new(),
             replay_steps: Vec::new(),
             replay_states: Vec::new(),
+            root_terminal: Vec::new(),
         }
     }
 
@@ -226,6 +245,7 @@ impl<P: Pomdp> SearchTree<P> {
     ) -> u64 {
         self.tree.set_budget(cfg.memory_bytes);
         self.refresh_root_actions(p, cfg, &belief[0]);
+        self.revalue_root_terminals(p, belief);
         let mut sims = 0u64;
         match budget {
             Budget::Sims(n) => {
@@ -257,7 +277,7 @@ impl<P: Pomdp> SearchTree<P> {
     ) {
         let s = belief[uniform_index(rng, belief.len())].clone();
         let seed = rng.next_u64();
-        self.simulate(p, cfg, s, seed, rng);
+        self.simulate(p, cfg, belief, s, seed, rng);
     }
 
     /// Algorithm 4, SIMULATE (iteratively): descend by UCB, step with the
@@ -268,6 +288,7 @@ impl<P: Pomdp> SearchTree<P> {
         &mut self,
         p: &P,
         cfg: &PlannerConfig,
+        belief: &[P::State],
         mut s: P::State,
         seed: u64,
         rng: &mut Pcg64Mcg,
@@ -283,6 +304,7 @@ impl<P: Pomdp> SearchTree<P> {
         self.path.clear();
         let mut h = ROOT;
         let mut depth = 0u32;
+        let mut terminal_exact = None;
         let (leaf, leaf_value) = loop {
             if depth >= cfg.max_depth {
                 break (h, 0.0);
@@ -309,14 +331,20 @@ impl<P: Pomdp> SearchTree<P> {
                 break (h, 0.0);
             };
             let a = self.tree.action_nodes[ha as usize].action;
+            let exact = p
+                .terminal_reward(&s, a)
+                .map(|r| self.terminal_value(p, h, ha, a, r, Some(belief)));
             let step = p.step(&mut s, a, &mut tree_step_rng(seed, depth));
             let oid = self.table.intern(&step.obs);
             if record {
                 self.hist.actions.push(a);
                 self.hist.obs.push(oid);
             }
-            self.path.push((h, ha, step.reward));
+            self.path.push((h, ha, exact.unwrap_or(step.reward)));
             if step.terminal {
+                if let Some(v) = exact {
+                    terminal_exact = Some((ha, v));
+                }
                 break (NONE, 0.0);
             }
             let c = self.tree.child_or_insert(ha, oid);
@@ -335,6 +363,58 @@ impl<P: Pomdp> SearchTree<P> {
             self.hist.rollout.push(leaf_value);
         }
         self.tree.backup(&self.path, leaf, leaf_value, gamma);
+        if let Some((ha, v)) = terminal_exact {
+            // Not a running mean of samples: the latest belief average,
+            // over the most particles the node has held.
+            self.tree.action_nodes[ha as usize].value = v;
+        }
+    }
+
+    /// [`Pomdp::terminal_reward`] of `a` averaged over `B(h)`: at the root
+    /// of a plan its belief (`belief`, cached per plan), elsewhere (and in a
+    /// replay, whose root gathers its particles as it goes) the node's particles
+    /// (at most [`TERMINAL_SAMPLE`] of them, in the order simulations
+    /// brought them), `r` (the simulation's own state's) where the node
+    /// holds none for which `a` is terminal.
+    fn terminal_value(
+        &mut self,
+        p: &P,
+        h: u32,
+        ha: u32,
+        a: P::Action,
+        r: f64,
+        belief: Option<&[P::State]>,
+    ) -> f64 {
+        if let (ROOT, Some(belief)) = (h, belief) {
+            if let Some(&(_, v)) = self.root_terminal.iter().find(|x| x.0 == ha) {
+                return v;
+            }
+            let v = mean_terminal(p, belief, a).unwrap_or(r);
+            self.root_terminal.push((ha, v));
+            return v;
+        }
+        let set = &self.tree.obs_nodes[h as usize].particles;
+        mean_terminal(p, &set[..set.len().min(TERMINAL_SAMPLE)], a).unwrap_or(r)
+    }
+
+    /// Forgets the root's cached terminal values (a new plan's belief) and
+    /// revalues the root's terminal actions that a reused tree carries:
+    /// their stored values came from the samples of an older, deeper node.
+    fn revalue_root_terminals(&mut self, p: &P, belief: &[P::State]) {
+        self.root_terminal.clear();
+        if !self.tree.obs_nodes[ROOT as usize].is_expanded() {
+            return;
+        }
+        for ha in self.tree.actions_of(ROOT) {
+            let an = &self.tree.action_nodes[ha as usize];
+            if an.visits == 0 || p.terminal_reward(&belief[0], an.action).is_none() {
+                continue;
+            }
+            if let Some(v) = mean_terminal(p, belief, an.action) {
+                self.tree.action_nodes[ha as usize].value = v;
+                self.root_terminal.push((ha, v));
+            }
+        }
     }
 
     /// Creates the action nodes of `h` from the legal actions of `s`, which
@@ -620,6 +700,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
         let depth_of = |j: usize| offset + j as u32;
         let mut h = ROOT;
         let mut j = 0usize;
+        let mut terminal_exact = None;
         let (leaf, leaf_value, kept) = loop {
             if j == n {
                 // The fresh run expanded its leaf only without lazy
@@ -644,11 +725,18 @@ impl<P: GrowingPomdp> SearchTree<P> {
                 counts.truncated += 1;
                 break (h, self.tail_return(j, rollout, gamma), j);
             };
-            self.path.push((h, ha, st.reward));
+            let exact = if st.terminal {
+                p.terminal_reward(&self.replay_states[j], st.action)
+                    .map(|r| self.terminal_value(p, h, ha, st.action, r, None))
+            } else {
+                None
+            };
+            self.path.push((h, ha, exact.unwrap_or(st.reward)));
             if st.differs {
                 self.tree.action_nodes[ha as usize].n_replay_differs += 1;
             }
             if st.terminal {
+                terminal_exact = exact.map(|v| (ha, v));
                 break (NONE, 0.0, j + 1);
             }
             let c = self.tree.child_or_insert(ha, st.obs_id);
@@ -664,6 +752,9 @@ impl<P: GrowingPomdp> SearchTree<P> {
             j += 1;
         };
         self.tree.backup(&self.path, leaf, leaf_value, gamma);
+        if let Some((ha, v)) = terminal_exact {
+            self.tree.action_nodes[ha as usize].value = v;
+        }
         let first = *at;
         for st in &self.replay_steps[..kept] {
             self.hist.actions[*at] = st.action;

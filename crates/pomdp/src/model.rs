@@ -85,6 +85,23 @@ pub trait Pomdp: Sync {
         legal[crate::util::uniform_index(rng, legal.len())]
     }
 
+    /// The reward of `a` in `s` when `a` ends the episode with a reward
+    /// fixed by `s` alone (no draw): a final guess, a declare. `None`
+    /// otherwise (the default), including where `a` would not end the
+    /// episode in `s`.
+    ///
+    /// The solver then values `a` at a belief node by the mean of this
+    /// reward over the node's particles (the real belief at the root)
+    /// instead of by the returns of the few simulations that happened to
+    /// pick it: a terminal action's value is an expectation over the belief
+    /// that the node already holds. Where its outcomes are far apart (the
+    /// object search pays +R_max or R_wrong = -R_max), one unlucky sample
+    /// would otherwise sink the action under any UCB constant on the scale
+    /// of the other actions' returns, and a reused tree would keep it sunk.
+    fn terminal_reward(&self, _s: &Self::State, _a: Self::Action) -> Option<f64> {
+        None
+    }
+
     /// Particle reinvigoration hook: proposes a state consistent with having
     /// taken `a` and observed `o`, given the particles that survived (maybe
     /// none). `None` means the problem offers no such proposal; the belief then

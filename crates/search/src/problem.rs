@@ -543,6 +543,28 @@ impl Pomdp for ObjectSearch {
         self.legal(s, depth, out);
     }
 
+    /// A declare that the rule allows ends the episode with +R_max or
+    /// R_wrong by the particle's target alone: the tree values it by the
+    /// node's belief that the object is the target.
+    fn terminal_reward(&self, s: &SearchState, a: Action) -> Option<f64> {
+        let target = match a {
+            Action::DeclareObject(i) => {
+                let o = s.objects().get(i as usize)?;
+                (!o.removed && self.declarable(o)).then_some(Target::Object(i))?
+            }
+            Action::DeclareGuess => {
+                (s.has_guess && self.declarable(&s.guess)).then_some(Target::Guess)?
+            }
+            _ => return None,
+        };
+        let p = &self.params;
+        Some(if s.target == target {
+            p.r_max
+        } else {
+            p.r_wrong
+        })
+    }
+
     fn step<R: Rng + ?Sized>(&self, s: &mut SearchState, a: Action, rng: &mut R) -> Step<ObsKey> {
         self.step_with(s, a, s.n as usize, false, rng).0
     }
@@ -811,6 +833,48 @@ mod tests {
         assert!(p4.declarable(&o), "4 smallest: 2.75");
         o.log_odds = [3.0, 3.0, 1.5, 5.0, 5.0, 5.0, 5.0, 5.0];
         assert!(p.declarable(&o), "2 smallest: (1.5 + 3) / 2 = 2.25");
+    }
+
+    /// The tree values a terminal action by `terminal_reward` over a node's
+    /// particles: it must be the step's reward wherever the step ends the
+    /// episode, and nothing wherever it does not.
+    #[test]
+    fn terminal_reward_is_the_steps_reward_where_it_ends_the_episode() {
+        let (scene, p) = setup();
+        let mut s = with_objects(
+            &p,
+            &[new_object(&scene, "big_box"), new_object(&scene, "cup_t")],
+        );
+        s.target = Target::Object(1);
+        let mut rng = Pcg64Mcg::seed_from_u64(4);
+        let mut checked = [0usize; 2];
+        for lo in [1.0, 2.5] {
+            for removed in [false, true] {
+                for target in [Target::Object(0), Target::Object(1), Target::Guess] {
+                    let mut u = s;
+                    u.target = target;
+                    u.objects[1].log_odds = [lo; 8];
+                    u.objects[1].removed = removed;
+                    u.guess.log_odds = [lo; 8];
+                    for a in [
+                        Action::DeclareObject(1),
+                        Action::DeclareGuess,
+                        Action::MoveHead(2),
+                        Action::RemoveObject(1),
+                    ] {
+                        let st = p.step(&mut u.clone(), a, &mut rng);
+                        let want = st.terminal.then_some(st.reward);
+                        assert_eq!(
+                            p.terminal_reward(&u, a),
+                            want,
+                            "{a:?} {lo} {removed} {target:?}"
+                        );
+                        checked[usize::from(st.terminal)] += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked[1] >= 6, "terminal cases checked: {checked:?}");
     }
 
     #[test]
