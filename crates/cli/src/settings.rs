@@ -74,6 +74,11 @@ pub struct SolverArgs {
     /// whose score is a moving average; false with the oracle)
     #[arg(long = "correlated-scores", value_name = "BOOL")]
     pub correlated_scores: Option<bool>,
+    /// How a particle drawn afresh weighs each detected object as its
+    /// target: `odds` (exp of the mean cell log-odds; the default) or
+    /// `sigmoid` (sigma of it, MODEL.md's first choice; the paper profile's)
+    #[arg(long = "target-weights", value_parser = parse_target_weights)]
+    pub target_weights: Option<search::params::TargetWeights>,
     /// Rollout policy beyond the tree: `random` (Algorithm 6),
     /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
     /// of the particle's target that sees the most cells still needed).
@@ -108,6 +113,11 @@ pub struct SolverArgs {
     /// simulation budget (default 640, or the scene's `[solver] memory_mib`).
     #[arg(long = "memory-mib")]
     pub memory_mib: Option<u64>,
+}
+
+fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|_| format!("unknown target weights '{s}': expected odds or sigmoid"))
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
@@ -184,6 +194,9 @@ fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<
         cfg.grid_resolution = r;
     }
     s.profile.apply(cfg);
+    if let Some(w) = s.target_weights {
+        cfg.params.target_weights = w;
+    }
     if let Some(r) = s.rollout {
         cfg.rollout = r;
     }

@@ -111,12 +111,13 @@ impl TrackedObject {
         }
     }
 
-    /// Its weight as the target when particles are drawn afresh.
-    pub fn target_weight(&self) -> f32 {
+    /// Its weight as the target when particles are drawn afresh
+    /// ([`crate::params::TargetWeights`]).
+    pub fn target_weight(&self, p: &SearchParams) -> f32 {
         if self.obstacle {
             0.0
         } else {
-            sigmoid(mean_extreme(&self.log_odds, 8, true))
+            p.target_weights.of(mean_extreme(&self.log_odds, 8, true))
         }
     }
 
@@ -124,7 +125,13 @@ impl TrackedObject {
         NewObject {
             obox: self.obox,
             r_move: self.movable_probability(),
-            target_weight: self.target_weight(),
+            // A probability: the chance a particle switches its target to
+            // the new object (`ObjectSearch::add_object`).
+            target_weight: if self.obstacle {
+                0.0
+            } else {
+                sigmoid(mean_extreme(&self.log_odds, 8, true))
+            },
             grasp_from: self.removable_from(),
             log_odds: self.log_odds,
             p_detect: self.detection_probability(),
@@ -313,8 +320,8 @@ pub fn place_guess<R: Rng + ?Sized>(
     s.guess = ObjState::fresh(0, false);
 }
 
-/// A particle drawn afresh: target by the weights `sigma(mean log-odds)` of
-/// each non-obstacle detected object and the grid's unseen share for the
+/// A particle drawn afresh: target by the weights
+/// ([`crate::params::TargetWeights`]) of each non-obstacle detected object and the grid's unseen share for the
 /// guess (or for "unknown" when the planner has no guess), movable flags
 /// from `r_move`, the guess position from the grid.
 pub fn fresh_particle<R: Rng + ?Sized>(
@@ -339,7 +346,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
             .objects
             .iter()
             .take(n)
-            .map(TrackedObject::target_weight)
+            .map(|k| k.target_weight(&problem.params))
             .sum::<f32>();
     let mut u = rng.random::<f32>() * total;
     s.target = if s.has_guess {
@@ -348,7 +355,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
         Target::Unknown
     };
     for (i, k) in known.objects.iter().take(n).enumerate() {
-        u -= k.target_weight();
+        u -= k.target_weight(&problem.params);
         if u < 0.0 {
             s.target = Target::Object(i as u8);
             break;
@@ -363,6 +370,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::TargetWeights;
     use crate::problem::RolloutPolicy;
     use rand::SeedableRng;
     use rand_pcg::Pcg64Mcg;
@@ -403,6 +411,15 @@ mod tests {
         k.movable = None;
         k.r_move = 0.0;
         assert_eq!(k.movable_probability(), 0.0, "too large to grasp stays 0");
+    }
+
+    /// The setup's problem with other target weights.
+    fn weighing(scene: &Scene, w: TargetWeights) -> ObjectSearch {
+        let params = SearchParams {
+            target_weights: w,
+            ..SearchParams::default()
+        };
+        ObjectSearch::new(scene, params, RolloutPolicy::Random, true).unwrap()
     }
 
     fn known_object(scene: &Scene, i: usize, lo: f32) -> TrackedObject {
@@ -546,15 +563,28 @@ mod tests {
         let mut known = Known::default();
         known.objects.push(known_object(&scene, 0, 4.0));
         known.objects.push(known_object(&scene, 1, -1.0));
+        // Odds: exp(4) = 54.6, exp(-1) = 0.368; sigma: 0.982, 0.269; the
+        // guess weighs the unseen share, 1.0, in both.
+        for (w, w0, w1) in [
+            (TargetWeights::Odds, 54.598, 0.368),
+            (TargetWeights::Sigmoid, 0.982, 0.269),
+        ] {
+            let p = weighing(&scene, w);
+            let b = SearchBelief::initial(&p, &known, &g, ts, 2000, &mut rng);
+            let total = w0 + w1 + 1.0;
+            for (t, want) in [
+                (Target::Object(0), w0 / total),
+                (Target::Object(1), w1 / total),
+                (Target::Guess, 1.0 / total),
+            ] {
+                let got = f64::from(b.target_share(t));
+                assert!(
+                    (got - want).abs() < 0.03,
+                    "{w:?} {t:?}: {got} against {want}"
+                );
+            }
+        }
         let b = SearchBelief::initial(&p, &known, &g, ts, 2000, &mut rng);
-        let s0 = b.target_share(Target::Object(0));
-        let s1 = b.target_share(Target::Object(1));
-        let sg = b.target_share(Target::Guess);
-        // Weights sigma(4) = 0.982, sigma(-1) = 0.269, unseen share 1.0.
-        let total = 0.982 + 0.269 + 1.0;
-        assert!((s0 as f64 - 0.982 / total).abs() < 0.04, "{s0}");
-        assert!((s1 as f64 - 0.269 / total).abs() < 0.04, "{s1}");
-        assert!((sg as f64 - 1.0 / total).abs() < 0.04, "{sg}");
         // Object 1 becomes an obstacle: particles targeting it do not survive.
         known.objects[1].obstacle = true;
         let mut b2 = b.clone();
@@ -569,6 +599,41 @@ mod tests {
                 .count()
         );
         assert_eq!(b2.target_share(Target::Object(1)), 0.0);
+    }
+
+    /// graspable_target through the point cloud (seed 2): eight slivers of
+    /// the wall and ceiling, each reported once at 0.05, held 0.6 of the
+    /// belief against the mug seen view after view at 0.95 (0.3), and the
+    /// planner put the mug away. As odds, the slivers weigh 0.3 each and
+    /// the mug 150.
+    #[test]
+    fn slivers_seen_once_do_not_outweigh_a_target_seen_often() {
+        let (scene, _, g, ts) = setup();
+        let mut known = Known::default();
+        for _ in 0..8 {
+            let mut o = known_object(&scene, 1, 0.0);
+            o.log_odds = [-1.386, -1.386, -1.386, -1.386, -1.386, -1.386, -1.386, 0.0];
+            known.objects.push(o);
+        }
+        let mut mug = known_object(&scene, 0, 5.0);
+        mug.log_odds[3] = 0.0;
+        known.objects.push(mug);
+        let share = |w| {
+            let p = weighing(&scene, w);
+            let b =
+                SearchBelief::initial(&p, &known, &g, ts, 2000, &mut Pcg64Mcg::seed_from_u64(8));
+            b.target_share(Target::Object(8))
+        };
+        assert!(
+            share(TargetWeights::Odds) > 0.95,
+            "{}",
+            share(TargetWeights::Odds)
+        );
+        assert!(
+            share(TargetWeights::Sigmoid) < 0.4,
+            "{}",
+            share(TargetWeights::Sigmoid)
+        );
     }
 
     #[test]

@@ -77,12 +77,14 @@ impl PlannerKind {
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// Our defaults: one global `p_d` in the tree, the obstacle rule on the
-    /// `n_odds` largest log-odds, declare-or-move rollouts.
+    /// `n_odds` largest log-odds, declare-or-move rollouts, odds as the
+    /// fresh particles' target weights.
     #[default]
     Default,
     /// The appendix's choices: each object's own detection probability in
     /// the tree, the obstacle rule on the `n_odds` smallest log-odds
-    /// (compared with `C_d` as with `C_t`), uniform rollouts (Algorithm 6).
+    /// (compared with `C_d` as with `C_t`), uniform rollouts (Algorithm 6),
+    /// and MODEL.md's `sigma` target weights (the appendix is silent).
     Paper,
 }
 
@@ -99,6 +101,11 @@ impl Profile {
     pub fn apply(self, cfg: &mut EpisodeConfig) {
         let paper = self == Self::Paper;
         cfg.params.per_object_detection = paper;
+        cfg.params.target_weights = if paper {
+            crate::params::TargetWeights::Sigmoid
+        } else {
+            crate::params::TargetWeights::Odds
+        };
         cfg.params.obstacle_rule = if paper {
             crate::params::ObstacleRule::Smallest
         } else {

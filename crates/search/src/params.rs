@@ -50,6 +50,39 @@ pub struct SearchParams {
     /// middling score cannot pass the declaring rule.
     #[serde(default)]
     pub correlated_scores: bool,
+    /// How a freshly drawn particle weighs each detected object as its
+    /// target (MODEL.md section 6).
+    #[serde(default)]
+    pub target_weights: TargetWeights,
+}
+
+/// The weight of a detected object as the target of a particle drawn
+/// afresh, from `L`, the mean of its 8 cell log-odds; the guess weighs the
+/// grid's unseen share, at most 1, what an object without evidence weighs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetWeights {
+    /// `exp(L)`, the object's odds: "object i is the target" for one i
+    /// excludes every other, so the posterior over the candidates is the
+    /// prior times each one's likelihood ratio. An object seen once and
+    /// scored 0.05 weighs 0.3 against 150 for one scored 0.95 view after
+    /// view.
+    #[default]
+    Odds,
+    /// `sigma(L)` (MODEL.md section 6 as first written): each object's own
+    /// probability, saturating at 1, so that eight slivers seen once at 0.05
+    /// (0.23 each) outweigh the target seen ten times at 0.95.
+    Sigmoid,
+}
+
+impl TargetWeights {
+    /// The weight of an object whose mean cell log-odds is `l`.
+    pub fn of(self, l: f32) -> f32 {
+        match self {
+            Self::Odds => l.exp(),
+            Self::Sigmoid => sigmoid(l),
+        }
+    }
 }
 
 /// Which of an object's 8 log-odds the obstacle rule compares with `C_d`.
@@ -87,6 +120,7 @@ impl Default for SearchParams {
             obstacle_rule: ObstacleRule::Largest,
             per_object_detection: false,
             correlated_scores: false,
+            target_weights: TargetWeights::Odds,
         }
     }
 }

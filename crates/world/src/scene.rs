@@ -761,9 +761,21 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("sweep_12", include_str!("../../../scenarios/sweep_12.toml")),
 ];
 
+/// The free height above an open top stops this far below the ceiling: the
+/// ceiling over a tall cabinet is not a place objects stand, and the
+/// point-cloud workspace (a surface's clearance) would otherwise take its
+/// points for objects (graspable_target: eight slivers of ceiling over the
+/// fridge, each reported as an object).
+pub const CEILING_MARGIN: f32 = 0.05;
+
 fn build(src: &Src, raw: RawScene) -> Result<Scene, SceneError> {
     let room = build_room(src, &raw.room)?;
-    let furniture = build_furniture(src, &raw.furniture, &room)?;
+    let mut furniture = build_furniture(src, &raw.furniture, &room)?;
+    for s in furniture.iter_mut().flat_map(|f| f.surfaces.iter_mut()) {
+        s.clearance = s
+            .clearance
+            .min((room.height - CEILING_MARGIN - s.z).max(0.0));
+    }
     let surfaces: Vec<SupportSurface> = furniture
         .iter()
         .flat_map(|f| f.surfaces.iter().cloned())

@@ -63,3 +63,27 @@ fn tuning_scenes_load_and_are_fair() {
     }
     assert!(n >= 6, "{n} tuning scenes");
 }
+
+/// No surface's workspace reaches the ceiling: points of the ceiling over a
+/// tall cabinet are not objects (graspable_target's fridge reached 2.8 m in
+/// a 2.5 m room, and the point cloud reported its ceiling as eight objects).
+#[test]
+fn no_surface_clearance_reaches_the_ceiling() {
+    let mut capped = 0;
+    for name in Scene::builtin_names() {
+        let scene = Scene::builtin(name).unwrap();
+        for s in &scene.surfaces {
+            let top = s.z + s.clearance;
+            assert!(
+                top <= scene.room.height - world::scene::CEILING_MARGIN + 1e-5,
+                "{name}: {} reaches {top} m under a {} m ceiling",
+                s.name,
+                scene.room.height
+            );
+            if top > scene.room.height - world::scene::CEILING_MARGIN - 1e-5 {
+                capped += 1;
+            }
+        }
+    }
+    assert!(capped > 0, "no built-in surface needed the cap");
+}
