@@ -390,7 +390,9 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// `path` holds `(h, ha, r)` from the root down, `leaf` the node where
     /// the simulation stopped (or `NONE` after a terminal step) with the
     /// value `leaf_value` estimated there. Fresh and replayed simulations
-    /// share this function so that a replay reproduces values bit for bit.
+    /// share this function so that a replay reproduces values bit for bit
+    /// (but for a terminal action valued by [`crate::Pomdp::terminal_reward`]:
+    /// its reward is the mean over the node's particles at the time).
     pub(crate) fn backup(
         &mut self,
         path: &[(u32, u32, f64)],
