@@ -75,8 +75,9 @@ pub struct SolverArgs {
     #[arg(long = "correlated-scores", value_name = "BOOL")]
     pub correlated_scores: Option<bool>,
     /// How a particle drawn afresh weighs each detected object as its
-    /// target: `odds` (exp of the mean cell log-odds; the default) or
+    /// target: `odds` (exp of the mean cell log-odds; the default),
     /// `sigmoid` (sigma of it, MODEL.md's first choice; the paper profile's)
+    /// or `footprint` (odds times the object's share of the grid's area)
     #[arg(long = "target-weights", value_parser = parse_target_weights)]
     pub target_weights: Option<search::params::TargetWeights>,
     /// Rollout policy beyond the tree: `random` (Algorithm 6),
@@ -117,7 +118,7 @@ pub struct SolverArgs {
 
 fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string()))
-        .map_err(|_| format!("unknown target weights '{s}': expected odds or sigmoid"))
+        .map_err(|_| format!("unknown target weights '{s}': expected odds, sigmoid or footprint"))
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {

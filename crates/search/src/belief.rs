@@ -113,11 +113,14 @@ impl TrackedObject {
 
     /// Its weight as the target when particles are drawn afresh
     /// ([`crate::params::TargetWeights`]).
-    pub fn target_weight(&self, p: &SearchParams) -> f32 {
+    /// `usable_area` is the guess grid's (m^2), for the footprint weights.
+    pub fn target_weight(&self, p: &SearchParams, usable_area: f32) -> f32 {
         if self.obstacle {
             0.0
         } else {
-            p.target_weights.of(mean_extreme(&self.log_odds, 8, true))
+            let footprint = 4.0 * self.obox.half.x * self.obox.half.y / usable_area.max(1e-6);
+            p.target_weights
+                .of(mean_extreme(&self.log_odds, 8, true), footprint.min(1.0))
         }
     }
 
@@ -341,12 +344,13 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     }
     overwrite_known(&mut s, known, n);
     let none_weight = grid.unseen_share().max(1e-3);
+    let area = grid.usable_area();
     let total: f32 = none_weight
         + known
             .objects
             .iter()
             .take(n)
-            .map(|k| k.target_weight(&problem.params))
+            .map(|k| k.target_weight(&problem.params, area))
             .sum::<f32>();
     let mut u = rng.random::<f32>() * total;
     s.target = if s.has_guess {
@@ -355,7 +359,7 @@ pub fn fresh_particle<R: Rng + ?Sized>(
         Target::Unknown
     };
     for (i, k) in known.objects.iter().take(n).enumerate() {
-        u -= k.target_weight(&problem.params);
+        u -= k.target_weight(&problem.params, area);
         if u < 0.0 {
             s.target = Target::Object(i as u8);
             break;
@@ -633,6 +637,35 @@ mod tests {
             share(TargetWeights::Sigmoid) < 0.4,
             "{}",
             share(TargetWeights::Sigmoid)
+        );
+    }
+
+    /// high_low through the point cloud: a look-alike cup at 0.5-0.7 held
+    /// 0.8 of the belief against the guess's unseen share of 0.05, and the
+    /// robot never looked up at the bookcase. Footprint weights put the
+    /// cup's prior at its share of the room.
+    #[test]
+    fn footprint_weights_scale_an_object_by_its_share_of_the_room() {
+        let (scene, _, g, ts) = setup();
+        let mut known = Known::default();
+        known
+            .objects
+            .push(known_object(&scene, 0, 2.0 * logit(0.6)));
+        let share = |w| {
+            let p = weighing(&scene, w);
+            let b =
+                SearchBelief::initial(&p, &known, &g, ts, 2000, &mut Pcg64Mcg::seed_from_u64(5));
+            b.target_share(Target::Object(0))
+        };
+        // exp(0.81) = 2.25 against the unseen share 1.0.
+        assert!((share(TargetWeights::Odds) - 2.25 / 3.25).abs() < 0.03);
+        let o = &known.objects[0].obox;
+        let f = 4.0 * o.half.x * o.half.y / g.usable_area();
+        let want = 2.25 * f / (2.25 * f + 1.0);
+        let got = share(TargetWeights::Footprint);
+        assert!(
+            f < 0.01 && (got - want).abs() < 0.01,
+            "{got} against {want} (footprint {f})"
         );
     }
 

@@ -176,6 +176,12 @@ impl GuessGrid {
         )
     }
 
+    /// Area of the cells the target fits on (m^2).
+    pub fn usable_area(&self) -> f32 {
+        let r = self.grid.resolution;
+        self.usable.iter().filter(|u| **u).count() as f32 * r * r
+    }
+
     /// Share of cells never seen: the weight of "the target is not among the
     /// detected objects" when the filter reinvigorates particles.
     pub fn unseen_share(&self) -> f32 {

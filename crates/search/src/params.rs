@@ -73,14 +73,22 @@ pub enum TargetWeights {
     /// probability, saturating at 1, so that eight slivers seen once at 0.05
     /// (0.23 each) outweigh the target seen ten times at 0.95.
     Sigmoid,
+    /// `exp(L)` times the object's footprint as a share of the guess grid's
+    /// usable area: the prior that the target stands under it if it stands
+    /// on a uniformly drawn cell, on the same scale as the guess's unseen
+    /// share. A look-alike seen often at 0.6 then weighs less than a tenth
+    /// of the room never seen.
+    Footprint,
 }
 
 impl TargetWeights {
-    /// The weight of an object whose mean cell log-odds is `l`.
-    pub fn of(self, l: f32) -> f32 {
+    /// The weight of an object whose mean cell log-odds is `l` and whose
+    /// footprint is `footprint_share` of the grid's usable area.
+    pub fn of(self, l: f32, footprint_share: f32) -> f32 {
         match self {
             Self::Odds => l.exp(),
             Self::Sigmoid => sigmoid(l),
+            Self::Footprint => l.exp() * footprint_share,
         }
     }
 }
