@@ -5,7 +5,7 @@
 use rand::{Rng, RngExt};
 
 use crate::guess_grid::GuessGrid;
-use crate::params::{SearchParams, logit, mean_extreme, sigmoid};
+use crate::params::{SearchParams, TargetWeights, logit, mean_extreme, sigmoid};
 use crate::problem::{NewObject, ObjectSearch};
 use crate::state::{MAX_OBJECTS, ObjState, RobotConf, SearchState, Target};
 use world::OBox;
@@ -324,9 +324,10 @@ pub fn place_guess<R: Rng + ?Sized>(
 }
 
 /// A particle drawn afresh: target by the weights
-/// ([`crate::params::TargetWeights`]) of each non-obstacle detected object and the grid's unseen share for the
-/// guess (or for "unknown" when the planner has no guess), movable flags
-/// from `r_move`, the guess position from the grid.
+/// ([`crate::params::TargetWeights`]) of each non-obstacle detected object
+/// and the grid's unseen share for the guess (or for "unknown" when the
+/// planner has no guess), movable flags from `r_move`, the guess position
+/// from the grid.
 pub fn fresh_particle<R: Rng + ?Sized>(
     problem: &ObjectSearch,
     known: &Known,
@@ -344,7 +345,11 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     }
     overwrite_known(&mut s, known, n);
     let none_weight = grid.unseen_share().max(1e-3);
-    let area = grid.usable_area();
+    // A scan of the grid per particle: only the footprint weights read it.
+    let area = match problem.params.target_weights {
+        TargetWeights::Footprint => grid.usable_area(),
+        TargetWeights::Odds | TargetWeights::Sigmoid => 1.0,
+    };
     let total: f32 = none_weight
         + known
             .objects
@@ -374,7 +379,6 @@ pub fn fresh_particle<R: Rng + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::TargetWeights;
     use crate::problem::RolloutPolicy;
     use rand::SeedableRng;
     use rand_pcg::Pcg64Mcg;

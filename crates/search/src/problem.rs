@@ -790,14 +790,21 @@ mod tests {
         );
     }
 
-    #[test]
-    fn declare_follows_the_rule_and_the_target() {
+    /// The setup's problem with its big box and its target cup detected,
+    /// the cup the particle's target.
+    fn box_and_cup() -> (Scene, ObjectSearch, SearchState) {
         let (scene, p) = setup();
         let mut s = with_objects(
             &p,
             &[new_object(&scene, "big_box"), new_object(&scene, "cup_t")],
         );
         s.target = Target::Object(1);
+        (scene, p, s)
+    }
+
+    #[test]
+    fn declare_follows_the_rule_and_the_target() {
+        let (scene, p, mut s) = box_and_cup();
         let mut rng = Pcg64Mcg::seed_from_u64(2);
         // Below C_t: a declare is a no-op that costs R_min.
         s.objects[1].log_odds = [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 1.0, 2.5];
@@ -840,12 +847,7 @@ mod tests {
     /// episode, and nothing wherever it does not.
     #[test]
     fn terminal_reward_is_the_steps_reward_where_it_ends_the_episode() {
-        let (scene, p) = setup();
-        let mut s = with_objects(
-            &p,
-            &[new_object(&scene, "big_box"), new_object(&scene, "cup_t")],
-        );
-        s.target = Target::Object(1);
+        let (_, p, s) = box_and_cup();
         let mut rng = Pcg64Mcg::seed_from_u64(4);
         let mut checked = [0usize; 2];
         for lo in [1.0, 2.5] {
