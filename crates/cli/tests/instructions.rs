@@ -15,8 +15,10 @@ mod common;
 /// Instructions per simulation, uniform rollouts, from the initial belief.
 /// Tag was 18,553 until its step became table lookups (the opponent's flight
 /// and the robot's move; 15,395, and half the time: the branches it dropped
-/// were mispredicted ones).
-const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_991.0), ("tag", 15_395.0)];
+/// were mispredicted ones). RockSample 35,991 and Tag 15,395 until the
+/// particle sets moved into one arena and the sibling links out of the nodes
+/// (fewer mallocs, one more link write per particle).
+const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_047.0), ("tag", 15_034.0)];
 /// Allowed relative change either way.
 const TOLERANCE: f64 = 0.05;
 

@@ -66,6 +66,7 @@ mod config;
 pub mod lamps;
 mod mcts;
 mod model;
+mod particles;
 mod planner;
 mod runner;
 pub mod stats;

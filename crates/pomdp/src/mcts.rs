@@ -35,9 +35,16 @@ const TERMINAL_SAMPLE: usize = 256;
 
 /// Mean of [`Pomdp::terminal_reward`] over the states of `set` for which
 /// `a` is terminal; `None` when there are none.
-fn mean_terminal<P: Pomdp>(p: &P, set: &[P::State], a: P::Action) -> Option<f64> {
+fn mean_terminal<'a, P: Pomdp>(
+    p: &P,
+    set: impl IntoIterator<Item = &'a P::State>,
+    a: P::Action,
+) -> Option<f64>
+where
+    P::State: 'a,
+{
     let (sum, n) = set
-        .iter()
+        .into_iter()
         .filter_map(|s| p.terminal_reward(s, a))
         .fold((0.0, 0u32), |(sum, n), r| (sum + r, n + 1));
     (n > 0).then(|| sum / f64::from(n))
@@ -393,8 +400,7 @@ impl<P: Pomdp> SearchTree<P> {
             self.root_terminal.push((ha, v));
             return v;
         }
-        let set = &self.tree.obs_nodes[h as usize].particles;
-        mean_terminal(p, &set[..set.len().min(TERMINAL_SAMPLE)], a).unwrap_or(r)
+        mean_terminal(p, self.tree.particles_of(h).take(TERMINAL_SAMPLE), a).unwrap_or(r)
     }
 
     /// Forgets the root's cached terminal values (a new plan's belief) and
@@ -583,17 +589,15 @@ impl<P: Pomdp> SearchTree<P> {
     ) -> Option<P::Obs> {
         let ha = self.tree.find_action(ROOT, a)?;
         let mut best: Option<(u32, &P::Obs)> = None;
-        let mut c = self.tree.action_nodes[ha as usize].first_child;
-        while c != NONE {
-            let node = &self.tree.obs_nodes[c as usize];
-            let o = self.table.obs(node.obs_id);
+        for c in self.tree.children(ha) {
+            let o = self.table.obs(self.tree.obs_id(c));
             if matches(o) {
-                particles.extend_from_slice(&node.particles);
-                if best.is_none_or(|(v, _)| node.visits > v) {
-                    best = Some((node.visits, o));
+                particles.extend(self.tree.particles_of(c).cloned());
+                let visits = self.tree.obs_nodes[c as usize].visits;
+                if best.is_none_or(|(v, _)| visits > v) {
+                    best = Some((visits, o));
                 }
             }
-            c = node.next_sibling;
         }
         best.map(|(_, o)| o.clone())
     }

@@ -15,7 +15,7 @@
 use crate::config::{Budget, ConfigError, PlannerConfig};
 use crate::mcts::SearchTree;
 use crate::model::{GrowingPomdp, Pomdp};
-use crate::tree::{NONE, ROOT, Tree};
+use crate::tree::{ROOT, Tree};
 use crate::util::rng_from_seed;
 use rand::Rng;
 use rayon::prelude::*;
@@ -260,7 +260,7 @@ impl<P: Pomdp> Planner<P> {
         self.child_particles.clear();
         for t in &self.trees {
             self.child_particles
-                .extend_from_slice(&t.tree.obs_nodes[ROOT as usize].particles);
+                .extend(t.tree.particles_of(ROOT).cloned());
         }
         if any {
             Some(&self.child_particles)
@@ -305,7 +305,7 @@ impl<P: Pomdp> Planner<P> {
     pub fn root_particles(&self) -> Vec<P::State> {
         self.trees
             .iter()
-            .flat_map(|t| t.tree.obs_nodes[ROOT as usize].particles.iter().cloned())
+            .flat_map(|t| t.tree.particles_of(ROOT).cloned())
             .collect()
     }
 
@@ -409,12 +409,10 @@ pub(crate) fn snapshot_from<S: Clone, A: Copy + Eq>(t: &Tree<S, A>, h: u32) -> T
         for (pos, ha) in t.actions_of(h).enumerate() {
             let an = &t.action_nodes[ha as usize];
             acts.push((an.visits, an.value.to_bits(), an.n_replay_differs));
-            let mut c = an.first_child;
-            while c != NONE {
+            for c in t.children(ha) {
                 let mut child_path: Vec<(u32, u32)> = path.clone();
-                child_path.push((pos as u32, t.obs_nodes[c as usize].obs_id));
+                child_path.push((pos as u32, t.obs_id(c)));
                 stack.push((c, child_path));
-                c = t.obs_nodes[c as usize].next_sibling;
             }
         }
         nodes.push((path, t.obs_nodes[h as usize].visits, acts));

@@ -4,21 +4,23 @@
 //! at each other by `u32` index. The action nodes of one observation node
 //! are contiguous (created together on expansion, Algorithm 4 lines 2-4);
 //! the observation children of one action node form a singly linked list
-//! (`first_child` / `next_sibling`), so nothing is allocated per node
-//! besides the node's particle set `B(h)`.
+//! (`first_child` / `next_sibling`), and the particle sets `B(h)` share one
+//! arena ([`crate::particles`]), so nothing is allocated per node.
 //!
 //! Observations are interned in two tables, observation -> id and
 //! id -> observation, as appendix G prescribes; the tree stores ids only.
 //!
 //! The arena has a memory budget ([`Tree::set_budget`], from
-//! `PlannerConfig::memory_bytes`) that counts its nodes, the capacity of
-//! its particle sets and what the owner reports for the observation table
+//! `PlannerConfig::memory_bytes`) that counts its nodes, the particles in
+//! use (the arena's capacity is kept under half the budget) and what the owner reports for the observation table
 //! and the stored histories ([`Tree::outside_bytes`]): once full, no node is
 //! created and simulations roll out from the frontier instead (see
 //! [`Tree::expand`] and [`Tree::child_or_insert`]).
 
 use core::hash::Hash;
 use rustc_hash::FxHashMap;
+
+use crate::particles::{ParticleArena, ParticleList};
 
 /// "No node" in the arena.
 pub(crate) const NONE: u32 = u32::MAX;
@@ -79,38 +81,51 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
 /// An observation node `h`: visit count `N(h)`, its action nodes, its
 /// particles `B(h)`.
 #[derive(Clone, Debug)]
-pub(crate) struct ObsNode<S> {
+pub(crate) struct ObsNode {
     /// `N(h)`.
     pub(crate) visits: u32,
     /// First of the contiguous action nodes; `NONE` until expanded.
     pub(crate) first_action: u32,
     /// Number of action nodes.
     pub(crate) n_actions: u32,
-    /// Interned observation on the edge from the parent action node.
-    pub(crate) obs_id: u32,
-    /// Next child of the same parent action node.
-    pub(crate) next_sibling: u32,
-    /// `B(h)`: states that reached this node (bounded).
-    pub(crate) particles: Vec<S>,
+    /// `B(h)`: states that reached this node (bounded), in
+    /// [`Tree::particles`].
+    pub(crate) particles: ParticleList,
 }
 
-impl<S> ObsNode<S> {
-    fn new(obs_id: u32) -> Self {
-        Self {
-            visits: 0,
-            first_action: NONE,
-            n_actions: 0,
-            obs_id,
-            next_sibling: NONE,
-            particles: Vec::new(),
-        }
-    }
+impl ObsNode {
+    const NEW: Self = Self {
+        visits: 0,
+        first_action: NONE,
+        n_actions: 0,
+        particles: ParticleList::EMPTY,
+    };
 
     /// Whether the action nodes exist (Algorithm 4, "if Not Node(ha)").
     #[inline]
     pub(crate) fn is_expanded(&self) -> bool {
         self.first_action != NONE
     }
+}
+
+/// Where an observation node hangs in the tree: the observation on the edge
+/// from its parent action node and the parent's next child. Kept apart from
+/// [`ObsNode`] so that a walk over siblings ([`Tree::find_child`], a step
+/// of every simulation) reads 8 bytes a node: the links of a whole tree stay
+/// in cache where the nodes would not.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Link {
+    /// Interned observation on the edge from the parent action node.
+    obs_id: u32,
+    /// Next child of the same parent action node.
+    next_sibling: u32,
+}
+
+impl Link {
+    const ROOT: Self = Self {
+        obs_id: NONE,
+        next_sibling: NONE,
+    };
 }
 
 /// An action node `ha`: `N(h,a)`, `Q(h,a)` and the belief-difference count.
@@ -143,7 +158,9 @@ impl<A> ActionNode<A> {
 #[derive(Clone, Debug)]
 pub(crate) struct Tree<S, A> {
     /// Observation nodes; index 0 is the root.
-    pub(crate) obs_nodes: Vec<ObsNode<S>>,
+    pub(crate) obs_nodes: Vec<ObsNode>,
+    /// [`Link`]s of the observation nodes, parallel to `obs_nodes`.
+    links: Vec<Link>,
     /// Action nodes.
     pub(crate) action_nodes: Vec<ActionNode<A>>,
     /// Bytes this tree and its owner's tables may take
@@ -154,8 +171,8 @@ pub(crate) struct Tree<S, A> {
     /// never expanded; its counts and particles are never read. `NONE`
     /// until first needed.
     sink: u32,
-    /// Bytes of the particle sets `B(h)`, at their capacity.
-    particle_bytes: usize,
+    /// The entries of every node's `B(h)`.
+    pub(crate) particles: ParticleArena<S>,
     /// Bytes the owner holds beside the arena (observation table, stored
     /// histories), reported by it so that one budget covers everything.
     pub(crate) outside_bytes: usize,
@@ -175,11 +192,12 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// [`crate::config::DEFAULT_TREE_BYTES`].
     pub(crate) fn new() -> Self {
         Self {
-            obs_nodes: vec![ObsNode::new(NONE)],
+            obs_nodes: vec![ObsNode::NEW],
+            links: vec![Link::ROOT],
             action_nodes: Vec::new(),
             budget: crate::config::DEFAULT_TREE_BYTES,
             sink: NONE,
-            particle_bytes: 0,
+            particles: ParticleArena::default(),
             outside_bytes: 0,
         }
     }
@@ -187,10 +205,12 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// Back to a bare root, keeping the arenas' capacity and the budget.
     pub(crate) fn clear(&mut self) {
         self.obs_nodes.clear();
+        self.links.clear();
         self.action_nodes.clear();
-        self.obs_nodes.push(ObsNode::new(NONE));
+        self.obs_nodes.push(ObsNode::NEW);
+        self.links.push(Link::ROOT);
         self.sink = NONE;
-        self.particle_bytes = 0;
+        self.particles.clear();
     }
 
     /// Sets the memory budget, `PlannerConfig::memory_bytes`. Lowering it
@@ -199,12 +219,12 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         self.budget = bytes;
     }
 
-    /// Bytes counted against the budget: nodes, particle sets (at their
-    /// capacity) and the owner's tables.
+    /// Bytes counted against the budget: nodes, particles in use and the
+    /// owner's tables.
     pub(crate) fn used_bytes(&self) -> usize {
-        self.obs_nodes.len() * core::mem::size_of::<ObsNode<S>>()
+        self.obs_nodes.len() * (core::mem::size_of::<ObsNode>() + core::mem::size_of::<Link>())
             + self.action_nodes.len() * core::mem::size_of::<ActionNode<A>>()
-            + self.particle_bytes
+            + self.particles.bytes()
             + self.outside_bytes
     }
 
@@ -221,14 +241,15 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
 
     /// Whether the budget is spent: no more observation nodes are created.
     pub(crate) fn is_full(&self) -> bool {
-        !self.fits(core::mem::size_of::<ObsNode<S>>())
+        !self.fits(core::mem::size_of::<ObsNode>() + core::mem::size_of::<Link>())
     }
 
     /// The frontier leaf of a full tree (see [`Tree::child_or_insert`]).
     fn sink(&mut self) -> u32 {
         if self.sink == NONE {
             self.sink = self.obs_nodes.len() as u32;
-            self.obs_nodes.push(ObsNode::new(NONE));
+            self.obs_nodes.push(ObsNode::NEW);
+            self.links.push(Link::ROOT);
         }
         self.sink
     }
@@ -316,13 +337,27 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     pub(crate) fn find_child(&self, ha: u32, obs_id: u32) -> Option<u32> {
         let mut c = self.action_nodes[ha as usize].first_child;
         while c != NONE {
-            let n = &self.obs_nodes[c as usize];
-            if n.obs_id == obs_id {
+            let l = self.links[c as usize];
+            if l.obs_id == obs_id {
                 return Some(c);
             }
-            c = n.next_sibling;
+            c = l.next_sibling;
         }
         None
+    }
+
+    /// The observation children of action node `ha`, newest first.
+    pub(crate) fn children(&self, ha: u32) -> impl Iterator<Item = u32> + '_ {
+        let first = self.action_nodes[ha as usize].first_child;
+        core::iter::successors((first != NONE).then_some(first), |&c| {
+            let next = self.links[c as usize].next_sibling;
+            (next != NONE).then_some(next)
+        })
+    }
+
+    /// The interned observation on the edge into observation node `c`.
+    pub(crate) fn obs_id(&self, c: u32) -> u32 {
+        self.links[c as usize].obs_id
     }
 
     /// The child of `ha` for `obs_id`, created if missing. When the tree is
@@ -339,9 +374,11 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             return self.sink();
         }
         let c = self.obs_nodes.len() as u32;
-        let mut node = ObsNode::new(obs_id);
-        node.next_sibling = self.action_nodes[ha as usize].first_child;
-        self.obs_nodes.push(node);
+        self.obs_nodes.push(ObsNode::NEW);
+        self.links.push(Link {
+            obs_id,
+            next_sibling: self.action_nodes[ha as usize].first_child,
+        });
         self.action_nodes[ha as usize].first_child = c;
         c
     }
@@ -366,24 +403,36 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         if h == self.sink {
             return;
         }
-        let size = core::mem::size_of::<S>();
-        let p = &self.obs_nodes[h as usize].particles;
-        if p.len() >= cap {
+        if self.obs_nodes[h as usize].particles.len() >= cap {
             return;
         }
-        // A full set doubles (at least 4 slots): charge what it will hold.
-        let growth = if p.len() < p.capacity() {
-            0
-        } else {
-            p.capacity().max(4) * size
-        };
-        if growth > 0 && (self.particle_bytes + growth > self.budget / 2 || !self.fits(growth)) {
+        let entry = ParticleArena::<S>::ENTRY_BYTES;
+        if !self.fits(entry) || (!self.particles.has_room() && !self.grow_particles()) {
             return;
         }
-        let p = &mut self.obs_nodes[h as usize].particles;
-        let before = p.capacity();
-        p.push(make());
-        self.particle_bytes += (p.capacity() - before) * size;
+        self.particles
+            .push(&mut self.obs_nodes[h as usize].particles, make());
+    }
+
+    /// Grows the full particle arena (doubling, at least 64 entries) as far
+    /// as half the budget for particles and the whole budget allow; `false`
+    /// when not one more entry fits. Its capacity never passes half the
+    /// budget, so neither can the particles in use.
+    fn grow_particles(&mut self) -> bool {
+        let entry = ParticleArena::<S>::ENTRY_BYTES;
+        let free = (self.budget / 2)
+            .saturating_sub(self.particles.capacity() * entry)
+            .min(self.budget.saturating_sub(self.used_bytes()));
+        let more = (free / entry).min(self.particles.capacity().max(64));
+        if more > 0 {
+            self.particles.grow(more);
+        }
+        more > 0
+    }
+
+    /// The particles `B(h)`, in the order simulations brought them.
+    pub(crate) fn particles_of(&self, h: u32) -> impl Iterator<Item = &S> + '_ {
+        self.particles.iter(&self.obs_nodes[h as usize].particles)
     }
 
     /// Monte Carlo backup of one simulation (Algorithm 4 lines 12-15):
@@ -427,20 +476,18 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         );
         compact(&mut self.obs_nodes, &obs_map, |n| {
             n.first_action = remap(&act_map, n.first_action);
-            n.next_sibling = remap(&obs_map, n.next_sibling);
+        });
+        compact(&mut self.links, &obs_map, |l| {
+            l.next_sibling = remap(&obs_map, l.next_sibling);
         });
         compact(&mut self.action_nodes, &act_map, |an| {
             an.first_child = remap(&obs_map, an.first_child);
         });
-        let root = &mut self.obs_nodes[ROOT as usize];
-        (root.obs_id, root.next_sibling) = (NONE, NONE);
+        self.links[ROOT as usize] = Link::ROOT;
         self.sink = NONE;
         self.reverse_children();
-        self.particle_bytes = self
-            .obs_nodes
-            .iter()
-            .map(|n| n.particles.capacity() * core::mem::size_of::<S>())
-            .sum();
+        self.particles
+            .keep_only(self.obs_nodes.iter_mut().map(|n| &mut n.particles));
     }
 
     /// New indices of the subtree under `h` (`NONE`: dropped), in arena
@@ -453,11 +500,9 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         while let Some(o) = stack.pop() {
             for ha in self.actions_of(o) {
                 act_map[ha as usize] = 0;
-                let mut c = self.action_nodes[ha as usize].first_child;
-                while c != NONE {
+                for c in self.children(ha) {
                     obs_map[c as usize] = 0;
                     stack.push(c);
-                    c = self.obs_nodes[c as usize].next_sibling;
                 }
             }
         }
@@ -477,8 +522,8 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         for ha in 0..self.action_nodes.len() {
             let (mut prev, mut c) = (NONE, self.action_nodes[ha].first_child);
             while c != NONE {
-                let next = self.obs_nodes[c as usize].next_sibling;
-                self.obs_nodes[c as usize].next_sibling = prev;
+                let next = self.links[c as usize].next_sibling;
+                self.links[c as usize].next_sibling = prev;
                 (prev, c) = (c, next);
             }
             self.action_nodes[ha].first_child = prev;
@@ -491,7 +536,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
 /// indices are in arena order and never above the old ones, so at node `i`
 /// the slot `map[i] <= i` holds a dropped node or one already moved: a swap
 /// moves it out of the way.
-fn compact<T>(nodes: &mut Vec<T>, map: &[u32], mut relink: impl FnMut(&mut T)) {
+pub(crate) fn compact<T>(nodes: &mut Vec<T>, map: &[u32], mut relink: impl FnMut(&mut T)) {
     let mut kept = 0;
     for (i, &j) in map.iter().enumerate() {
         if j == NONE {
@@ -506,7 +551,7 @@ fn compact<T>(nodes: &mut Vec<T>, map: &[u32], mut relink: impl FnMut(&mut T)) {
 
 /// `i`'s new index under `map`, `NONE` staying `NONE`.
 #[inline]
-fn remap(map: &[u32], i: u32) -> u32 {
+pub(crate) fn remap(map: &[u32], i: u32) -> u32 {
     if i == NONE { NONE } else { map[i as usize] }
 }
 
@@ -517,7 +562,8 @@ mod tests {
 
     #[test]
     fn a_full_tree_creates_no_node_and_hands_out_the_frontier_leaf() {
-        let (obs, act) = (size_of::<ObsNode<u8>>(), size_of::<ActionNode<u8>>());
+        let obs = size_of::<ObsNode>() + size_of::<Link>();
+        let act = size_of::<ActionNode<u8>>();
         let mut t: Tree<u8, u8> = Tree::new();
         t.set_budget(3 * obs + 3 * act);
         t.expand(ROOT, &[0, 1, 2], &[], 0, 0.0); // root + 3 action nodes
@@ -539,6 +585,7 @@ mod tests {
         assert!(!t.obs_nodes[sink as usize].is_expanded());
         t.add_particle(sink, &5, 100);
         assert!(t.obs_nodes[sink as usize].particles.is_empty());
+        assert_eq!(t.particles.capacity(), 0, "nothing was stored for it");
         // Backups through the frontier leaf update the path as usual.
         t.backup(&[(ROOT, 2, 1.0)], sink, 2.0, 0.5);
         assert_eq!(t.action_nodes[2].visits, 1);
@@ -553,22 +600,27 @@ mod tests {
 
     #[test]
     fn particles_kept_fill_at_most_half_the_budget() {
-        // 1 KiB particles, half of 20,000 B for them: the set grows to 4
-        // slots (4,096 B), then 8 (8,192 B); 16 would pass 10,000 B.
+        // 1 KiB particles (1,028 B with their link), half of 20,000 B for
+        // them: the arena holds 9 (9,252 B); a 10th would pass 10,000 B.
         let mut t: Tree<[u8; 1024], u8> = Tree::new();
+        let entry = ParticleArena::<[u8; 1024]>::ENTRY_BYTES;
+        assert_eq!(entry, 1028);
         t.set_budget(20_000);
         t.expand(ROOT, &[0], &[], 0, 0.0);
         let c = t.child_or_insert(0, 1);
         for _ in 0..50 {
             t.add_particle(c, &[0; 1024], 1000);
         }
-        assert_eq!(t.obs_nodes[c as usize].particles.len(), 8);
-        assert_eq!(t.particle_bytes, 8 * 1024);
+        assert_eq!(t.obs_nodes[c as usize].particles.len(), 9);
+        assert_eq!(t.particles.bytes(), 9 * entry);
         // A re-root counts what the subtree holds.
+        t.add_particle(ROOT, &[1; 1024], 1000);
+        assert_eq!(t.obs_nodes[ROOT as usize].particles.len(), 0);
         t.keep_subtree(c);
-        assert_eq!(t.particle_bytes, 8 * 1024);
+        assert_eq!(t.particles.bytes(), 9 * entry);
         t.add_particle(ROOT, &[0; 1024], 1000);
-        assert_eq!(t.obs_nodes[0].particles.len(), 8);
+        assert_eq!(t.obs_nodes[0].particles.len(), 9);
+        assert!(t.particles_of(ROOT).all(|s| s[0] == 0));
     }
 
     #[test]

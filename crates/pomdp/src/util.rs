@@ -62,7 +62,7 @@ impl<A: Copy, const N: usize> Preferred<A, N> {
 /// SplitMix64's finaliser: a bijective, well-mixing map on `u64`, for
 /// deriving fixed pseudo-random layouts (e.g. RockSample's 15x15 rocks).
 #[inline]
-pub fn splitmix64(mut z: u64) -> u64 {
+pub const fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -73,8 +73,26 @@ pub fn splitmix64(mut z: u64) -> u64 {
 /// new seed, so that one master seed gives independent streams.
 #[inline]
 pub fn mix_seed(seed: u64, tag: u64) -> u64 {
-    splitmix64(seed ^ splitmix64(tag.wrapping_add(0x632B_E59B_D9B4_E019)))
+    splitmix64(seed ^ mixed_tag(tag))
 }
+
+/// [`mix_seed`]'s hash of its tag.
+#[inline]
+const fn mixed_tag(tag: u64) -> u64 {
+    splitmix64(tag.wrapping_add(0x632B_E59B_D9B4_E019))
+}
+
+/// [`mixed_tag`] of every depth below 256: every tree step derives its rng
+/// from its depth, and one hash of the two in that chain is a constant.
+const DEPTH_TAGS: [u64; 256] = {
+    let mut t = [0; 256];
+    let mut d = 0;
+    while d < t.len() {
+        t[d] = mixed_tag(d as u64);
+        d += 1;
+    }
+    t
+};
 
 /// A generator whose whole 128-bit state is derived from `seed` (the
 /// solver's own choice, PCG64 MCG: fast and small).
@@ -90,7 +108,11 @@ pub fn rng_from_seed(seed: u64) -> Pcg64Mcg {
 /// generator).
 #[inline]
 pub(crate) fn tree_step_rng(seed: u64, depth: u32) -> Pcg64Mcg {
-    rng_from_seed(mix_seed(seed, u64::from(depth)))
+    let tag = match DEPTH_TAGS.get(depth as usize) {
+        Some(&t) => t,
+        None => mixed_tag(u64::from(depth)),
+    };
+    rng_from_seed(splitmix64(seed ^ tag))
 }
 
 /// The rng that draws the hidden parts of added sub-states for the stored
@@ -120,6 +142,16 @@ mod tests {
         let seen: std::collections::BTreeSet<u8> =
             (0..200).map(|_| p.draw_or(&legal, &mut rng)).collect();
         assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![7, 9]);
+    }
+
+    #[test]
+    fn tree_step_rng_is_mix_seed_at_every_depth() {
+        for depth in [0, 1, 89, 255, 256, 10_000] {
+            assert_eq!(
+                tree_step_rng(42, depth).next_u64(),
+                rng_from_seed(mix_seed(42, u64::from(depth))).next_u64()
+            );
+        }
     }
 
     #[test]

@@ -125,30 +125,80 @@ pub fn floor_ns_per_step<P: Pomdp, R: Rng>(
     ns / steps as f64
 }
 
-/// What one planner simulation costs: CPU nanoseconds per simulation (over
-/// `plans` fresh plans of `budget` from `particles`) and generative steps
-/// per simulation (one more identical plan through [`Counting`]).
-pub fn planner_cost<P: Pomdp + Send + 'static>(
+/// The floor and the planner's cost, measured in alternation.
+#[derive(Clone, Copy, Debug)]
+pub struct FloorCost {
+    /// The floor: CPU nanoseconds per generative step.
+    pub floor_ns: f64,
+    /// The planner: CPU nanoseconds per simulation.
+    pub ns_per_sim: f64,
+    /// Generative steps per planner simulation.
+    pub steps_per_sim: f64,
+}
+
+impl FloorCost {
+    /// The planner's CPU nanoseconds per simulated step.
+    pub fn planner_ns_per_step(&self) -> f64 {
+        self.ns_per_sim / self.steps_per_sim.max(1e-9)
+    }
+
+    /// How many floors one simulated step of the planner costs.
+    pub fn ratio(&self) -> f64 {
+        self.planner_ns_per_step() / self.floor_ns
+    }
+}
+
+/// What the tree costs on top of the model: `floor_steps` steps of the
+/// floor loop and `plans` fresh plans of `budget` from `particles`, cut into
+/// `rounds` that alternate (a slice of the floor, then a slice of the plans),
+/// so that both sample the same stretch of time: this machine's clock moves
+/// by a third between runs, and a floor timed before the planner read
+/// ratios from 2.06 to 2.55 for one binary. Generative steps per simulation
+/// come from one more plan through [`Counting`].
+#[allow(clippy::too_many_arguments)]
+pub fn floor_cost<P: Pomdp + Send + 'static>(
     problem: &Arc<P>,
     cfg: &PlannerConfig,
     particles: &[P::State],
     budget: Budget,
     plans: u64,
+    floor_steps: u64,
+    rounds: u64,
     seed: u64,
-) -> anyhow::Result<(f64, f64)> {
+) -> anyhow::Result<FloorCost> {
+    let rounds = rounds.clamp(1, plans.max(1));
+    let mut floor_rng = pomdp::util::rng_from_seed(seed);
     let mut planner = Planner::new(problem.clone(), cfg.clone())?;
-    let mut rng = pomdp::util::rng_from_seed(seed);
-    let (mut sims, t0) = (0u64, CpuClock::now());
-    for _ in 0..plans {
-        planner.reset();
-        sims += planner.plan(particles, budget, &mut rng)?.sims;
+    let mut rng = pomdp::util::rng_from_seed(pomdp::util::mix_seed(seed, 1));
+    let (mut floor_ns, mut steps, mut plan_ns, mut sims) = (0.0, 0u64, 0.0, 0u64);
+    for r in 0..rounds {
+        let chunk = floor_steps / rounds + u64::from(r < floor_steps % rounds);
+        floor_ns += chunk as f64
+            * floor_ns_per_step(
+                &**problem,
+                particles,
+                chunk.max(1),
+                cfg.max_depth,
+                cfg.knowledge,
+                &mut floor_rng,
+            );
+        steps += chunk.max(1);
+        let t0 = CpuClock::now();
+        for _ in 0..plans / rounds + u64::from(r < plans % rounds) {
+            planner.reset();
+            sims += planner.plan(particles, budget, &mut rng)?.sims;
+        }
+        plan_ns += t0.elapsed_ns();
     }
-    let ns_per_sim = t0.elapsed_ns() / sims.max(1) as f64;
     let counting = Arc::new(Counting::new(problem.clone()));
     let mut planner = Planner::new(counting.clone(), cfg.clone())?;
-    let mut rng = pomdp::util::rng_from_seed(seed);
+    let mut rng = pomdp::util::rng_from_seed(pomdp::util::mix_seed(seed, 1));
     let counted = planner.plan(particles, budget, &mut rng)?.sims;
-    Ok((ns_per_sim, counting.steps() as f64 / counted.max(1) as f64))
+    Ok(FloorCost {
+        floor_ns: floor_ns / steps as f64,
+        ns_per_sim: plan_ns / sims.max(1) as f64,
+        steps_per_sim: counting.steps() as f64 / counted.max(1) as f64,
+    })
 }
 
 /// This thread's CPU time (Linux `/proc/thread-self/schedstat`, nanoseconds),

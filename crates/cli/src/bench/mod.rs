@@ -287,6 +287,9 @@ fn bench<P: Pomdp + Send + 'static>(
     Ok(())
 }
 
+/// Rounds of floor and plans that `--floor` alternates.
+const FLOOR_ROUNDS: u64 = 10;
+
 /// `--floor`: the model's cost per step, the planner's per simulated step, and their ratio.
 fn floor<P: Pomdp + Send + 'static>(
     problem: &Arc<P>,
@@ -300,24 +303,19 @@ fn floor<P: Pomdp + Send + 'static>(
     );
     let mut rng = pomdp::util::rng_from_seed(args.seed);
     let belief = Belief::from_prior(&**problem, args.particles, &mut rng);
-    let floor_ns = floor::floor_ns_per_step(
-        &**problem,
-        &belief.particles,
-        args.floor_steps,
-        cfg.max_depth,
-        cfg.knowledge,
-        &mut rng,
-    );
-    let (ns_per_sim, steps_per_sim) = floor::planner_cost(
+    let cost = floor::floor_cost(
         problem,
         cfg,
         &belief.particles,
         budget,
         args.episodes,
+        args.floor_steps,
+        FLOOR_ROUNDS,
         mix_seed(args.seed, 1),
     )?;
-    let planner_ns = ns_per_sim / steps_per_sim.max(1e-9);
-    let ratio = planner_ns / floor_ns;
+    let (floor_ns, ns_per_sim, steps_per_sim) =
+        (cost.floor_ns, cost.ns_per_sim, cost.steps_per_sim);
+    let (planner_ns, ratio) = (cost.planner_ns_per_step(), cost.ratio());
     if args.json {
         println!(
             "{}",

@@ -29,18 +29,16 @@ fn busiest_child(p: &Planner<LampsProblem>) -> (LampAction, u8, u32) {
     let t = &p.trees[0];
     let mut best = (LampAction::Look(0), 0u8, NONE, 0u32);
     for ha in t.tree.actions_of(ROOT) {
-        let mut c = t.tree.action_nodes[ha as usize].first_child;
-        while c != NONE {
+        for c in t.tree.children(ha) {
             let n = &t.tree.obs_nodes[c as usize];
             if n.visits > best.3 {
                 best = (
                     t.tree.action_nodes[ha as usize].action,
-                    *t.table.obs(n.obs_id),
+                    *t.table.obs(t.tree.obs_id(c)),
                     c,
                     n.visits,
                 );
             }
-            c = n.next_sibling;
         }
     }
     (best.0, best.1, best.2)
@@ -506,16 +504,14 @@ fn advance_where_keeps_the_busiest_match_and_every_matching_particle() {
     let t = &planner.trees[0];
     let ha = t.tree.find_action(ROOT, a).unwrap();
     let (mut expected_particles, mut best) = (0, (0u32, NONE));
-    let mut c = t.tree.action_nodes[ha as usize].first_child;
-    while c != NONE {
+    for c in t.tree.children(ha) {
         let n = &t.tree.obs_nodes[c as usize];
-        if matches(t.table.obs(n.obs_id)) {
+        if matches(t.table.obs(t.tree.obs_id(c))) {
             expected_particles += n.particles.len();
             if n.visits > best.0 {
                 best = (n.visits, c);
             }
         }
-        c = n.next_sibling;
     }
     let expected = snapshot_from(&t.tree, best.1);
     let particles = planner.advance_where(a, matches).expect("a match exists");
@@ -585,16 +581,7 @@ fn particle_depth_keeps_particles_only_near_the_root() {
     let t = &planner.trees[0].tree;
     let depth_one: usize = t
         .actions_of(ROOT)
-        .flat_map(|ha| {
-            let mut c = t.action_nodes[ha as usize].first_child;
-            std::iter::from_fn(move || {
-                (c != NONE).then(|| {
-                    let n = c;
-                    c = t.obs_nodes[c as usize].next_sibling;
-                    n
-                })
-            })
-        })
+        .flat_map(|ha| t.children(ha))
         .map(|c| t.obs_nodes[c as usize].particles.len())
         .sum();
     let all: usize = t.obs_nodes.iter().map(|n| n.particles.len()).sum();
