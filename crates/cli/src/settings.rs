@@ -114,6 +114,10 @@ pub struct SolverArgs {
     /// simulation budget (default 640, or the scene's `[solver] memory_mib`).
     #[arg(long = "memory-mib")]
     pub memory_mib: Option<u64>,
+    /// gpomcp_b / gpomcp_m under `--sims`: a grow replays at most this share
+    /// of the step's simulations (the newest histories; default: all).
+    #[arg(long = "replay-share")]
+    pub replay_share: Option<f64>,
 }
 
 fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
@@ -237,7 +241,8 @@ fn apply_search_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result
     Ok(())
 }
 
-/// `--expansion` and `--particle-depth`: the tree's memory settings.
+/// `--expansion`, `--particle-depth`, `--memory-mib` and `--replay-share`:
+/// what the trees keep.
 fn apply_memory_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<()> {
     if let Some(e) = &s.expansion {
         cfg.lazy_expansion = e == "lazy";
@@ -251,6 +256,13 @@ fn apply_memory_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result
     }
     if let Some(m) = s.memory_mib {
         cfg.memory_mib = m;
+    }
+    if let Some(r) = s.replay_share {
+        anyhow::ensure!(
+            r.is_finite() && (0.0..=1.0).contains(&r),
+            "--replay-share must be a share of the step's simulations, from 0 to 1 (got {r})"
+        );
+        cfg.replay_share = Some(r);
     }
     Ok(())
 }

@@ -43,6 +43,8 @@ fn run_refuses_huge_budgets_and_particles() {
     assert!(e.contains("particles must be in 1..=1000000"), "{e}");
     let e = refused(&["run", "--memory-mib", "8", "--report", &rep]);
     assert!(e.contains("memory_mib must be in 16..=1048576"), "{e}");
+    let e = refused(&["run", "--replay-share", "1.5", "--report", &rep]);
+    assert!(e.contains("--replay-share must be a share"), "{e}");
     assert!(!dir.join("rep").exists(), "nothing ran");
 }
 

@@ -76,9 +76,16 @@ pub struct PlannerConfig {
     /// subtracted). Default on, so that planners that reuse their tree and
     /// planners that rebuild it spend the same budget per decision.
     pub count_replayed: bool,
+    /// Most stored histories a `grow` replays per tree (the newest: the
+    /// latest plan's, grown from the most refined tree); older ones are
+    /// dropped. With fair budgets a grow after several reused steps can
+    /// replay more histories than one plan's budget and leave it no fresh
+    /// simulation for the actions the new objects brought. `None` (the
+    /// default) replays them all, as Algorithm 2 does.
+    pub replay_limit: Option<u64>,
     /// Memory budget of one search tree, in bytes, whatever the time or
-    /// simulation budget: its nodes, its particle sets `B(h)` (at their
-    /// capacity; at most half the budget), its observation table and the
+    /// simulation budget: its nodes, its particle sets `B(h)` (those in
+    /// use; at most half the budget), its observation table and the
     /// histories stored for tree reuse (at most a quarter; once full,
     /// simulations are no longer stored for replay). Re-roots and rebuilds
     /// work in place, so nothing is held twice. A budget of 1e12
@@ -124,6 +131,7 @@ impl Default for PlannerConfig {
             prior_count: 10,
             prior_value: 1.0,
             count_replayed: true,
+            replay_limit: None,
             memory_bytes: DEFAULT_TREE_BYTES,
             lazy_expansion: true,
             particle_depth: u32::MAX,

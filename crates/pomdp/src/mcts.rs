@@ -632,18 +632,23 @@ impl<P: GrowingPomdp> SearchTree<P> {
         self.tree.clear();
         self.tree.set_budget(cfg.memory_bytes);
         let mut counts = RebuildCounts::default();
-        // History `i` is rewritten in place, its steps from `at` on.
+        // The newest `replay_limit` histories; history `i` is rewritten in
+        // place at `w <= i`, its steps from `at` on (the dropped histories'
+        // steps come first, so writes never pass reads).
+        let total = self.hist.len();
+        let n = cfg.replay_limit.map_or(total, |l| {
+            total.min(usize::try_from(l).unwrap_or(usize::MAX))
+        });
         let mut at = 0usize;
-        for i in 0..self.hist.len() {
+        for (w, i) in (total - n..total).enumerate() {
             let mut s = self.hist.start[i].clone();
             if let Some(add) = add {
                 p.add_substates(&mut s, add, &mut addition_rng(self.hist.seed[i], round));
             }
             self.replay_history(p, i, s, &mut counts);
             self.count_outside_bytes();
-            self.insert_replay(p, cfg, i, &mut at, &mut counts);
+            self.insert_replay(p, cfg, w, i, &mut at, &mut counts);
         }
-        let n = self.hist.len();
         self.hist.truncate(n, at);
         self.count_outside_bytes();
         counts.replayed = n as u64;
@@ -681,11 +686,14 @@ impl<P: GrowingPomdp> SearchTree<P> {
     /// Algorithm 3, SIMULATE_NEW_OBJECTS, for the replayed history in the
     /// scratch buffers: follows it through the new tree, creating nodes,
     /// adding settled states to `B(h)`, counting belief differences, and
-    /// backs it up; stores the replayed history for later grows.
+    /// backs it up; stores the replayed history `i` as history `w` for
+    /// later grows.
+    #[allow(clippy::too_many_arguments)]
     fn insert_replay(
         &mut self,
         p: &P,
         cfg: &PlannerConfig,
+        w: usize,
         i: usize,
         at: &mut usize,
         counts: &mut RebuildCounts,
@@ -766,7 +774,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
             *at += 1;
         }
         self.hist
-            .set(i, start, seed, offset, leaf_value, (first, kept));
+            .set(w, start, seed, offset, leaf_value, (first, kept));
     }
 
     /// Algorithm 5, ROLLOUT_NEW_OBJECTS, from step `j`: the replayed rewards

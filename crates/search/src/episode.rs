@@ -160,6 +160,11 @@ pub struct EpisodeConfig {
     /// sets [`PlannerConfig::memory_bytes`], split over the threads' trees.
     #[serde(default = "memory_mib_default")]
     pub memory_mib: u64,
+    /// Under a simulation budget, the most histories a grow replays, as a
+    /// share of `sims` ([`PlannerConfig::replay_limit`]; the newest are
+    /// kept). `None` replays them all. No effect under a time budget.
+    #[serde(default)]
+    pub replay_share: Option<f64>,
 }
 
 fn memory_mib_default() -> u64 {
@@ -193,6 +198,7 @@ impl Default for EpisodeConfig {
             lazy_expansion: false,
             particle_depth: u32::MAX,
             memory_mib: MEMORY_MIB_DEFAULT,
+            replay_share: None,
         }
     }
 }
@@ -280,6 +286,10 @@ impl EpisodeConfig {
             // Fair budgets (issue 12): replayed histories and grow time count
             // against the budget of the next plan, for every planner.
             count_replayed: true,
+            replay_limit: match (self.replay_share, self.time_ms) {
+                (Some(share), None) => Some((share * self.sims as f64).round() as u64),
+                _ => None,
+            },
             lazy_expansion: self.lazy_expansion,
             particle_depth: self.particle_depth,
             memory_bytes: self.tree_bytes(),
@@ -865,5 +875,22 @@ mod tests {
             ..EpisodeConfig::default()
         };
         assert_eq!(cfg.planner_config().memory_bytes, 512 * 1024 * 1024 / 2);
+    }
+
+    /// `replay_share` is a share of a simulation budget; a time budget has
+    /// no count to take it of.
+    #[test]
+    fn the_replay_share_limits_a_grow_to_a_share_of_the_steps_simulations() {
+        assert_eq!(EpisodeConfig::default().planner_config().replay_limit, None);
+        let cfg = EpisodeConfig {
+            replay_share: Some(0.25),
+            ..EpisodeConfig::default()
+        };
+        assert_eq!(cfg.planner_config().replay_limit, Some(500));
+        let timed = EpisodeConfig {
+            time_ms: Some(1000),
+            ..cfg
+        };
+        assert_eq!(timed.planner_config().replay_limit, None);
     }
 }

@@ -275,6 +275,36 @@ fn growth_can_repeat_and_keeps_fresh_histories() {
 }
 
 #[test]
+fn a_replay_limit_replays_the_newest_histories_and_leaves_the_rest_of_the_budget_fresh() {
+    let cfg = PlannerConfig {
+        replay_limit: Some(120),
+        ..reuse_cfg()
+    };
+    let mut planner = Planner::new(Arc::new(LampsProblem), cfg).unwrap();
+    planner
+        .plan(&belief(100, 12), Budget::Sims(300), &mut rng_from_seed(13))
+        .unwrap();
+    let seeds = planner.trees[0].hist.seed.clone();
+    assert_eq!(seeds.len(), 300);
+    let stats = planner.grow(&AddLamps {
+        count: 1,
+        blockers: None,
+    });
+    assert_eq!(stats.histories_replayed, 120);
+    assert_eq!(planner.trees[0].hist.seed, seeds[180..]);
+    assert_eq!(planner.trees[0].tree.obs_nodes[ROOT as usize].visits, 120);
+    assert!(planner.root_particles().iter().all(|s| s.n == 3));
+    let out = planner
+        .plan(
+            &planner.root_particles(),
+            Budget::Sims(500),
+            &mut rng_from_seed(14),
+        )
+        .unwrap();
+    assert_eq!((out.sims, out.replayed), (380, 120));
+}
+
+#[test]
 fn the_history_store_is_capped_with_the_tree() {
     // A budget of 1e12 simulations must not grow the stored histories
     // without bound: they stop at a quarter of the tree's memory budget.
