@@ -199,6 +199,11 @@ fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<
         cfg.grid_resolution = r;
     }
     s.profile.apply(cfg);
+    if s.profile == search::episode::Profile::Default
+        && s.perception_kind() == PerceptionKind::Pointcloud
+    {
+        cfg.rollout = search::pointcloud::ROLLOUT;
+    }
     if let Some(w) = s.target_weights {
         cfg.params.target_weights = w;
     }
@@ -377,4 +382,40 @@ pub fn panic_message(p: &Box<dyn std::any::Any + Send>) -> String {
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        solver: SolverArgs,
+    }
+
+    fn cfg(args: &[&str]) -> EpisodeConfig {
+        let f = Flags::try_parse_from(std::iter::once("t").chain(args.iter().copied())).unwrap();
+        let scene = Scene::builtin("hidden_1").unwrap();
+        episode_config(&scene, PlannerKind::GpomcpM, &f.solver, 1, 1).unwrap()
+    }
+
+    /// The point cloud's default profile seeks detected targets in its
+    /// rollouts; the oracle's keeps declare-or-move; flags and the paper
+    /// profile win over both.
+    #[test]
+    fn the_rollout_default_follows_the_perception() {
+        use search::RolloutPolicy::{DeclareOrMove, Random, Seek, SeekDetected};
+        assert_eq!(cfg(&[]).rollout, DeclareOrMove);
+        assert_eq!(cfg(&["--perception", "pointcloud"]).rollout, SeekDetected);
+        assert_eq!(
+            cfg(&["--perception", "pointcloud", "--rollout", "seek"]).rollout,
+            Seek
+        );
+        assert_eq!(
+            cfg(&["--perception", "pointcloud", "--profile", "paper"]).rollout,
+            Random
+        );
+    }
 }

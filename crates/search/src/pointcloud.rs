@@ -25,6 +25,14 @@ pub const MIN_CELLS_SEEN: u32 = 3;
 /// perception: its score of an object is a moving average over the frames
 /// (`perception::PipelineConfig::score_ema`), not a fresh draw per view.
 pub const CORRELATED_SCORES: bool = true;
+
+/// The rollout policy of the default profile with this pipeline:
+/// view-seeking towards detected targets. Its declares need a score above the
+/// ceiling's 0.73 at views that show the cells still short of `C_t`, which
+/// random moves rarely string together (one_side seed 1: the mill at 0.99
+/// of the belief for 42 steps, undeclared). Chosen on the held-out tuning
+/// scenes (docs/results.md, "Point cloud against the oracle").
+pub const ROLLOUT: crate::RolloutPolicy = crate::RolloutPolicy::SeekDetected;
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
 /// Their size: large enough that the target covers enough pixels in the
