@@ -2,6 +2,7 @@
 """Paired comparison of two arms of `gpomcp experiment` folders.
 
 Usage: scripts/paired.py DIR_A:PLANNER_A DIR_B:PLANNER_B [--scenes a,b,...]
+       scripts/paired.py A_SEED1+A_SEED2:PLANNER B_SEED1+B_SEED2:PLANNER   (runs of several seeds pooled)
 
 Rows of the two arms are matched by (scene, trial), which fixes the trial
 seed, so the difference of each pair removes the scene's and the seed's share
@@ -16,18 +17,26 @@ import sys
 
 
 def rows(spec):
-    d, planner = spec.rsplit(":", 1)
+    """`DIR:PLANNER`, or `DIR1+DIR2+...:PLANNER` to pool runs of other
+    seeds: the i-th folder's trials are numbered from i * TRIAL_OFFSET, so
+    give both arms their folders in the same order."""
+    dirs, planner = spec.rsplit(":", 1)
     out = {}
-    with open(f"{d}/trials.jsonl", "rb") as f:
-        for line in f:
-            try:
-                r = json.loads(line)
-            except ValueError:
-                continue
-            if r.get("planner") != planner or r.get("error"):
-                continue
-            out.setdefault((r["scene"], r["trial"]), r)
+    for i, d in enumerate(dirs.split("+")):
+        with open(f"{d}/trials.jsonl", "rb") as f:
+            for line in f:
+                try:
+                    r = json.loads(line)
+                except ValueError:
+                    continue
+                if r.get("planner") != planner or r.get("error"):
+                    continue
+                out.setdefault((r["scene"], r["trial"] + i * TRIAL_OFFSET), r)
     return out
+
+
+# Above any --trials a run may have, so that pooled folders never collide.
+TRIAL_OFFSET = 1_000_000
 
 
 def ci(xs):
