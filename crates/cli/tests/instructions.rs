@@ -17,8 +17,10 @@ mod common;
 /// and the robot's move; 15,395, and half the time: the branches it dropped
 /// were mispredicted ones). RockSample 35,991 and Tag 15,395 until the
 /// particle sets moved into one arena and the sibling links out of the nodes
-/// (fewer mallocs, one more link write per particle).
-const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_047.0), ("tag", 15_034.0)];
+/// (fewer mallocs, one more link write per particle). Tag 15,034 until it
+/// gave the tree a dense observation index (`Pomdp::obs_index`: no hash
+/// lookup per tree step).
+const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_047.0), ("tag", 14_775.0)];
 /// Allowed relative change either way.
 const TOLERANCE: f64 = 0.05;
 

@@ -275,6 +275,11 @@ impl Pomdp for Tag {
         }
     }
 
+    /// The robot's cell, or `SAME_CELL` (one past the last cell).
+    fn obs_index(&self, o: &u8) -> Option<usize> {
+        Some(usize::from(*o))
+    }
+
     fn sample_initial<R: Rng + ?Sized>(&self, rng: &mut R) -> TagState {
         let robot = uniform_index(rng, CELLS) as u8;
         let opponent = uniform_index(rng, CELLS) as u8;

@@ -77,7 +77,7 @@ pub use belief::{Belief, BeliefUpdate, BeliefUpdater, ParticleFilter};
 pub use config::{
     Budget, ConfigError, DEFAULT_TREE_BYTES, Knowledge, MIN_TREE_BYTES, PlannerConfig, tree_bytes,
 };
-pub use model::{GrowingPomdp, Pomdp, Step};
+pub use model::{DENSE_OBS, GrowingPomdp, Pomdp, Step};
 pub use planner::{
     ActionValue, GrowStats, PlanError, PlanOutcome, Planner, SnapshotNode, TreeSnapshot,
 };

@@ -342,7 +342,7 @@ impl<P: Pomdp> SearchTree<P> {
                 .terminal_reward(&s, a)
                 .map(|r| self.terminal_value(p, h, ha, a, r, Some(belief)));
             let step = p.step(&mut s, a, &mut tree_step_rng(seed, depth));
-            let oid = self.table.intern(&step.obs);
+            let oid = self.table.intern_indexed(&step.obs, p.obs_index(&step.obs));
             if record {
                 self.hist.actions.push(a);
                 self.hist.obs.push(oid);
@@ -666,7 +666,7 @@ impl<P: GrowingPomdp> SearchTree<P> {
         for (j, &a) in acts.iter().enumerate() {
             let mut rng = tree_step_rng(seed, offset + j as u32);
             let (step, differs) = p.replay_step(&mut s, a, &mut rng);
-            let obs_id = self.table.intern(&step.obs);
+            let obs_id = self.table.intern_indexed(&step.obs, p.obs_index(&step.obs));
             counts.steps += 1;
             counts.differing_steps += u64::from(differs);
             self.replay_steps.push(ReplayedStep {

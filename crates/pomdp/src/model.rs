@@ -13,6 +13,10 @@ use core::fmt::Debug;
 use core::hash::Hash;
 use rand::Rng;
 
+/// Observations whose [`Pomdp::obs_index`] falls below this are interned
+/// through a direct table (4 bytes an entry, grown to the largest index seen).
+pub const DENSE_OBS: usize = 1024;
+
 /// The outcome of one generative step: what the tree branches on and
 /// backs up.
 #[derive(Clone, Debug, PartialEq)]
@@ -99,6 +103,17 @@ pub trait Pomdp: Sync {
     /// would otherwise sink the action under any UCB constant on the scale
     /// of the other actions' returns, and a reused tree would keep it sunk.
     fn terminal_reward(&self, _s: &Self::State, _a: Self::Action) -> Option<f64> {
+        None
+    }
+
+    /// A dense index of `o` below [`DENSE_OBS`], distinct for distinct
+    /// observations, where the observation space is that small (Tag's cells;
+    /// RockSample's three readings hash as cheaply, measured); `None` (the
+    /// default) otherwise. The tree
+    /// then finds an observation's id by a direct table instead of a hash
+    /// lookup on every tree step. Ids are handed out in order of first sight
+    /// either way, so the trees and every decision are the same.
+    fn obs_index(&self, _o: &Self::Obs) -> Option<usize> {
         None
     }
 

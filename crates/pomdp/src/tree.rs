@@ -30,6 +30,9 @@ pub(crate) const NONE: u32 = u32::MAX;
 pub(crate) struct ObsTable<O> {
     ids: FxHashMap<O, u32>,
     obs: Vec<O>,
+    /// id by [`crate::Pomdp::obs_index`] (`NONE`: not seen yet), for the
+    /// problems that give one.
+    dense: Vec<u32>,
 }
 
 impl<O: Clone + Eq + Hash> Default for ObsTable<O> {
@@ -37,6 +40,7 @@ impl<O: Clone + Eq + Hash> Default for ObsTable<O> {
         Self {
             ids: FxHashMap::default(),
             obs: Vec::new(),
+            dense: Vec::new(),
         }
     }
 }
@@ -54,6 +58,28 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
         id
     }
 
+    /// The id of `o`, whose [`crate::Pomdp::obs_index`] is `index`: by the
+    /// direct table where the index is dense, else as [`ObsTable::intern`].
+    /// The same ids as `intern` alone would give.
+    #[inline]
+    pub(crate) fn intern_indexed(&mut self, o: &O, index: Option<usize>) -> u32 {
+        let Some(i) = index.filter(|&i| i < crate::DENSE_OBS) else {
+            return self.intern(o);
+        };
+        if let Some(&id) = self.dense.get(i)
+            && id != NONE
+        {
+            debug_assert!(self.obs[id as usize] == *o, "obs_index must be injective");
+            return id;
+        }
+        let id = self.intern(o);
+        if self.dense.len() <= i {
+            self.dense.resize(i + 1, NONE);
+        }
+        self.dense[i] = id;
+        id
+    }
+
     /// The id of `o` if it was ever seen.
     pub(crate) fn get(&self, o: &O) -> Option<u32> {
         self.ids.get(o).copied()
@@ -68,13 +94,16 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
     pub(crate) fn clear(&mut self) {
         self.ids.clear();
         self.obs.clear();
+        self.dense.clear();
     }
 
-    /// Bytes the two tables hold: the hash table's buckets (entry plus one
-    /// control byte each, at its capacity) and the id -> observation list.
+    /// Bytes the tables hold: the hash table's buckets (entry plus one
+    /// control byte each, at its capacity), the id -> observation list and
+    /// the direct table.
     pub(crate) fn bytes(&self) -> usize {
         self.ids.capacity() * (core::mem::size_of::<(O, u32)>() + 1)
             + self.obs.capacity() * core::mem::size_of::<O>()
+            + self.dense.capacity() * 4
     }
 }
 
@@ -559,6 +588,40 @@ pub(crate) fn remap(map: &[u32], i: u32) -> u32 {
 mod tests {
     use super::*;
     use core::mem::size_of;
+
+    #[test]
+    fn the_direct_table_hands_out_the_hash_tables_ids() {
+        // a stream with repeats, indices past the first ones, one index
+        // beyond the direct table (hashed) and one without an index
+        let stream: [(u16, Option<usize>); 9] = [
+            (7, Some(7)),
+            (3, Some(3)),
+            (7, Some(7)),
+            (2000, Some(2000)),
+            (900, None),
+            (3, Some(3)),
+            (2000, Some(2000)),
+            (0, Some(0)),
+            (900, None),
+        ];
+        let mut hashed = ObsTable::default();
+        let mut direct = ObsTable::default();
+        for (o, index) in stream {
+            assert_eq!(
+                direct.intern_indexed(&o, index),
+                hashed.intern(&o),
+                "obs {o}"
+            );
+        }
+        assert_eq!(direct.get(&2000), Some(2));
+        assert_eq!(*direct.obs(3), 900);
+        direct.clear();
+        assert_eq!(
+            direct.intern_indexed(&3, Some(3)),
+            0,
+            "a cleared table starts over"
+        );
+    }
 
     #[test]
     fn a_full_tree_creates_no_node_and_hands_out_the_frontier_leaf() {

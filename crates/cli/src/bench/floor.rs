@@ -84,6 +84,14 @@ impl<P: Pomdp + Send> Pomdp for Counting<P> {
     ) -> Option<Self::State> {
         self.inner.reinvigorate(survivors, a, o, rng)
     }
+
+    fn terminal_reward(&self, s: &Self::State, a: Self::Action) -> Option<f64> {
+        self.inner.terminal_reward(s, a)
+    }
+
+    fn obs_index(&self, o: &Self::Obs) -> Option<usize> {
+        self.inner.obs_index(o)
+    }
 }
 
 /// The floor: nanoseconds of CPU per generative step over `steps` steps of
