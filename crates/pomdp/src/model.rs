@@ -109,10 +109,10 @@ pub trait Pomdp: Sync {
     /// A dense index of `o` below [`DENSE_OBS`], distinct for distinct
     /// observations, where the observation space is that small (Tag's cells;
     /// RockSample's three readings hash as cheaply, measured); `None` (the
-    /// default) otherwise. The tree
-    /// then finds an observation's id by a direct table instead of a hash
-    /// lookup on every tree step. Ids are handed out in order of first sight
-    /// either way, so the trees and every decision are the same.
+    /// default) otherwise. The tree then finds an observation's id by a
+    /// direct table instead of a hash lookup on every tree step. Ids are
+    /// handed out in order of first sight either way, so the trees and every
+    /// decision are the same.
     fn obs_index(&self, _o: &Self::Obs) -> Option<usize> {
         None
     }

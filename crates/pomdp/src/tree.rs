@@ -12,8 +12,9 @@
 //!
 //! The arena has a memory budget ([`Tree::set_budget`], from
 //! `PlannerConfig::memory_bytes`) that counts its nodes, the particles in
-//! use (the arena's capacity is kept under half the budget) and what the owner reports for the observation table
-//! and the stored histories ([`Tree::outside_bytes`]): once full, no node is
+//! use (the arena's capacity is kept under half the budget) and what the
+//! owner reports for the observation table and the stored histories
+//! ([`Tree::outside_bytes`]): once full, no node is
 //! created and simulations roll out from the frontier instead (see
 //! [`Tree::expand`] and [`Tree::child_or_insert`]).
 

@@ -31,8 +31,11 @@ pub const CORRELATED_SCORES: bool = true;
 /// ceiling's 0.73 at views that show the cells still short of `C_t`, which
 /// random moves rarely string together (one_side seed 1: the mill at 0.99
 /// of the belief for 42 steps, undeclared). Chosen on the held-out tuning
-/// scenes (docs/results.md, "Point cloud against the oracle").
+/// scenes, at the edge of its interval over 240 pairs; level with
+/// declare-or-move on the built-in ones (docs/results.md, "The point cloud's
+/// rollout, chosen on held-out scenes").
 pub const ROLLOUT: crate::RolloutPolicy = crate::RolloutPolicy::SeekDetected;
+
 /// Reference views of the target rendered for the SIFT detector.
 pub const REFERENCE_VIEWS: usize = 6;
 /// Their size: large enough that the target covers enough pixels in the

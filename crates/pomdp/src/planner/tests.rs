@@ -20,6 +20,12 @@ fn reuse_cfg() -> PlannerConfig {
     }
 }
 
+/// One lamp added, its blocker flag a fair coin.
+const ONE_LAMP: AddLamps = AddLamps {
+    count: 1,
+    blockers: None,
+};
+
 fn belief(n: usize, seed: u64) -> Vec<Lamps> {
     Belief::from_prior(&LampsProblem, n, &mut rng_from_seed(seed)).particles
 }
@@ -257,19 +263,13 @@ fn growth_can_repeat_and_keeps_fresh_histories() {
     planner
         .plan(&b, Budget::Sims(300), &mut rng_from_seed(13))
         .unwrap();
-    planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    planner.grow(&ONE_LAMP);
     let grown = planner.root_particles();
     let out = planner
         .plan(&grown, Budget::Sims(200), &mut rng_from_seed(14))
         .unwrap();
     assert_eq!(out.replayed, 300);
-    let stats = planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    let stats = planner.grow(&ONE_LAMP);
     assert_eq!(stats.histories_replayed, 500);
     assert!(planner.root_particles().iter().all(|s| s.n == 4));
 }
@@ -286,10 +286,7 @@ fn a_replay_limit_replays_the_newest_histories_and_leaves_the_rest_of_the_budget
         .unwrap();
     let seeds = planner.trees[0].hist.seed.clone();
     assert_eq!(seeds.len(), 300);
-    let stats = planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    let stats = planner.grow(&ONE_LAMP);
     assert_eq!(stats.histories_replayed, 120);
     assert_eq!(planner.trees[0].hist.seed, seeds[180..]);
     assert_eq!(planner.trees[0].tree.obs_nodes[ROOT as usize].visits, 120);
@@ -326,10 +323,7 @@ fn the_history_store_is_capped_with_the_tree() {
         bytes <= memory_bytes / 4 + one,
         "{bytes} bytes of histories"
     );
-    let stats = planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    let stats = planner.grow(&ONE_LAMP);
     assert_eq!(stats.histories_replayed, stored as u64);
 }
 
@@ -343,10 +337,7 @@ fn count_replayed_shrinks_the_sims_budget() {
     planner
         .plan(&belief(100, 1), Budget::Sims(400), &mut rng_from_seed(1))
         .unwrap();
-    planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    planner.grow(&ONE_LAMP);
     let grown = planner.root_particles();
     let out = planner
         .plan(&grown, Budget::Sims(500), &mut rng_from_seed(2))
@@ -365,10 +356,7 @@ fn count_replayed_shrinks_the_sims_budget() {
     planner
         .plan(&belief(100, 1), Budget::Sims(400), &mut rng_from_seed(1))
         .unwrap();
-    planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    planner.grow(&ONE_LAMP);
     let out = planner
         .plan(
             &planner.root_particles(),
@@ -391,10 +379,7 @@ fn grow_without_reuse_discards_the_tree() {
         .unwrap();
     assert!(planner.tree_nodes() > 10);
     assert_eq!(planner.histories(), 0);
-    let stats = planner.grow(&AddLamps {
-        count: 1,
-        blockers: None,
-    });
+    let stats = planner.grow(&ONE_LAMP);
     assert_eq!(stats.histories_replayed, 0);
     assert_eq!(planner.tree_nodes(), 1);
 }
@@ -436,10 +421,7 @@ fn grow_is_deterministic_on_two_threads() {
         let mut p = Planner::new(Arc::new(LampsProblem), cfg.clone()).unwrap();
         p.plan(&belief(100, 5), Budget::Sims(400), &mut rng_from_seed(3))
             .unwrap();
-        let g = p.grow(&AddLamps {
-            count: 1,
-            blockers: None,
-        });
+        let g = p.grow(&ONE_LAMP);
         let out = p
             .plan(
                 &p.root_particles(),
@@ -504,10 +486,7 @@ fn a_capped_planner_simulates_its_whole_budget_within_the_cap() {
             assert!(p.histories() > 0);
             // Replaying the stored histories into a new tree respects the
             // budget too, particles the replays put back included.
-            p.grow(&AddLamps {
-                count: 1,
-                blockers: None,
-            });
+            p.grow(&ONE_LAMP);
             assert!(
                 p.memory_bytes() <= budget + slack,
                 "{} bytes",
