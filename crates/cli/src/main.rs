@@ -5,6 +5,7 @@
 //! (pictures of a scene), `eval` (parts scored against the simulator's truth,
 //! each run into a dated report folder).
 
+mod alloc;
 mod atomic;
 mod bench;
 mod eval;
@@ -52,6 +53,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    alloc::fix_mmap_threshold();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run::run(args),

@@ -10,7 +10,7 @@ pub mod rocksample;
 pub mod tag;
 pub mod tiger;
 
-pub use rocksample::{RockAction, RockObs, RockSample, RockState};
+pub use rocksample::{CheckCounter, RockAction, RockObs, RockSample, RockState};
 pub use tag::{Tag, TagAction, TagState};
 pub use tiger::{Tiger, TigerAction, TigerObs, TigerState};
 

@@ -1,10 +1,12 @@
 //! RockSample(n, k) (Smith & Simmons 2004), as `BENCHMARKS.md` defines it
 //! and POMCP's code implements it.
 //!
-//! The state is `Copy` and small: robot cell, two rock bitmasks, and two
-//! per-rock history counters that POMCP keeps in its state for the
-//! preferred-actions knowledge (they are functions of the action-observation
-//! history, so every particle of a node agrees on them).
+//! The state is `Copy` and small (22 bytes): robot cell, two rock bitmasks,
+//! and per rock one byte of the two history counters that POMCP keeps in its
+//! state for the preferred-actions knowledge (they are functions of the
+//! action-observation history, so every particle of a node agrees on them).
+//! Particles are most of what a tree stores, so the byte matters: the
+//! counters took 32 bytes as two arrays.
 
 use pomdp::util::{Preferred, uniform_index};
 use pomdp::{Pomdp, Step};
@@ -50,10 +52,75 @@ pub struct RockState {
     pub good: u16,
     /// Bit `i`: rock `i` was sampled.
     pub collected: u16,
-    /// Per rock: good minus bad check outcomes so far (history counter).
-    pub evidence: [i8; MAX_ROCKS],
-    /// Per rock: checks so far (history counter).
-    pub checks: [u8; MAX_ROCKS],
+    /// Per rock: its check counters (history counters).
+    pub counters: [CheckCounter; MAX_ROCKS],
+}
+
+impl RockState {
+    /// Good minus bad check outcomes of rock `i` so far, saturating at
+    /// [`CheckCounter::EVIDENCE_MIN`] and [`CheckCounter::EVIDENCE_MAX`].
+    #[inline]
+    pub fn evidence(&self, i: usize) -> i8 {
+        self.counters[i].evidence()
+    }
+
+    /// Checks of rock `i` so far, saturating at [`CheckCounter::CHECKS_MAX`].
+    #[inline]
+    pub fn checks(&self, i: usize) -> u8 {
+        self.counters[i].checks()
+    }
+}
+
+/// One rock's two history counters in a byte: checks in the low 3 bits
+/// (saturating at 7), net evidence in the high 5 (two's complement,
+/// saturating at -16 and 15). The preferred policy asks only `checks < 5`
+/// and `evidence` against -1, 0, 1 and 2, so it decides as with unbounded
+/// counters until a rock's net evidence passes 15 either way (15 more good
+/// than bad outcomes of one rock in one history).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct CheckCounter(u8);
+
+impl CheckCounter {
+    /// The most checks the counter tells apart.
+    pub const CHECKS_MAX: u8 = 7;
+    /// The least net evidence the counter holds.
+    pub const EVIDENCE_MIN: i8 = -16;
+    /// The most net evidence the counter holds.
+    pub const EVIDENCE_MAX: i8 = 15;
+
+    /// A counter at `checks` and `evidence`, each clamped to its range.
+    pub fn new(checks: u8, evidence: i8) -> Self {
+        let c = checks.min(Self::CHECKS_MAX);
+        let e = evidence.clamp(Self::EVIDENCE_MIN, Self::EVIDENCE_MAX);
+        Self(((e as u8) << 3) | c)
+    }
+
+    /// Checks so far.
+    #[inline]
+    pub fn checks(self) -> u8 {
+        self.0 & 0b111
+    }
+
+    /// Good minus bad outcomes so far (the arithmetic shift restores the sign).
+    #[inline]
+    pub fn evidence(self) -> i8 {
+        (self.0 as i8) >> 3
+    }
+
+    /// One more check, with a good or a bad outcome. On the byte itself
+    /// (evidence moves in steps of 8), without branches: every legal
+    /// rollout step of RockSample is most likely a check.
+    #[inline]
+    pub fn record(&mut self, good: bool) {
+        let mut b = self.0;
+        b += u8::from(self.checks() < Self::CHECKS_MAX);
+        let step: i8 = if good { 1 } else { -1 };
+        let next = self.evidence() + step;
+        if (Self::EVIDENCE_MIN..=Self::EVIDENCE_MAX).contains(&next) {
+            b = b.wrapping_add((step as u8).wrapping_mul(8));
+        }
+        self.0 = b;
+    }
 }
 
 /// A RockSample instance.
@@ -264,7 +331,7 @@ impl RockSample {
     fn for_each_preferred(&self, s: &RockState, mut f: impl FnMut(RockAction)) {
         if let Some(r) = self.rock_at(s.x, s.y)
             && s.collected & (1 << r) == 0
-            && s.evidence[r] > 0
+            && s.evidence(r) > 0
         {
             f(RockAction::Sample);
             return;
@@ -272,7 +339,7 @@ impl RockSample {
         let (mut all_bad, mut north, mut south, mut east, mut west) =
             (true, false, false, false, false);
         for (i, &(rx, ry)) in self.rocks.iter().enumerate() {
-            if s.collected & (1 << i) == 0 && s.evidence[i] >= 0 {
+            if s.collected & (1 << i) == 0 && s.evidence(i) >= 0 {
                 all_bad = false;
                 north |= ry > s.y;
                 south |= ry < s.y;
@@ -297,7 +364,7 @@ impl RockSample {
             f(RockAction::West);
         }
         for i in 0..self.rocks.len() {
-            if s.collected & (1 << i) == 0 && s.checks[i] < 5 && s.evidence[i].abs() < 2 {
+            if s.collected & (1 << i) == 0 && s.checks(i) < 5 && s.evidence(i).abs() < 2 {
                 f(RockAction::Check(i as u8));
             }
         }
@@ -395,9 +462,7 @@ impl Pomdp for RockSample {
                     return none(PENALTY, false);
                 }
                 let obs = self.check(s, i, rng);
-                s.checks[i] = s.checks[i].saturating_add(1);
-                s.evidence[i] =
-                    s.evidence[i].saturating_add(if obs == RockObs::Good { 1 } else { -1 });
+                s.counters[i].record(obs == RockObs::Good);
                 Step {
                     obs,
                     reward: 0.0,
@@ -414,8 +479,7 @@ impl Pomdp for RockSample {
             y: self.start.1,
             good,
             collected: 0,
-            evidence: [0; MAX_ROCKS],
-            checks: [0; MAX_ROCKS],
+            counters: [CheckCounter::default(); MAX_ROCKS],
         }
     }
 
@@ -482,12 +546,38 @@ mod tests {
             y,
             good,
             collected: 0,
-            evidence: [0; MAX_ROCKS],
-            checks: [0; MAX_ROCKS],
+            counters: [CheckCounter::default(); MAX_ROCKS],
         }
     }
 
     use crate::Fixed;
+
+    #[test]
+    fn check_counters_follow_unbounded_counters_within_their_range() {
+        let mut rng = rand_pcg::Pcg64Mcg::new(9);
+        for _ in 0..2_000 {
+            let (mut c, mut checks, mut evidence) = (CheckCounter::default(), 0u32, 0i32);
+            for _ in 0..40 {
+                let good = rng.random::<bool>();
+                c.record(good);
+                checks += 1;
+                evidence += if good { 1 } else { -1 };
+                assert_eq!(u32::from(c.checks()), checks.min(7));
+                let clamped = evidence.clamp(-16, 15);
+                if clamped != evidence {
+                    // Saturated: the counter holds the bound until outcomes
+                    // bring it back, so only the bound itself is asserted.
+                    assert!(c.evidence() == -16 || c.evidence() == 15);
+                    break;
+                }
+                assert_eq!(i32::from(c.evidence()), evidence);
+            }
+        }
+        assert_eq!(CheckCounter::new(200, -100).evidence(), -16);
+        assert_eq!(CheckCounter::new(200, 100).checks(), 7);
+        // The counters are what made the state small enough to matter.
+        assert_eq!(std::mem::size_of::<RockState>(), 22);
+    }
 
     #[test]
     fn check_accuracy_formula() {
@@ -561,7 +651,7 @@ mod tests {
             let mut s = state(&rs, 0, 5, 1 << 10);
             let st = rs.step(&mut s, RockAction::Check(10), &mut rng);
             assert_eq!(st.reward, 0.0);
-            assert_eq!((s.checks[10], s.evidence[10].abs()), (1, 1));
+            assert_eq!((s.checks(10), s.evidence(10).abs()), (1, 1));
             correct += usize::from(st.obs == RockObs::Good);
         }
         let rate = correct as f64 / n as f64;
@@ -606,13 +696,13 @@ mod tests {
         assert_eq!(out.len(), 4 + 8);
         // On rock 1 with net good evidence: sample.
         let mut s2 = s;
-        s2.evidence[1] = 1;
+        s2.counters[1] = CheckCounter::new(1, 1);
         out.clear();
         rs.preferred_actions(&s2, 0, &mut out);
         assert_eq!(out, vec![Sample]);
         // Every rock looks bad: go east.
         let mut s3 = s;
-        s3.evidence = [-1; MAX_ROCKS];
+        s3.counters = [CheckCounter::new(1, -1); MAX_ROCKS];
         out.clear();
         rs.preferred_actions(&s3, 0, &mut out);
         assert_eq!(out, vec![East]);
