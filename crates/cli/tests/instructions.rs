@@ -19,8 +19,11 @@ mod common;
 /// particle sets moved into one arena and the sibling links out of the nodes
 /// (fewer mallocs, one more link write per particle). Tag 15,034 until it
 /// gave the tree a dense observation index (`Pomdp::obs_index`: no hash
-/// lookup per tree step).
-const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_047.0), ("tag", 14_775.0)];
+/// lookup per tree step). RockSample 35,047 and Tag 14,775 until RockSample's
+/// check counters shared a byte per rock (saturating byte arithmetic per
+/// check) and UCB's exploration term became two table lookups (no division
+/// or square root per action).
+const BASELINES: [(&str, f64); 2] = [("rocksample-11-11", 35_317.0), ("tag", 14_616.0)];
 /// Allowed relative change either way.
 const TOLERANCE: f64 = 0.05;
 

@@ -16,15 +16,27 @@ use std::time::Instant;
 /// `Q + c sqrt(ln N(h) / N(h,a)) + C_b n_differs / N(h,a)`, where
 /// `n_differs / N(h,a)` estimates the share of the node's visits whose
 /// two-way replay would have observed differently (fresh visits dilute it).
+/// The exploration term comes as its node's part, `c_sqrt_log = c
+/// sqrt(ln N(h))` ([`VisitTables::sqrt_ln`]), times the action's
+/// `1 / sqrt(N(h,a))` ([`VisitTables::inv_sqrt`]): a multiply per action
+/// instead of a division and a square root, the slowest instructions of a
+/// selection (docs/results.md, "Cost near the floor"). It rounds differently
+/// from the quotient's root in the last bit, which decides only exact ties.
 #[inline]
-pub(crate) fn ucb_score(q: f64, n: u32, n_differs: u32, log_nh: f64, c: f64, c_b: f64) -> f64 {
-    let n = f64::from(n);
-    let ucb = q + c * (log_nh / n).sqrt();
+pub(crate) fn ucb_score(
+    q: f64,
+    n: u32,
+    n_differs: u32,
+    c_sqrt_log: f64,
+    c_b: f64,
+    tables: &VisitTables,
+) -> f64 {
+    let ucb = q + c_sqrt_log * tables.inv_sqrt(n);
     // a fresh visit's term is an exact zero: skip its division
     if n_differs == 0 {
         ucb
     } else {
-        ucb + c_b * f64::from(n_differs) / n
+        ucb + c_b * f64::from(n_differs) / f64::from(n)
     }
 }
 
@@ -50,23 +62,48 @@ where
     (n > 0).then(|| sum / f64::from(n))
 }
 
-/// Visit counts whose logarithm [`ln_visits`] looks up.
-const LN_TABLE: usize = 1 << 12;
+/// Visit counts below which [`VisitTables`] looks
+/// their value up: every selection needs both, and below the top of the
+/// tree the counts are small.
+const VISIT_TABLE: usize = 1 << 12;
 
-/// `ln(n)` (`n` at least 1), from a table of `f64::ln` below [`LN_TABLE`]:
-/// every selection takes the log of its node's visits, and below the top
-/// of the tree the counts are small.
-#[inline]
-fn ln_visits(n: u32) -> f64 {
-    static TABLE: std::sync::OnceLock<Box<[f64]>> = std::sync::OnceLock::new();
-    let n = n.max(1);
-    match TABLE
-        .get_or_init(|| (0..LN_TABLE).map(|i| (i.max(1) as f64).ln()).collect())
-        .get(n as usize)
-    {
-        Some(&l) => l,
-        None => f64::from(n).ln(),
+/// `sqrt(ln n)` and `1 / sqrt(n)` for `n` below [`VISIT_TABLE`] (`n` = 0 is
+/// read as 1). One per process ([`visit_tables`]); a selection fetches it
+/// once for all its actions.
+pub(crate) struct VisitTables {
+    sqrt_ln: Box<[f64]>,
+    inv_sqrt: Box<[f64]>,
+}
+
+impl VisitTables {
+    /// `sqrt(ln n)`, `n` at least 1: the node's part of UCB1's exploration term.
+    #[inline]
+    fn sqrt_ln(&self, n: u32) -> f64 {
+        match self.sqrt_ln.get(n as usize) {
+            Some(&v) => v,
+            None => f64::from(n).ln().sqrt(),
+        }
     }
+
+    /// `1 / sqrt(n)`, `n` at least 1: the action's part of UCB1's exploration term.
+    #[inline]
+    fn inv_sqrt(&self, n: u32) -> f64 {
+        match self.inv_sqrt.get(n as usize) {
+            Some(&v) => v,
+            None => 1.0 / f64::from(n).sqrt(),
+        }
+    }
+}
+
+pub(crate) fn visit_tables() -> &'static VisitTables {
+    static TABLES: std::sync::OnceLock<VisitTables> = std::sync::OnceLock::new();
+    TABLES.get_or_init(|| {
+        let n = |i: usize| i.max(1) as f64;
+        VisitTables {
+            sqrt_ln: (0..VISIT_TABLE).map(|i| n(i).ln().sqrt()).collect(),
+            inv_sqrt: (0..VISIT_TABLE).map(|i| 1.0 / n(i).sqrt()).collect(),
+        }
+    })
 }
 
 /// The stored simulations `H` (struct of arrays; the steps of all histories
@@ -469,7 +506,8 @@ impl<P: Pomdp> SearchTree<P> {
     /// never tried goes first. `None` when `h` has no actions.
     fn select(&self, h: u32, cfg: &PlannerConfig) -> Option<u32> {
         let range = self.tree.actions_of(h);
-        let log_nh = ln_visits(self.tree.obs_nodes[h as usize].visits);
+        let tables = visit_tables();
+        let c_sqrt_log = cfg.exploration * tables.sqrt_ln(self.tree.obs_nodes[h as usize].visits);
         let mut best = None;
         let mut best_score = f64::NEG_INFINITY;
         for ha in range {
@@ -481,9 +519,9 @@ impl<P: Pomdp> SearchTree<P> {
                 an.value,
                 an.visits,
                 an.n_replay_differs,
-                log_nh,
-                cfg.exploration,
+                c_sqrt_log,
                 cfg.belief_difference,
+                tables,
             );
             if score > best_score {
                 best_score = score;
@@ -798,21 +836,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn logs_of_visits_are_the_logs() {
+    fn visit_tables_hold_the_functions_they_name() {
         for n in [0u32, 1, 2, 3, 100, 4095, 4096, 4097, 1 << 20] {
-            assert_eq!(
-                ln_visits(n).to_bits(),
-                f64::from(n.max(1)).ln().to_bits(),
-                "{n}"
-            );
+            let m = f64::from(n.max(1));
+            let t = visit_tables();
+            assert_eq!(t.sqrt_ln(n).to_bits(), m.ln().sqrt().to_bits(), "{n}");
+            assert_eq!(t.inv_sqrt(n).to_bits(), (1.0 / m.sqrt()).to_bits(), "{n}");
         }
     }
 
     #[test]
     fn ucb_score_matches_the_formula() {
-        let s = ucb_score(2.0, 4, 1, (16.0f64).ln(), 3.0, 8.0);
+        let c_sqrt_log = 3.0 * (16.0f64).ln().sqrt();
+        let s = ucb_score(2.0, 4, 1, c_sqrt_log, 8.0, visit_tables());
         let expected = 2.0 + 3.0 * ((16.0f64).ln() / 4.0).sqrt() + 8.0 * 0.25;
         assert!((s - expected).abs() < 1e-12);
-        assert_eq!(ucb_score(2.0, 4, 0, 0.0, 3.0, 8.0), 2.0);
+        assert_eq!(ucb_score(2.0, 4, 0, 0.0, 8.0, visit_tables()), 2.0);
     }
 }

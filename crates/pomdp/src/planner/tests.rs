@@ -5,7 +5,7 @@
 use crate::belief::Belief;
 use crate::config::{Budget, PlannerConfig};
 use crate::lamps::{AddLamps, LampAction, Lamps, LampsProblem};
-use crate::mcts::ucb_score;
+use crate::mcts::{ucb_score, visit_tables};
 use crate::planner::{Planner, snapshot_from};
 use crate::tree::{NONE, ROOT};
 use crate::util::rng_from_seed;
@@ -214,8 +214,22 @@ fn belief_difference_is_zero_without_and_positive_with_occluders() {
         .iter()
         .find(|a| a.n_replay_differs > 0)
         .unwrap();
-    let plain = ucb_score(an.value, an.visits, an.n_replay_differs, 3.0, 1.0, 0.0);
-    let with = ucb_score(an.value, an.visits, an.n_replay_differs, 3.0, 1.0, 2.0);
+    let plain = ucb_score(
+        an.value,
+        an.visits,
+        an.n_replay_differs,
+        3.0f64.sqrt(),
+        0.0,
+        visit_tables(),
+    );
+    let with = ucb_score(
+        an.value,
+        an.visits,
+        an.n_replay_differs,
+        3.0f64.sqrt(),
+        2.0,
+        visit_tables(),
+    );
     let share = f64::from(an.n_replay_differs) / f64::from(an.visits);
     assert!((with - plain - 2.0 * share).abs() < 1e-12);
     assert!(with > plain);
