@@ -118,6 +118,16 @@ pub struct SolverArgs {
     /// of the step's simulations (the newest histories; default: all).
     #[arg(long = "replay-share")]
     pub replay_share: Option<f64>,
+    /// Where the guess may stand: `all` usable cells (the default) or `whole`,
+    /// only cells where a target-sized box could be seen whole past the
+    /// furniture (elsewhere it could never be declared).
+    #[arg(long = "guess-cells", value_parser = parse_guess_cells)]
+    pub guess_cells: Option<search::episode::GuessCells>,
+}
+
+fn parse_guess_cells(s: &str) -> Result<search::episode::GuessCells, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|_| format!("unknown guess cells '{s}': expected all or whole"))
 }
 
 fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
@@ -206,6 +216,9 @@ fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<
     }
     if let Some(w) = s.target_weights {
         cfg.params.target_weights = w;
+    }
+    if let Some(g) = s.guess_cells {
+        cfg.guess_cells = g;
     }
     if let Some(r) = s.rollout {
         cfg.rollout = r;

@@ -165,6 +165,24 @@ pub struct EpisodeConfig {
     /// kept). `None` replays them all. No effect under a time budget.
     #[serde(default)]
     pub replay_share: Option<f64>,
+    /// Where the guess may stand ([`GuessCells`]).
+    #[serde(default)]
+    pub guess_cells: GuessCells,
+}
+
+/// The guess grid's cells that may hold the guessed target.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuessCells {
+    /// Every cell of a surface with the target's clearance (MODEL.md section 5).
+    #[default]
+    All,
+    /// Only cells where a target-sized box could show each of its 8 cells in
+    /// some configuration's view with the furniture alone occluding (the
+    /// map, not the objects): elsewhere the declaring rule (the `n_odds`
+    /// smallest log-odds) could never hold, so a guess there can be found
+    /// but never declared, and only dilutes what the tree learns.
+    Whole,
 }
 
 fn memory_mib_default() -> u64 {
@@ -199,6 +217,7 @@ impl Default for EpisodeConfig {
             particle_depth: u32::MAX,
             memory_mib: MEMORY_MIB_DEFAULT,
             replay_share: None,
+            guess_cells: GuessCells::All,
         }
     }
 }
@@ -490,13 +509,16 @@ impl<'s> Loop<'s> {
         let planner = Planner::new(problem.clone(), cfg.planner_config())?;
         let t = scene.target_size;
         let target_size = [t.x, t.y, t.z];
-        let grid = GuessGrid::new(
+        let mut grid = GuessGrid::new(
             SurfaceGrid::new(scene, cfg.grid_resolution),
             &scene.surfaces,
             scene.target_min_height(),
             cfg.delta_g,
             cfg.params.l_max,
         )?;
+        if cfg.guess_cells == GuessCells::Whole {
+            grid.restrict(|b| problem.sight.shows_whole(b), target_size);
+        }
         let n = grid.len();
         let known = Known {
             conf: problem.prior.conf,

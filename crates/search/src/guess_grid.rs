@@ -95,6 +95,18 @@ impl GuessGrid {
         Ok(g)
     }
 
+    /// The grid an episode starts from with the defaults: 2 cm cells,
+    /// `Delta_g` 0.85, log-odds clamped at 10.
+    pub fn for_scene(scene: &world::Scene) -> Result<Self, GridError> {
+        Self::new(
+            SurfaceGrid::new(scene, 0.02),
+            &scene.surfaces,
+            scene.target_min_height(),
+            0.85,
+            10.0,
+        )
+    }
+
     /// Number of cells.
     pub fn len(&self) -> usize {
         self.log_odds.len()
@@ -174,6 +186,19 @@ impl GuessGrid {
             0.0,
             nalgebra::Vector3::new(target_size[0], target_size[1], target_size[2]),
         )
+    }
+
+    /// Keeps as usable only the cells whose guess box (`target_size`) passes
+    /// `keep`; if none would, leaves the grid as it was (a scene where no
+    /// position shows whole still has a target to look for).
+    pub fn restrict(&mut self, keep: impl Fn(&OBox) -> bool, target_size: [f32; 3]) {
+        let kept: Vec<bool> = (0..self.len())
+            .map(|c| self.usable[c] && keep(&self.guess_box(c, target_size)))
+            .collect();
+        if kept.iter().any(|k| *k) {
+            self.usable = kept;
+            self.rebuild_cdf();
+        }
     }
 
     /// Area of the cells the target fits on (m^2).
@@ -309,5 +334,26 @@ mod tests {
             "hits {hits}, p {p}"
         );
         assert!((0..200).all(|_| g.usable[g.sample(&mut rng)]));
+    }
+
+    #[test]
+    fn a_restricted_grid_draws_only_the_cells_it_kept() {
+        let mut g = grid(0.02);
+        let size = [0.07, 0.07, 0.12];
+        let before = g.usable.iter().filter(|u| **u).count();
+        // Keep the cells west of the room's middle.
+        g.restrict(|b| b.center.x < 2.0, size);
+        let after = g.usable.iter().filter(|u| **u).count();
+        assert!(after > 0 && after < before, "{after} of {before}");
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        for _ in 0..500 {
+            let c = g.sample(&mut rng);
+            assert!(g.usable[c] && g.guess_box(c, size).center.x < 2.0);
+        }
+        let total: f64 = (0..g.len()).map(|c| g.probability(c)).sum();
+        assert!((total - 1.0).abs() < 1e-9);
+        // A predicate that keeps nothing leaves the grid as it was.
+        g.restrict(|_| false, size);
+        assert_eq!(g.usable.iter().filter(|u| **u).count(), after);
     }
 }

@@ -110,6 +110,13 @@ impl Sight {
             None => 0,
         }
     }
+
+    /// Whether each of `b`'s 8 cells shows in some configuration's view with
+    /// the furniture alone occluding: where the declaring rule could hold for
+    /// an object of that box ([`crate::episode::GuessCells::Whole`]).
+    pub fn shows_whole(&self, b: &OBox) -> bool {
+        (0..self.views.len()).fold(0u8, |m, c| m | self.cells(c, b, &[], 0, usize::MAX)) == u8::MAX
+    }
 }
 
 /// The object-search problem. Immutable during a planning step; the belief
