@@ -21,7 +21,8 @@ use std::time::Instant;
 /// `1 / sqrt(N(h,a))` ([`VisitTables::inv_sqrt`]): a multiply per action
 /// instead of a division and a square root, the slowest instructions of a
 /// selection (docs/results.md, "Cost near the floor"). It rounds differently
-/// from the quotient's root in the last bit, which decides only exact ties.
+/// from the quotient's root in the last bit, which changes a choice only
+/// between scores within a bit of each other.
 #[inline]
 pub(crate) fn ucb_score(
     q: f64,
@@ -62,9 +63,9 @@ where
     (n > 0).then(|| sum / f64::from(n))
 }
 
-/// Visit counts below which [`VisitTables`] looks
-/// their value up: every selection needs both, and below the top of the
-/// tree the counts are small.
+/// Visit counts below which [`VisitTables`] looks its two functions up:
+/// every selection needs both, and below the top of the tree the counts
+/// are small.
 const VISIT_TABLE: usize = 1 << 12;
 
 /// `sqrt(ln n)` and `1 / sqrt(n)` for `n` below [`VISIT_TABLE`] (`n` = 0 is
