@@ -118,9 +118,10 @@ pub struct SolverArgs {
     /// of the step's simulations (the newest histories; default: all).
     #[arg(long = "replay-share")]
     pub replay_share: Option<f64>,
-    /// Where the guess may stand: `all` usable cells (the default) or `whole`,
-    /// only cells where a target-sized box could be seen whole past the
-    /// furniture (elsewhere it could never be declared).
+    /// Where the guess may stand: `whole` (the default profile's), only cells
+    /// where a target-sized box could be seen whole past the furniture
+    /// (elsewhere it could never be declared), or `all` usable cells (the
+    /// paper profile's).
     #[arg(long = "guess-cells", value_parser = parse_guess_cells)]
     pub guess_cells: Option<search::episode::GuessCells>,
 }
@@ -429,6 +430,21 @@ mod tests {
         assert_eq!(
             cfg(&["--perception", "pointcloud", "--profile", "paper"]).rollout,
             Random
+        );
+    }
+
+    /// The guess stands only where it could be declared, unless the paper
+    /// profile or the flag says every cell.
+    #[test]
+    fn the_guess_cells_follow_the_profile_and_the_flag() {
+        use search::episode::GuessCells::{All, Whole};
+        assert_eq!(cfg(&[]).guess_cells, Whole);
+        assert_eq!(cfg(&["--perception", "pointcloud"]).guess_cells, Whole);
+        assert_eq!(cfg(&["--profile", "paper"]).guess_cells, All);
+        assert_eq!(cfg(&["--guess-cells", "all"]).guess_cells, All);
+        assert_eq!(
+            cfg(&["--profile", "paper", "--guess-cells", "whole"]).guess_cells,
+            Whole
         );
     }
 }

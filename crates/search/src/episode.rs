@@ -78,13 +78,15 @@ impl PlannerKind {
 pub enum Profile {
     /// Our defaults: one global `p_d` in the tree, the obstacle rule on the
     /// `n_odds` largest log-odds, declare-or-move rollouts, odds as the
-    /// fresh particles' target weights.
+    /// fresh particles' target weights, the guess only where it could be
+    /// seen whole ([`GuessCells::Whole`]).
     #[default]
     Default,
     /// The appendix's choices: each object's own detection probability in
     /// the tree, the obstacle rule on the `n_odds` smallest log-odds
     /// (compared with `C_d` as with `C_t`), uniform rollouts (Algorithm 6),
-    /// and MODEL.md's `sigma` target weights (the appendix is silent).
+    /// and MODEL.md's `sigma` target weights (the appendix is silent), the
+    /// guess on every usable cell (appendix A).
     Paper,
 }
 
@@ -115,6 +117,11 @@ impl Profile {
             RolloutPolicy::Random
         } else {
             EpisodeConfig::default().rollout
+        };
+        cfg.guess_cells = if paper {
+            GuessCells::All
+        } else {
+            EpisodeConfig::default().guess_cells
         };
     }
 }
@@ -165,7 +172,10 @@ pub struct EpisodeConfig {
     /// kept). `None` replays them all. No effect under a time budget.
     #[serde(default)]
     pub replay_share: Option<f64>,
-    /// Where the guess may stand ([`GuessCells`]).
+    /// Where the guess may stand ([`GuessCells`]): `Whole` by default (chosen
+    /// on the held-out tuning scenes: docs/results.md, "Where a guess could
+    /// ever be declared"); a configuration written before the choice existed
+    /// reads as `All`, what it ran with.
     #[serde(default)]
     pub guess_cells: GuessCells,
 }
@@ -217,7 +227,7 @@ impl Default for EpisodeConfig {
             particle_depth: u32::MAX,
             memory_mib: MEMORY_MIB_DEFAULT,
             replay_share: None,
-            guess_cells: GuessCells::All,
+            guess_cells: GuessCells::Whole,
         }
     }
 }

@@ -115,7 +115,11 @@ impl Sight {
     /// the furniture alone occluding: where the declaring rule could hold for
     /// an object of that box ([`crate::episode::GuessCells::Whole`]).
     pub fn shows_whole(&self, b: &OBox) -> bool {
-        (0..self.views.len()).fold(0u8, |m, c| m | self.cells(c, b, &[], 0, usize::MAX)) == u8::MAX
+        let mut seen = 0u8;
+        (0..self.views.len()).any(|c| {
+            seen |= self.cells(c, b, &[], 0, usize::MAX);
+            seen == u8::MAX
+        })
     }
 }
 
