@@ -74,6 +74,21 @@ pub struct SolverArgs {
     /// whose score is a moving average; false with the oracle)
     #[arg(long = "correlated-scores", value_name = "BOOL")]
     pub correlated_scores: Option<bool>,
+    /// Whether the tree expects from a view at most the cells the pipeline
+    /// last reported from it, per object (none where it missed the object),
+    /// so that it stops planning for views that never show what the sight
+    /// model predicts (default: true with `pointcloud`, false with the
+    /// oracle, which reports what the sight model predicts)
+    #[arg(long = "delivered-views", value_name = "BOOL")]
+    pub delivered_views: Option<bool>,
+    /// Likelihood ratio, real object against phantom, of a frame that misses
+    /// an object from a view that should show at least 5 of its cells: each
+    /// such miss multiplies the object's weight as the target by it, so that
+    /// a sliver reported once and never again stops holding the belief
+    /// (default 1: misses ignored; 0.1 measured no better on the tuning
+    /// scenes, docs/results.md)
+    #[arg(long = "miss-likelihood", value_name = "RATIO")]
+    pub miss_likelihood: Option<f32>,
     /// How a particle drawn afresh weighs each detected object as its
     /// target: `odds` (exp of the mean cell log-odds; the default),
     /// `sigmoid` (sigma of it, MODEL.md's first choice; the paper profile's)
@@ -166,6 +181,13 @@ pub fn episode_config(
         PerceptionKind::Pointcloud => search::pointcloud::CORRELATED_SCORES,
         PerceptionKind::Oracle => false,
     });
+    cfg.params.delivered_views = s.delivered_views.unwrap_or(match s.perception_kind() {
+        PerceptionKind::Pointcloud => search::pointcloud::DELIVERED_VIEWS,
+        PerceptionKind::Oracle => false,
+    });
+    if let Some(m) = s.miss_likelihood {
+        cfg.params.miss_likelihood = m;
+    }
     search::params::check_limits(&cfg, scene)
         .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;
     cfg.params

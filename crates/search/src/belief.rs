@@ -37,6 +37,10 @@ pub struct TrackedObject {
     pub reports: u32,
     /// Ceiling of the log-odds from the latest score ([`ObjState::ceiling`]).
     pub ceiling: u8,
+    /// Real frames that missed it from a view the sight model says shows it
+    /// well ([`SearchParams::miss_likelihood`]).
+    #[serde(default)]
+    pub misses: u32,
 }
 
 /// Chance that a grasp of a movable object fails anyway: the arm's reach is
@@ -119,8 +123,10 @@ impl TrackedObject {
             0.0
         } else {
             let footprint = 4.0 * self.obox.half.x * self.obox.half.y / usable_area.max(1e-6);
+            let missed = p.miss_likelihood.powi(self.misses.min(64) as i32);
             p.target_weights
                 .of(mean_extreme(&self.log_odds, 8, true), footprint.min(1.0))
+                * missed
         }
     }
 
@@ -444,7 +450,30 @@ mod tests {
             decisiveness: 0.5,
             reports: 1,
             ceiling: u8::MAX,
+            misses: 0,
         }
+    }
+
+    #[test]
+    fn each_miss_from_a_good_view_scales_the_target_weight() {
+        let (scene, _, _, _) = setup();
+        let p = SearchParams {
+            miss_likelihood: 0.1,
+            ..SearchParams::default()
+        };
+        let seen_once = TrackedObject {
+            log_odds: [-1.4; 8],
+            ..known_object(&scene, 0, 0.0)
+        };
+        let w0 = seen_once.target_weight(&p, 10.0);
+        assert!((w0 - (-1.4f32).exp()).abs() < 1e-6);
+        let missed = TrackedObject {
+            misses: 2,
+            ..seen_once.clone()
+        };
+        assert!((missed.target_weight(&p, 10.0) - w0 * 0.01).abs() < 1e-6);
+        let ignored = SearchParams::default();
+        assert_eq!(missed.target_weight(&ignored, 10.0), w0, "1 ignores misses");
     }
 
     #[test]

@@ -785,6 +785,7 @@ impl<'s> Loop<'s> {
         let p = self.cfg.params;
         let mut key = ObsKey::default();
         let mut seen_boxes: Vec<(OBox, bool)> = Vec::new();
+        let mut delivered = [0u8; MAX_OBJECTS];
         for r in &obs.objects {
             if r.id >= self.ids.len() {
                 self.ids.resize(r.id + 1, None);
@@ -806,6 +807,7 @@ impl<'s> Loop<'s> {
                         decisiveness: 0.0,
                         reports: 0,
                         ceiling: u8::MAX,
+                        misses: 0,
                     });
                     self.ids[r.id] = Some(self.known.objects.len() - 1);
                     self.known.objects.len() - 1
@@ -827,6 +829,7 @@ impl<'s> Loop<'s> {
                 // match of the real observation with the tree's branches.
                 continue;
             }
+            delivered[idx] |= r.seen_cells;
             let was_obstacle = k.obstacle;
             k.obox = r.obox;
             k.r_move = r.r_move;
@@ -847,8 +850,34 @@ impl<'s> Loop<'s> {
                 self.known.objects[*i].obstacle = true;
             }
         }
+        self.record_delivered(&delivered);
         self.update_grid(&obs.camera_pose, &seen_boxes);
         key
+    }
+
+    /// Records, for the tree's detection model, the cells each known object
+    /// showed in this frame (none if it was not reported): [`crate::delivered`];
+    /// and counts the misses of objects the view shows well
+    /// ([`SearchParams::miss_likelihood`]).
+    fn record_delivered(&mut self, cells: &[u8; MAX_OBJECTS]) {
+        let d = &self.problem.delivered;
+        let objects = &mut self.known.objects;
+        let active = world::active_mask(objects.iter().map(|k| !k.removed));
+        d.set_real_active(active);
+        let cfg = self.problem.conf_index(self.known.conf);
+        let boxes: Vec<OBox> = objects.iter().map(|k| k.obox).collect();
+        for (i, k) in objects.iter_mut().enumerate() {
+            if k.removed {
+                continue;
+            }
+            d.record(i, cfg, cells[i]);
+            if cells[i] == 0 {
+                let shown = self.problem.sight.cells(cfg, &k.obox, &boxes, active, i);
+                if shown.count_ones() >= crate::delivered::MISS_CELLS {
+                    k.misses += 1;
+                }
+            }
+        }
     }
 
     /// Appendix A's grid update from the corrected camera pose: cells seen

@@ -7,6 +7,7 @@
 //! loop of Algorithm 1 with the four planners compared in the paper.
 
 pub mod belief;
+pub mod delivered;
 pub mod episode;
 pub mod guess_grid;
 pub mod params;

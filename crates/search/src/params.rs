@@ -50,6 +50,22 @@ pub struct SearchParams {
     /// middling score cannot pass the declaring rule.
     #[serde(default)]
     pub correlated_scores: bool,
+    /// Whether the tree's detection model sees from a view at most the cells
+    /// the real pipeline last reported from it ([`crate::delivered`]): on
+    /// with the point cloud, whose detections miss partly hidden objects
+    /// that the sight model counts as seen; off with the oracle, which
+    /// reports what the sight model says.
+    #[serde(default)]
+    pub delivered_views: bool,
+    /// Likelihood ratio, real object against phantom, of a miss: a real
+    /// frame from a view that the sight model says shows at least
+    /// [`crate::delivered::MISS_CELLS`] of a known object's cells, and no
+    /// report of it. A phantom (a sliver of furniture seen once) is never
+    /// reported again; a real object is missed about one time in ten from
+    /// such views. Each miss multiplies the object's weight as the target of
+    /// a freshly drawn particle by this; 1 ignores misses.
+    #[serde(default = "default_miss_likelihood")]
+    pub miss_likelihood: f32,
     /// How a freshly drawn particle weighs each detected object as its
     /// target (MODEL.md section 6).
     #[serde(default)]
@@ -111,6 +127,10 @@ pub fn default_min_cells_seen() -> u32 {
     1
 }
 
+pub fn default_miss_likelihood() -> f32 {
+    1.0
+}
+
 impl Default for SearchParams {
     fn default() -> Self {
         Self {
@@ -128,6 +148,8 @@ impl Default for SearchParams {
             obstacle_rule: ObstacleRule::Largest,
             per_object_detection: false,
             correlated_scores: false,
+            delivered_views: false,
+            miss_likelihood: default_miss_likelihood(),
             target_weights: TargetWeights::Odds,
         }
     }
@@ -147,6 +169,8 @@ pub enum ParamsError {
     LMax { l_max: f32, c_t: f32 },
     #[error("min_cells_seen must be in 1..=8 (an object has 8 cells), got {0}")]
     MinCellsSeen(u32),
+    #[error("miss_likelihood must be in (0, 1] (1 ignores misses), got {0}")]
+    MissLikelihood(f32),
 }
 
 impl SearchParams {
@@ -185,6 +209,9 @@ impl SearchParams {
         }
         if !(1..=8).contains(&self.min_cells_seen) {
             return Err(ParamsError::MinCellsSeen(self.min_cells_seen));
+        }
+        if !(self.miss_likelihood > 0.0 && self.miss_likelihood <= 1.0) {
+            return Err(ParamsError::MissLikelihood(self.miss_likelihood));
         }
         Ok(())
     }
@@ -336,6 +363,19 @@ mod tests {
             p.validate(),
             Err(ParamsError::Thresholds { c_d: 3.0, c_t: 2.0 })
         );
+        for bad in [0.0, -0.5, 1.5, f32::NAN] {
+            let p = SearchParams {
+                miss_likelihood: bad,
+                ..Default::default()
+            };
+            assert!(
+                p.validate()
+                    .unwrap_err()
+                    .to_string()
+                    .contains("miss_likelihood"),
+                "{bad}"
+            );
+        }
     }
 
     use crate::episode::EpisodeConfig;

@@ -25,6 +25,10 @@ pub const MIN_CELLS_SEEN: u32 = 3;
 /// perception: its score of an object is a moving average over the frames
 /// (`perception::PipelineConfig::score_ema`), not a fresh draw per view.
 pub const CORRELATED_SCORES: bool = true;
+/// [`crate::SearchParams::delivered_views`] when planning with this
+/// perception: the tree expects from a view at most what the pipeline last
+/// reported from it ([`crate::delivered`]).
+pub const DELIVERED_VIEWS: bool = true;
 
 /// The rollout policy of the default profile with this pipeline:
 /// view-seeking towards detected targets. Its declares need a score above the

@@ -137,6 +137,9 @@ pub struct ObjectSearch {
     pub prior: SearchState,
     /// Memoised view masks for the [`RolloutPolicy::Seek`] rollouts.
     pub views: crate::seek::ViewTable,
+    /// What the pipeline really reported from each view, when
+    /// [`SearchParams::delivered_views`] is set.
+    pub delivered: crate::delivered::Delivered,
 }
 
 impl ObjectSearch {
@@ -151,6 +154,34 @@ impl ObjectSearch {
     pub fn conf_index(&self, c: RobotConf) -> usize {
         (c.waypoint as usize * self.n_lifts as usize + c.lift as usize) * self.n_heads as usize
             + c.head as usize
+    }
+
+    /// The cells of `target` that configuration `cfg` shows, with the boxes
+    /// of `boxes` whose bit is set in `occ` occluding ([`Sight::cells`]);
+    /// for a detected object (`skip` its index) limited to what the pipeline
+    /// delivered there ([`crate::delivered`]) when
+    /// [`SearchParams::delivered_views`] is set, `active` being the
+    /// particle's non-removed objects.
+    #[inline]
+    pub fn seen_cells(
+        &self,
+        cfg: usize,
+        target: &OBox,
+        boxes: &[OBox],
+        occ: u64,
+        skip: usize,
+        active: u64,
+    ) -> u8 {
+        let seen = self.sight.cells(cfg, target, boxes, occ, skip);
+        match self.delivered() {
+            Some(d) => d.limit(skip, cfg, active, seen),
+            None => seen,
+        }
+    }
+
+    /// The delivered-cells records, when the tree reads them.
+    pub fn delivered(&self) -> Option<&crate::delivered::Delivered> {
+        self.params.delivered_views.then_some(&self.delivered)
     }
 
     /// The declaring rule: mean of the `n_odds` smallest log-odds exceeds `C_t`.
@@ -302,9 +333,10 @@ impl ObjectSearch {
             } else {
                 active
             };
-            let seen = self.sight.cells(cfg, &s.boxes[i], &s.boxes[..n], occ, i);
+            let seen = self.seen_cells(cfg, &s.boxes[i], &s.boxes[..n], occ, i, active);
             if check_two_way && i < boundary && boundary < n {
-                differs |= seen != self.sight.cells(cfg, &s.boxes[i], &s.boxes[..n], active, i);
+                differs |=
+                    seen != self.seen_cells(cfg, &s.boxes[i], &s.boxes[..n], active, i, active);
             }
             let is_t = s.target == Target::Object(i as u8);
             key.set(
@@ -515,9 +547,14 @@ impl ObjectSearch {
                 Action::MoveHead(j) => c.head = j,
                 _ => continue,
             }
-            let seen = self
-                .sight
-                .cells(self.conf_index(c), tbox, &s.boxes[..n], active, skip);
+            let seen = self.seen_cells(
+                self.conf_index(c),
+                tbox,
+                &s.boxes[..n],
+                active,
+                skip,
+                active,
+            );
             let gain = (seen & needed).count_ones();
             if gain > best.0 {
                 best = (gain, Some(a));
@@ -531,6 +568,7 @@ impl ObjectSearch {
     fn seeker(&self) -> crate::seek::Seeker<'_> {
         crate::seek::Seeker {
             sight: &self.sight,
+            delivered: self.delivered(),
             table: &self.views,
             dims: crate::seek::Dims {
                 lifts: self.n_lifts,
@@ -680,6 +718,7 @@ impl ObjectSearch {
             occluders: world::visibility::Occluders::from_scene(scene),
             min_cells: params.min_cells_seen,
         };
+        let n_views = sight.views.len();
         let t = scene.target_size;
         let prior = SearchState {
             conf: RobotConf {
@@ -712,6 +751,7 @@ impl ObjectSearch {
             rollout,
             prior,
             views: Default::default(),
+            delivered: crate::delivered::Delivered::new(n_views),
         })
     }
 }
@@ -1258,6 +1298,97 @@ mod tests {
             p.detect(&mut o, 0xff, false, &mut rng);
             assert!(o.obstacle || o.log_odds[0] > -2.0);
         }
+    }
+
+    #[test]
+    fn a_view_the_pipeline_missed_an_object_from_shows_it_no_more() {
+        let (scene, _) = setup();
+        let params = SearchParams {
+            delivered_views: true,
+            ..Default::default()
+        };
+        let p = ObjectSearch::new(&scene, params, RolloutPolicy::Random, true).unwrap();
+        let objs: Vec<NewObject> = scene
+            .objects
+            .iter()
+            .map(|o| new_object(&scene, &o.name))
+            .collect();
+        assert!(objs.len() >= 2);
+        let s0 = with_objects(&p, &objs);
+        let (n, active) = (s0.n as usize, s0.active_mask());
+        let seen = |c: RobotConf, active: u64| {
+            p.seen_cells(
+                p.conf_index(c),
+                &s0.boxes[0],
+                &s0.boxes[..n],
+                active,
+                0,
+                active,
+            )
+        };
+        let conf = (0..p.n_waypoints)
+            .flat_map(|w| (0..p.n_lifts).map(move |l| (w, l)))
+            .flat_map(|(w, l)| (0..p.n_heads).map(move |h| (w, l, h)))
+            .map(|(waypoint, lift, head)| RobotConf {
+                waypoint,
+                lift,
+                head,
+            })
+            .find(|&c| seen(c, active) != 0)
+            .expect("some view shows object 0");
+        let look = |s0: &SearchState| {
+            let mut s = *s0;
+            s.conf = conf;
+            let mut rng = Pcg64Mcg::seed_from_u64(3);
+            p.step(&mut s, Action::MoveHead(conf.head), &mut rng)
+                .obs
+                .get(ObsKey::object_slot(0))
+        };
+        assert_ne!(look(&s0), Outcome::Unseen, "the sight model's view");
+        let before = seen(conf, active);
+        p.delivered.set_real_active(active);
+        p.delivered
+            .record(0, p.conf_index(conf), before & 0b0000_1111);
+        assert_eq!(
+            seen(conf, active),
+            before & 0b0000_1111,
+            "what was delivered"
+        );
+        p.delivered.record(0, p.conf_index(conf), 0);
+        assert_eq!(
+            look(&s0),
+            Outcome::Unseen,
+            "missed from there: no detection"
+        );
+        let mut removed = s0;
+        removed.objects[1].removed = true;
+        assert_eq!(
+            seen(conf, removed.active_mask()),
+            p.sight.cells(
+                p.conf_index(conf),
+                &s0.boxes[0],
+                &s0.boxes[..n],
+                removed.active_mask(),
+                0
+            ),
+            "after a removal the tree only has the sight model"
+        );
+        let off = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
+            .unwrap();
+        off.delivered.set_real_active(active);
+        off.delivered.record(0, p.conf_index(conf), 0);
+        assert_eq!(
+            off.seen_cells(
+                p.conf_index(conf),
+                &s0.boxes[0],
+                &s0.boxes[..n],
+                active,
+                0,
+                active
+            ),
+            before,
+            "without delivered_views the records are not read"
+        );
     }
 
     #[test]

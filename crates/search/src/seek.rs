@@ -22,6 +22,7 @@ use std::sync::{Arc, Mutex};
 use rand::{Rng, RngExt};
 use rustc_hash::FxHashMap;
 
+use crate::delivered::Delivered;
 use crate::problem::Sight;
 use crate::state::{Action, RobotConf, SearchState, Target};
 use world::OBox;
@@ -49,18 +50,20 @@ impl ViewTable {
     fn views(
         &self,
         sight: &Sight,
+        delivered: Option<&Delivered>,
         target: &OBox,
         boxes: &[OBox],
         active: u64,
         skip: usize,
     ) -> Views {
-        let key = key_of(target, boxes, active);
+        let key = key_of(target, boxes, active, delivered.map(Delivered::epoch));
         if let Some(v) = self.memo.lock().ok().and_then(|m| m.get(&key).cloned()) {
             return v;
         }
         let v: Views = (0..sight.views.len())
             .filter_map(|c| {
                 let m = sight.cells(c, target, boxes, active, skip);
+                let m = delivered.map_or(m, |d| d.limit(skip, c, active, m));
                 (m != 0).then_some((c as u16, m))
             })
             .collect();
@@ -74,9 +77,10 @@ impl ViewTable {
     }
 }
 
-/// A hash of everything a mask table depends on: the target box and the
-/// boxes that occlude it. Two keys that collide would only mislead a rollout.
-fn key_of(target: &OBox, boxes: &[OBox], active: u64) -> u64 {
+/// A hash of everything a mask table depends on: the target box, the boxes
+/// that occlude it and the delivered-cells records' epoch. Two keys that
+/// collide would only mislead a rollout.
+fn key_of(target: &OBox, boxes: &[OBox], active: u64, epoch: Option<u64>) -> u64 {
     let mut h = rustc_hash::FxHasher::default();
     use std::hash::Hasher;
     let mut put = |b: &OBox| {
@@ -93,6 +97,9 @@ fn key_of(target: &OBox, boxes: &[OBox], active: u64) -> u64 {
         }
     }
     h.write_u64(active);
+    if let Some(e) = epoch {
+        h.write_u64(e);
+    }
     h.finish()
 }
 
@@ -173,6 +180,8 @@ fn best_view(views: &[(u16, u8)], needed: u8, dims: Dims, from: RobotConf) -> Op
 /// What the seeking policy needs of the problem.
 pub struct Seeker<'a> {
     pub sight: &'a Sight,
+    /// The delivered-cells records the tree reads, if any.
+    pub delivered: Option<&'a Delivered>,
     pub table: &'a ViewTable,
     pub dims: Dims,
     pub c_t: f32,
@@ -193,7 +202,9 @@ impl Seeker<'_> {
         let n = s.n as usize;
         let boxes = &s.boxes[..n];
         let active = s.active_mask();
-        let views = self.table.views(self.sight, &tbox, boxes, active, skip);
+        let views = self
+            .table
+            .views(self.sight, self.delivered, &tbox, boxes, active, skip);
         if let Some(to) = best_view(&views, needed, self.dims, s.conf) {
             return Some(step_towards(s.conf, to));
         }
@@ -210,9 +221,14 @@ impl Seeker<'_> {
             .filter(|&j| j != skip && active & (1 << j) != 0)
             .filter(|&j| s.objects[j].movable && s.objects[j].grasp_from != 0)
             .find_map(|j| {
-                let opened =
-                    self.table
-                        .views(self.sight, tbox, &s.boxes[..n], active & !(1 << j), skip);
+                let opened = self.table.views(
+                    self.sight,
+                    self.delivered,
+                    tbox,
+                    &s.boxes[..n],
+                    active & !(1 << j),
+                    skip,
+                );
                 best_view(&opened, needed, self.dims, s.conf)?;
                 let o = &s.objects[j];
                 if o.grasp_from & base != 0 && s.grasp_failed_here & (1 << j) == 0 {

@@ -197,3 +197,82 @@ fn reports_on_removed_objects_are_ignored() {
         "no episode removed an object: the test checked nothing"
     );
 }
+
+/// The oracle, except that every object it reported in the first frame is
+/// never reported again: phantoms, as the point cloud's slivers are.
+struct Phantoms {
+    inner: OraclePerception,
+    first: Option<Vec<usize>>,
+}
+
+impl search::perceive::Perceiver for Phantoms {
+    fn perceive(
+        &mut self,
+        frame: &search::robot_io::SensorFrame,
+    ) -> Result<perception::Observation, search::perceive::PerceiveError> {
+        let mut obs = self.inner.perceive(frame)?;
+        match &self.first {
+            None => self.first = Some(obs.objects.iter().map(|o| o.id).collect()),
+            Some(ids) => obs.objects.retain(|o| !ids.contains(&o.id)),
+        }
+        Ok(obs)
+    }
+
+    fn name(&self) -> &'static str {
+        "oracle+phantoms"
+    }
+}
+
+/// `SearchParams::miss_likelihood`: a known object counts one miss for each
+/// real frame from a view that the sight model says shows at least
+/// `MISS_CELLS` of its cells without reporting it, and no other.
+#[test]
+fn misses_count_the_frames_that_should_have_shown_an_object() {
+    let scene = Scene::builtin("hidden_1").unwrap();
+    let mut cfg = EpisodeConfig {
+        sims: 200,
+        particles: 300,
+        seed: 4,
+        ..Default::default()
+    }
+    .with_scene_overrides(&scene);
+    cfg.params.max_steps = 12;
+    cfg.params.delivered_views = true;
+    cfg.params.miss_likelihood = 0.1;
+    let problem = search::ObjectSearch::new(&scene, cfg.params, cfg.rollout, true).unwrap();
+    let mut robot = SimRobot::new(scene.clone(), LocalizationNoise::default(), false, 5);
+    let mut perc = Phantoms {
+        inner: OraclePerception::new(scene.clone(), OracleNoise::default(), 6),
+        first: None,
+    };
+    let (mut expected, mut total) = (Vec::new(), 0);
+    run_episode(&scene, &cfg, &mut robot, &mut perc, &mut |v| {
+        let objects = &v.known.objects;
+        let reported_now = reported_indices(v.observation, objects.len());
+        expected.resize(objects.len(), 0u32);
+        let boxes: Vec<world::OBox> = objects.iter().map(|k| k.obox).collect();
+        let active = world::active_mask(objects.iter().map(|k| !k.removed));
+        let cfg_i = problem.conf_index(v.known.conf);
+        for (i, k) in objects.iter().enumerate() {
+            let shown = problem.sight.cells(cfg_i, &k.obox, &boxes, active, i);
+            let reported = reported_now.contains(&i);
+            if !k.removed && !reported && shown.count_ones() >= search::delivered::MISS_CELLS {
+                expected[i] += 1;
+                total += 1;
+            }
+            assert_eq!(k.misses, expected[i], "step {}, object {i}", v.log.step);
+        }
+    })
+    .unwrap();
+    assert!(total > 0, "no frame missed a phantom it should have shown");
+}
+
+/// The known-object indices this frame reported (the ids are assigned in
+/// discovery order, so perception id = index while nothing is dropped).
+fn reported_indices(obs: &perception::Observation, n: usize) -> Vec<usize> {
+    obs.objects
+        .iter()
+        .map(|o| o.id)
+        .filter(|&id| id < n)
+        .collect()
+}

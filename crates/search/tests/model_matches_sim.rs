@@ -57,6 +57,7 @@ fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
             decisiveness: 0.5,
             reports: 1,
             ceiling: u8::MAX,
+            misses: 0,
         };
         p.add_object(&mut s, &k.as_new_object(), &mut rng);
     }

@@ -176,6 +176,7 @@ pub fn episode_config(
     if pointcloud {
         cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
         cfg.params.correlated_scores = search::pointcloud::CORRELATED_SCORES;
+        cfg.params.delivered_views = search::pointcloud::DELIVERED_VIEWS;
         cfg.rollout = search::pointcloud::ROLLOUT;
     }
     if let Some(k) = min_cells_seen {
