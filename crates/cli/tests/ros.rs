@@ -300,7 +300,8 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     .stderr(Stdio::null());
     let rec = rec.spawn().expect("rosbag record starts");
     ros.procs.0.push(("rosbag".into(), rec));
-    // The tools at once: the depth rate over 4 s, one depth frame, and our
+    // The tools at once: the depth rate over 8 s (rospy's start-up alone
+    // took most of 4 s on a loaded machine, and hz then printed no rate), one depth frame, and our
     // md5 sums against the ROS tools' (Debian's packages; control_msgs is
     // not packaged: its sums are checked against the published ones in the crate).
     let types = [
@@ -316,7 +317,7 @@ fn an_episode_over_ros_equals_the_in_process_one_and_ros_tools_read_the_robot() 
     let depth = "/head_camera/depth_registered/image_raw";
     let hz_call = ["rostopic", "hz", depth];
     let echo_call = ["rostopic", "echo", "-n", "1", "--noarr", depth];
-    let mut calls: Vec<(&[&str], u64)> = vec![(&hz_call[..], 4), (&echo_call[..], 20)];
+    let mut calls: Vec<(&[&str], u64)> = vec![(&hz_call[..], 8), (&echo_call[..], 20)];
     calls.extend(md5.iter().map(|c| (&c[..], 20)));
     let mut outs = ros.tools(&calls).into_iter();
     let (hz, echo) = (outs.next().unwrap(), outs.next().unwrap());
