@@ -81,6 +81,14 @@ pub struct SolverArgs {
     /// oracle, which reports what the sight model predicts)
     #[arg(long = "delivered-views", value_name = "BOOL")]
     pub delivered_views: Option<bool>,
+    /// Whether a detected object's declaring rule counts only the cells
+    /// that some view can still deliver (by the pipeline's records where
+    /// it has them, the sight model elsewhere; at least 4 cells), so that a
+    /// cell no view shows cannot keep a well-seen target undeclarable
+    /// forever. Needs `--delivered-views` (default: true with `pointcloud`,
+    /// false with the oracle)
+    #[arg(long = "deliverable-cells", value_name = "BOOL")]
+    pub deliverable_cells: Option<bool>,
     /// Likelihood ratio, real object against phantom, of a frame that misses
     /// an object from a view that should show at least 5 of its cells: each
     /// such miss multiplies the object's weight as the target by it, so that
@@ -183,6 +191,10 @@ pub fn episode_config(
     });
     cfg.params.delivered_views = s.delivered_views.unwrap_or(match s.perception_kind() {
         PerceptionKind::Pointcloud => search::pointcloud::DELIVERED_VIEWS,
+        PerceptionKind::Oracle => false,
+    });
+    cfg.params.deliverable_cells = s.deliverable_cells.unwrap_or(match s.perception_kind() {
+        PerceptionKind::Pointcloud => search::pointcloud::DELIVERABLE_CELLS,
         PerceptionKind::Oracle => false,
     });
     if let Some(m) = s.miss_likelihood {

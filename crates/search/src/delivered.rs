@@ -12,12 +12,18 @@
 //!
 //! So each real frame records, per known object, the cells the pipeline
 //! reported from that configuration (none when it did not report the
-//! object), and the tree's detection model sees at most those cells from
-//! there again. The record is the latest frame's: the same view gives the
+//! object), and the tree's detection model sees those cells from there
+//! again, whatever the sight model says of the pipeline's estimated box
+//! (which can be wrong both ways). The record is the latest frame's: the same view gives the
 //! same frame up to the base's localisation error. It holds only while the
 //! occluders are those of the real frames: a particle that removed an object
 //! the real world still has falls back to the sight model, and a real
 //! removal forgets every record.
+//!
+//! The records also say which cells of an object some view can still
+//! deliver ([`Delivered::counted`]): the declaring rule counts only those
+//! when [`crate::SearchParams::deliverable_cells`] is set, so that a cell no
+//! view shows cannot keep a well-seen target undeclarable.
 //!
 //! The table is written between planning steps and read by the tree (from
 //! every planning thread), hence relaxed atomics: the reads cost a plain
@@ -43,6 +49,9 @@ pub struct Delivered {
     masks: Box<[AtomicU8]>,
     /// The real frames' non-removed objects (bit per object index).
     real_active: AtomicU64,
+    /// Per object, the cells some view can still deliver
+    /// ([`crate::SearchParams::deliverable_cells`]); [`ANY`] until set.
+    counted: Box<[AtomicU8]>,
     /// Bumped whenever a record changes, so memoised view tables that read
     /// the records ([`crate::seek::ViewTable`]) know when to recompute.
     epoch: AtomicU64,
@@ -56,23 +65,36 @@ impl Delivered {
             masks: (0..n_views * MAX_OBJECTS)
                 .map(|_| AtomicU8::new(ANY))
                 .collect(),
+            counted: (0..MAX_OBJECTS).map(|_| AtomicU8::new(ANY)).collect(),
             real_active: AtomicU64::new(0),
             epoch: AtomicU64::new(0),
         }
     }
 
-    /// `seen`, the sight model's cells of object `i` from configuration
-    /// `cfg`, limited to what the pipeline delivered there, unless the
-    /// particle's non-removed objects `active` lack one the real frames had.
+    /// The cells of object `i` that the pipeline last delivered from
+    /// configuration `cfg`, when there is such a record and it applies: the
+    /// particle's non-removed objects `active` hold every one the real
+    /// frames had. `None`: the sight model's cells stand. The record
+    /// replaces the sight model's cells rather than only limiting them: the
+    /// sight model judges the pipeline's estimated box, which a view from one
+    /// side makes thin and may sink into the furniture behind it, so that
+    /// it can say "nothing" of a view the object was reported from
+    /// (one_side's mill: 7 cells delivered from one view, 0 predicted from
+    /// every view).
     #[inline]
-    pub fn limit(&self, i: usize, cfg: usize, active: u64, seen: u8) -> u8 {
-        if seen == 0 || self.real_active.load(Relaxed) & !active != 0 {
-            return seen;
+    pub fn recorded(&self, i: usize, cfg: usize, active: u64) -> Option<u8> {
+        if self.real_active.load(Relaxed) & !active != 0 {
+            return None;
         }
-        match self.slot(i, cfg) {
-            Some(m) => seen & m.load(Relaxed),
-            None => seen,
-        }
+        let m = self.slot(i, cfg)?.load(Relaxed);
+        (m != ANY).then_some(m)
+    }
+
+    /// What object `i` shows from `cfg`: [`Self::recorded`], or `seen`,
+    /// the sight model's cells.
+    #[inline]
+    pub fn shown(&self, i: usize, cfg: usize, active: u64, seen: impl FnOnce() -> u8) -> u8 {
+        self.recorded(i, cfg, active).unwrap_or_else(seen)
     }
 
     /// Records that a real frame from `cfg` reported `cells` of object `i`
@@ -92,8 +114,31 @@ impl Delivered {
         let before = self.real_active.swap(active, Relaxed);
         if before & !active != 0 {
             self.masks.iter().for_each(|m| m.store(ANY, Relaxed));
+            self.counted.iter().for_each(|m| m.store(ANY, Relaxed));
             self.epoch.fetch_add(1, Relaxed);
         }
+    }
+
+    /// The cells of object `i` that some configuration can still deliver,
+    /// as [`Self::set_counted`] last set them (all 8 until then).
+    #[inline]
+    pub fn counted(&self, i: usize) -> u8 {
+        self.counted.get(i).map_or(ANY, |m| m.load(Relaxed))
+    }
+
+    /// Sets [`Self::counted`] of object `i` from the sight model's cells of
+    /// it per configuration, `sight_cells(cfg)`, each limited to the record
+    /// there ([`Self::limit`], with the real frames' objects occluding):
+    /// the union over every configuration.
+    pub fn set_counted(&self, i: usize, sight_cells: impl Fn(usize) -> u8) {
+        let Some(slot) = self.counted.get(i) else {
+            return;
+        };
+        let active = self.real_active.load(Relaxed);
+        let mask = (0..self.n_views).fold(0u8, |m, cfg| {
+            m | self.shown(i, cfg, active, || sight_cells(cfg))
+        });
+        slot.store(mask, Relaxed);
     }
 
     /// Changes so far (see the field).
@@ -117,27 +162,26 @@ mod tests {
     fn a_view_that_reported_nothing_shows_nothing_until_an_occluder_goes() {
         let d = Delivered::new(10);
         d.set_real_active(0b111);
-        assert_eq!(d.limit(1, 4, 0b111, 0b1111_0000), 0b1111_0000, "no record");
+        let sight = || 0b1111_0000;
+        assert_eq!(d.shown(1, 4, 0b111, sight), 0b1111_0000, "no record");
         d.record(1, 4, 0);
         d.record(2, 4, 0b0011_0000);
+        d.record(0, 4, 0b0000_0111);
+        assert_eq!(d.shown(1, 4, 0b111, sight), 0, "never reported from there");
+        assert_eq!(d.shown(2, 4, 0b111, sight), 0b0011_0000);
         assert_eq!(
-            d.limit(1, 4, 0b111, 0b1111_0000),
-            0,
-            "never reported from there"
+            d.shown(0, 4, 0b111, sight),
+            0b0000_0111,
+            "reported cells the sight model misses"
         );
-        assert_eq!(d.limit(2, 4, 0b111, 0b1111_0000), 0b0011_0000);
+        assert_eq!(d.shown(1, 5, 0b111, sight), 0b1111_0000, "another view");
         assert_eq!(
-            d.limit(1, 5, 0b111, 0b1111_0000),
-            0b1111_0000,
-            "another view"
-        );
-        assert_eq!(
-            d.limit(1, 4, 0b110, 0b1111_0000),
+            d.shown(1, 4, 0b110, sight),
             0b1111_0000,
             "a particle that removed object 0, which the real world has, trusts the sight model"
         );
         assert_eq!(
-            d.limit(1, 4, 0b1111, 0b1111_0000),
+            d.shown(1, 4, 0b1111, sight),
             0,
             "a new object changes nothing"
         );
@@ -147,10 +191,43 @@ mod tests {
         d.set_real_active(0b1011);
         assert!(d.epoch() > e);
         assert_eq!(
-            d.limit(1, 4, 0b1011, 0b1111_0000),
+            d.shown(1, 4, 0b1011, sight),
             0b1111_0000,
             "a real removal forgets"
         );
+    }
+
+    #[test]
+    fn counted_cells_are_what_some_view_still_delivers() {
+        let d = Delivered::new(3);
+        d.set_real_active(0b11);
+        assert_eq!(d.counted(0), ANY, "nothing set: every cell counts");
+        // The sight model: view 0 shows cells 0-3, view 1 cells 2-5, view 2 none.
+        let sight = |cfg: usize| [0b0000_1111u8, 0b0011_1100, 0][cfg];
+        d.set_counted(0, sight);
+        assert_eq!(d.counted(0), 0b0011_1111, "no record: the sight model's");
+        d.record(0, 1, 0b0000_1100);
+        d.set_counted(0, sight);
+        assert_eq!(
+            d.counted(0),
+            0b0000_1111,
+            "view 1 never showed cells 4 and 5"
+        );
+        d.record(0, 0, 0);
+        d.set_counted(0, sight);
+        assert_eq!(d.counted(0), 0b0000_1100);
+        d.record(0, 2, 0b1000_0001);
+        d.set_counted(0, sight);
+        assert_eq!(
+            d.counted(0),
+            0b1000_1101,
+            "view 2 delivered what the sight model denies"
+        );
+        assert_eq!(d.counted(1), ANY, "another object");
+        d.set_real_active(0b01);
+        assert_eq!(d.counted(0), ANY, "a real removal forgets");
+        d.set_counted(MAX_OBJECTS, sight);
+        assert_eq!(d.counted(MAX_OBJECTS), ANY);
     }
 
     #[test]
@@ -159,7 +236,7 @@ mod tests {
         d.record(MAX_OBJECTS, 0, 0);
         d.record(0, 3, 0);
         assert_eq!(d.epoch(), 0);
-        assert_eq!(d.limit(MAX_OBJECTS, 0, 0, 0b1), 0b1);
-        assert_eq!(d.limit(0, 3, 0, 0b1), 0b1);
+        assert_eq!(d.shown(MAX_OBJECTS, 0, 0, || 0b1), 0b1);
+        assert_eq!(d.shown(0, 3, 0, || 0b1), 0b1);
     }
 }

@@ -613,7 +613,7 @@ impl<'s> Loop<'s> {
         let (frame, reward, done) = match a {
             Action::DeclareObject(i) => {
                 let k = &self.known.objects[i as usize];
-                if self.problem.declarable(&k.as_state()) {
+                if self.problem.object_declarable(i as usize, &k.as_state()) {
                     let f = robot.execute(Command::Declare(k.obox))?;
                     let hit = f
                         .truth
@@ -857,7 +857,8 @@ impl<'s> Loop<'s> {
 
     /// Records, for the tree's detection model, the cells each known object
     /// showed in this frame (none if it was not reported): [`crate::delivered`];
-    /// and counts the misses of objects the view shows well
+    /// sets the cells each one's declaring rule counts
+    /// ([`SearchParams::deliverable_cells`]); and counts the misses of objects the view shows well
     /// ([`SearchParams::miss_likelihood`]).
     fn record_delivered(&mut self, cells: &[u8; MAX_OBJECTS]) {
         let d = &self.problem.delivered;
@@ -876,6 +877,12 @@ impl<'s> Loop<'s> {
                 if shown.count_ones() >= crate::delivered::MISS_CELLS {
                     k.misses += 1;
                 }
+            }
+        }
+        if self.problem.counted().is_some() {
+            let sight = &self.problem.sight;
+            for (i, k) in objects.iter().enumerate().filter(|(_, k)| !k.removed) {
+                d.set_counted(i, |c| sight.cells(c, &k.obox, &boxes, active, i));
             }
         }
     }

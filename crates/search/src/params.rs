@@ -57,6 +57,17 @@ pub struct SearchParams {
     /// reports what the sight model says.
     #[serde(default)]
     pub delivered_views: bool,
+    /// Whether the declaring rule of a detected object counts only the
+    /// cells that some view can still deliver ([`crate::delivered`]): a cell
+    /// that no configuration's view shows, by the pipeline's record where
+    /// it has one and by the sight model elsewhere, keeps its prior
+    /// log-odds forever and would make the object undeclarable however
+    /// often its other cells are seen (one_side's mill, reported from one
+    /// view only with 7 of its 8 cells). Only with
+    /// [`Self::delivered_views`]; never fewer than
+    /// [`MIN_COUNTED_CELLS`] cells.
+    #[serde(default)]
+    pub deliverable_cells: bool,
     /// Likelihood ratio, real object against phantom, of a miss: a real
     /// frame from a view that the sight model says shows at least
     /// [`crate::delivered::MISS_CELLS`] of a known object's cells, and no
@@ -149,6 +160,7 @@ impl Default for SearchParams {
             per_object_detection: false,
             correlated_scores: false,
             delivered_views: false,
+            deliverable_cells: false,
             miss_likelihood: default_miss_likelihood(),
             target_weights: TargetWeights::Odds,
         }
@@ -303,6 +315,47 @@ pub fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
+/// Fewest cells the declaring rule counts: an object fewer of whose cells
+/// some view delivers is judged on all 8 ([`SearchParams::deliverable_cells`]).
+/// Half the object, set a priori, not tuned: below it a sliver seen from
+/// one angle could be declared on two or three cells.
+pub const MIN_COUNTED_CELLS: u32 = 4;
+
+/// The cells the declaring rule counts: `counted`, or all 8 when it holds
+/// fewer than [`MIN_COUNTED_CELLS`].
+#[inline]
+pub fn counted_or_all(counted: u8) -> u8 {
+    if counted.count_ones() < MIN_COUNTED_CELLS {
+        u8::MAX
+    } else {
+        counted
+    }
+}
+
+/// Mean of the `n_odds` smallest log-odds among the cells of `counted` (a
+/// bit per cell), or of all 8 when it holds fewer than
+/// [`MIN_COUNTED_CELLS`]: the declaring rule over the cells that can still
+/// be seen. Removing cells never lowers the mean of the smallest, so the
+/// rule only relaxes.
+pub fn mean_smallest_counted(log_odds: &[f32; 8], counted: u8, n_odds: usize) -> f32 {
+    let counted = counted_or_all(counted);
+    if counted == u8::MAX {
+        return mean_extreme(log_odds, n_odds, true);
+    }
+    let mut v = [f32::INFINITY; 8];
+    let mut k = 0;
+    for (c, &l) in log_odds.iter().enumerate() {
+        if counted & (1 << c) != 0 {
+            v[k] = l;
+            k += 1;
+        }
+    }
+    let v = &mut v[..k];
+    v.sort_unstable_by(|a, b| a.total_cmp(b));
+    let n = n_odds.clamp(1, k);
+    v[..n].iter().sum::<f32>() / n as f32
+}
+
 /// Mean of the `n` smallest values (`smallest = true`) or `n` largest of 8 log-odds.
 ///
 /// The declaring rule of appendix I: `n_odds` smallest for `C_t`, `n_odds`
@@ -329,6 +382,25 @@ mod tests {
         assert_eq!(mean_extreme(&lo, 2, true), -1.5);
         assert_eq!(mean_extreme(&lo, 2, false), 4.5);
         assert_eq!(mean_extreme(&lo, 8, true), 1.5);
+    }
+
+    #[test]
+    fn the_counted_rule_skips_the_cells_no_view_delivers() {
+        // One_side's mill: seven cells seen well, the fifth never.
+        let lo = [3.0, 2.9, 3.0, 2.9, 0.0, 3.0, 2.9, 3.0];
+        assert_eq!(
+            mean_extreme(&lo, 2, true),
+            1.45,
+            "all 8: the unseen cell sinks it"
+        );
+        assert_eq!(mean_smallest_counted(&lo, u8::MAX, 2), 1.45);
+        assert_eq!(mean_smallest_counted(&lo, !0b1_0000, 2), 2.9);
+        // Fewer than MIN_COUNTED_CELLS counted: judged on all 8.
+        assert_eq!(mean_smallest_counted(&lo, 0b0000_0111, 2), 1.45);
+        assert_eq!(mean_smallest_counted(&lo, 0b0000_1111, 2), 2.9);
+        assert_eq!(mean_smallest_counted(&lo, 0, 2), 1.45, "a phantom");
+        // n_odds above the counted cells: their mean.
+        assert_eq!(mean_smallest_counted(&lo, 0b0000_1111, 8), 2.95);
     }
 
     #[test]

@@ -29,6 +29,10 @@ pub const CORRELATED_SCORES: bool = true;
 /// perception: the tree expects from a view at most what the pipeline last
 /// reported from it ([`crate::delivered`]).
 pub const DELIVERED_VIEWS: bool = true;
+/// [`crate::SearchParams::deliverable_cells`] when planning with this
+/// perception: a detected object's declaring rule counts only the cells
+/// some view still delivers.
+pub const DELIVERABLE_CELLS: bool = true;
 
 /// The rollout policy of the default profile with this pipeline:
 /// view-seeking towards detected targets. Its declares need a score above the

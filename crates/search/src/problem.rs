@@ -4,7 +4,7 @@
 use pomdp::{GrowingPomdp, Pomdp, Step};
 use rand::{Rng, RngExt};
 
-use crate::params::{ParamsError, SearchParams, mean_extreme};
+use crate::params::{ParamsError, SearchParams, mean_extreme, mean_smallest_counted};
 use crate::state::{
     Action, MAX_OBJECTS, ObjState, ObsKey, Outcome, RobotConf, SearchState, Target,
 };
@@ -158,8 +158,9 @@ impl ObjectSearch {
 
     /// The cells of `target` that configuration `cfg` shows, with the boxes
     /// of `boxes` whose bit is set in `occ` occluding ([`Sight::cells`]);
-    /// for a detected object (`skip` its index) limited to what the pipeline
-    /// delivered there ([`crate::delivered`]) when
+    /// for a detected object (`skip` its index) what the pipeline last
+    /// delivered there instead, where it has been there
+    /// ([`crate::delivered::Delivered::recorded`]), when
     /// [`SearchParams::delivered_views`] is set, `active` being the
     /// particle's non-removed objects.
     #[inline]
@@ -172,10 +173,10 @@ impl ObjectSearch {
         skip: usize,
         active: u64,
     ) -> u8 {
-        let seen = self.sight.cells(cfg, target, boxes, occ, skip);
+        let sight = || self.sight.cells(cfg, target, boxes, occ, skip);
         match self.delivered() {
-            Some(d) => d.limit(skip, cfg, active, seen),
-            None => seen,
+            Some(d) => d.shown(skip, cfg, active, sight),
+            None => sight(),
         }
     }
 
@@ -184,9 +185,33 @@ impl ObjectSearch {
         self.params.delivered_views.then_some(&self.delivered)
     }
 
-    /// The declaring rule: mean of the `n_odds` smallest log-odds exceeds `C_t`.
+    /// The declaring rule on all 8 cells: mean of the `n_odds` smallest
+    /// log-odds exceeds `C_t` (the guess's rule; a detected object's is
+    /// [`Self::object_declarable`]).
     pub fn declarable(&self, o: &ObjState) -> bool {
         mean_extreme(&o.log_odds, self.params.n_odds, true) > self.params.c_t
+    }
+
+    /// The records that say which cells of each detected object the
+    /// declaring rule counts, when [`SearchParams::deliverable_cells`]
+    /// applies.
+    pub fn counted(&self) -> Option<&crate::delivered::Delivered> {
+        (self.params.deliverable_cells && self.params.delivered_views).then_some(&self.delivered)
+    }
+
+    /// The cells of detected object `i` that its declaring rule counts:
+    /// those some view can still deliver, or all 8.
+    #[inline]
+    pub fn counted_cells(&self, i: usize) -> u8 {
+        self.counted().map_or(u8::MAX, |d| d.counted(i))
+    }
+
+    /// The declaring rule of detected object `i`: mean of the `n_odds`
+    /// smallest log-odds of its counted cells ([`Self::counted_cells`])
+    /// exceeds `C_t`.
+    pub fn object_declarable(&self, i: usize, o: &ObjState) -> bool {
+        mean_smallest_counted(&o.log_odds, self.counted_cells(i), self.params.n_odds)
+            > self.params.c_t
     }
 
     /// The obstacle rule ([`SearchParams::is_obstacle`]).
@@ -221,7 +246,7 @@ impl ObjectSearch {
                 // objects only (MODEL.md section 3).
                 if let Some(o) = s.objects().get(i as usize)
                     && !o.removed
-                    && self.declarable(o)
+                    && self.object_declarable(i as usize, o)
                 {
                     let hit = s.target == Target::Object(i);
                     return (if hit { p.r_max } else { p.r_wrong }, true);
@@ -417,7 +442,7 @@ impl ObjectSearch {
         // are known at the root and shared by a node's particles below it),
         // which keeps the branching factor down where nothing is declarable.
         for (i, o) in s.objects().iter().enumerate() {
-            if !o.removed && self.declarable(o) {
+            if !o.removed && self.object_declarable(i, o) {
                 out.push(Action::DeclareObject(i as u8));
             }
         }
@@ -501,7 +526,8 @@ impl ObjectSearch {
         }
         s.objects()
             .iter()
-            .position(|o| !o.removed && self.declarable(o))
+            .enumerate()
+            .position(|(i, o)| !o.removed && self.object_declarable(i, o))
             .map(|i| Action::DeclareObject(i as u8))
     }
 
@@ -533,7 +559,8 @@ impl ObjectSearch {
             ),
             _ => return None,
         };
-        let needed = crate::seek::needed_cells(lo, self.params.c_t);
+        let needed = crate::seek::needed_cells(lo, self.params.c_t)
+            & crate::params::counted_or_all(self.counted_cells(skip));
         if needed == 0 {
             return None;
         }
@@ -569,6 +596,7 @@ impl ObjectSearch {
         crate::seek::Seeker {
             sight: &self.sight,
             delivered: self.delivered(),
+            counted: self.counted(),
             table: &self.views,
             dims: crate::seek::Dims {
                 lifts: self.n_lifts,
@@ -599,7 +627,8 @@ impl Pomdp for ObjectSearch {
         let target = match a {
             Action::DeclareObject(i) => {
                 let o = s.objects().get(i as usize)?;
-                (!o.removed && self.declarable(o)).then_some(Target::Object(i))?
+                (!o.removed && self.object_declarable(i as usize, o))
+                    .then_some(Target::Object(i))?
             }
             Action::DeclareGuess => {
                 (s.has_guess && self.declarable(&s.guess)).then_some(Target::Guess)?
@@ -1389,6 +1418,72 @@ mod tests {
             before,
             "without delivered_views the records are not read"
         );
+    }
+
+    #[test]
+    fn a_delivered_view_shows_what_the_sight_model_denies_and_sets_the_counted_cells() {
+        let (scene, _) = setup();
+        let params = SearchParams {
+            delivered_views: true,
+            deliverable_cells: true,
+            ..Default::default()
+        };
+        let p = ObjectSearch::new(&scene, params, RolloutPolicy::Random, true).unwrap();
+        let objs: Vec<NewObject> = scene
+            .objects
+            .iter()
+            .map(|o| new_object(&scene, &o.name))
+            .collect();
+        let mut s = with_objects(&p, &objs);
+        let (n, active) = (s.n as usize, s.active_mask());
+        let sight = |c: usize| p.sight.cells(c, &s.boxes[0], &s.boxes[..n], active, 0);
+        let n_views = p.sight.views.len();
+        let blind = (0..n_views)
+            .find(|&c| sight(c) == 0)
+            .expect("some view misses object 0");
+        p.delivered.set_real_active(active);
+        p.delivered.record(0, blind, 0b1110_1111);
+        assert_eq!(
+            p.seen_cells(blind, &s.boxes[0], &s.boxes[..n], active, 0, active),
+            0b1110_1111,
+            "the pipeline's record, not the sight model's nothing"
+        );
+        // Every view delivers nothing but that one: cell 4 can never be seen.
+        for c in (0..n_views).filter(|&c| c != blind) {
+            p.delivered.record(0, c, 0);
+        }
+        assert_eq!(p.counted_cells(0), u8::MAX, "not set yet");
+        p.delivered.set_counted(0, sight);
+        assert_eq!(p.counted_cells(0), 0b1110_1111);
+        let o = &mut s.objects[0];
+        o.log_odds = [3.0; 8];
+        o.log_odds[4] = 0.0;
+        assert!(!p.declarable(o), "on all 8 cells the unseen one sinks it");
+        assert!(p.object_declarable(0, o), "on the cells some view delivers");
+        let mut out = Vec::new();
+        p.actions(&s, 1, &mut out);
+        assert!(
+            out.contains(&Action::DeclareObject(0)),
+            "the tree offers the declare"
+        );
+        let mut t = s;
+        t.target = Target::Object(0);
+        let mut rng = Pcg64Mcg::seed_from_u64(1);
+        let step = p.step(&mut t, Action::DeclareObject(0), &mut rng);
+        assert_eq!((step.reward, step.terminal), (p.params.r_max, true));
+        let off = ObjectSearch::new(
+            &scene,
+            SearchParams {
+                delivered_views: true,
+                ..Default::default()
+            },
+            RolloutPolicy::Random,
+            true,
+        )
+        .unwrap();
+        off.delivered.set_real_active(active);
+        off.delivered.set_counted(0, sight);
+        assert_eq!(off.counted_cells(0), u8::MAX, "deliverable_cells off");
     }
 
     #[test]

@@ -62,8 +62,8 @@ impl ViewTable {
         }
         let v: Views = (0..sight.views.len())
             .filter_map(|c| {
-                let m = sight.cells(c, target, boxes, active, skip);
-                let m = delivered.map_or(m, |d| d.limit(skip, c, active, m));
+                let m = || sight.cells(c, target, boxes, active, skip);
+                let m = delivered.map_or_else(m, |d| d.shown(skip, c, active, m));
                 (m != 0).then_some((c as u16, m))
             })
             .collect();
@@ -123,8 +123,9 @@ impl Dims {
 }
 
 /// The particle's target box, its still-needed cells (log-odds below
-/// `c_t`) and its own index for occlusion; `None` without a target.
-fn target_of(s: &SearchState, c_t: f32) -> Option<(OBox, u8, usize)> {
+/// `c_t`, among those the declaring rule counts) and its own index for
+/// occlusion; `None` without a target.
+fn target_of(s: &SearchState, c_t: f32, counted: Option<&Delivered>) -> Option<(OBox, u8, usize)> {
     let n = s.n as usize;
     let (b, lo, skip) = match s.target {
         Target::Guess if s.has_guess => (s.guess_box, &s.guess.log_odds, usize::MAX),
@@ -135,7 +136,8 @@ fn target_of(s: &SearchState, c_t: f32) -> Option<(OBox, u8, usize)> {
         ),
         _ => return None,
     };
-    Some((b, needed_cells(lo, c_t), skip))
+    let counted = counted.map_or(u8::MAX, |d| crate::params::counted_or_all(d.counted(skip)));
+    Some((b, needed_cells(lo, c_t) & counted, skip))
 }
 
 /// The cells whose log-odds are still below `c_t`, as an 8-cell mask: what a
@@ -182,6 +184,9 @@ pub struct Seeker<'a> {
     pub sight: &'a Sight,
     /// The delivered-cells records the tree reads, if any.
     pub delivered: Option<&'a Delivered>,
+    /// The records of the cells each object's declaring rule counts, if
+    /// they apply ([`crate::SearchParams::deliverable_cells`]).
+    pub counted: Option<&'a Delivered>,
     pub table: &'a ViewTable,
     pub dims: Dims,
     pub c_t: f32,
@@ -195,7 +200,7 @@ impl Seeker<'_> {
         if rng.random::<f32>() < EXPLORE {
             return None;
         }
-        let (tbox, needed, skip) = target_of(s, self.c_t)?;
+        let (tbox, needed, skip) = target_of(s, self.c_t, self.counted)?;
         if needed == 0 {
             return None;
         }

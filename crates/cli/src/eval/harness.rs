@@ -177,6 +177,7 @@ pub fn episode_config(
         cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
         cfg.params.correlated_scores = search::pointcloud::CORRELATED_SCORES;
         cfg.params.delivered_views = search::pointcloud::DELIVERED_VIEWS;
+        cfg.params.deliverable_cells = search::pointcloud::DELIVERABLE_CELLS;
         cfg.rollout = search::pointcloud::ROLLOUT;
     }
     if let Some(k) = min_cells_seen {
