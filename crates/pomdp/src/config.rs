@@ -67,8 +67,7 @@ pub struct PlannerConfig {
     pub reuse: bool,
     /// Knowledge level of tree initialisation and rollouts.
     pub knowledge: Knowledge,
-    /// POMCP's SmartTreeCount: prior visits of a preferred action, at most
-    /// [`MAX_PRIOR_COUNT`].
+    /// POMCP's SmartTreeCount: prior visits of a preferred action.
     pub prior_count: u32,
     /// POMCP's SmartTreeValue: prior value of a preferred action.
     pub prior_value: f64,
@@ -140,11 +139,6 @@ impl Default for PlannerConfig {
     }
 }
 
-/// Most prior visits a preferred action may start with
-/// ([`PlannerConfig::prior_count`]; POMCP's is 10): an action node keeps
-/// them in two bytes, which holds it at 24 bytes.
-pub const MAX_PRIOR_COUNT: u32 = u16::MAX as u32;
-
 /// A configuration the planner refuses, naming the field and the value, so
 /// that a bad flag or config file is reported instead of searched with.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -167,9 +161,6 @@ pub enum ConfigError {
     /// `prior_value` must be finite.
     #[error("prior value must be finite, got {0}")]
     PriorValue(f64),
-    /// `prior_count` must be at most [`MAX_PRIOR_COUNT`].
-    #[error("prior count must be at most {MAX_PRIOR_COUNT}, got {0}")]
-    PriorCount(u32),
     /// `memory_bytes` must be at least [`MIN_TREE_BYTES`].
     #[error("the tree's memory budget must be at least {MIN_TREE_BYTES} bytes, got {0}")]
     Memory(usize),
@@ -196,9 +187,6 @@ impl PlannerConfig {
         if !self.prior_value.is_finite() {
             return Err(ConfigError::PriorValue(self.prior_value));
         }
-        if self.prior_count > MAX_PRIOR_COUNT {
-            return Err(ConfigError::PriorCount(self.prior_count));
-        }
         if self.memory_bytes < MIN_TREE_BYTES {
             return Err(ConfigError::Memory(self.memory_bytes));
         }
@@ -218,14 +206,6 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(bad.validate(), Err(ConfigError::Threads));
-        let bad = PlannerConfig {
-            prior_count: MAX_PRIOR_COUNT + 1,
-            ..PlannerConfig::default()
-        };
-        assert_eq!(
-            bad.validate(),
-            Err(ConfigError::PriorCount(MAX_PRIOR_COUNT + 1))
-        );
         let bad = PlannerConfig {
             exploration: f64::NAN,
             ..Default::default()

@@ -75,8 +75,7 @@ pub mod util;
 
 pub use belief::{Belief, BeliefUpdate, BeliefUpdater, ParticleFilter};
 pub use config::{
-    Budget, ConfigError, DEFAULT_TREE_BYTES, Knowledge, MAX_PRIOR_COUNT, MIN_TREE_BYTES,
-    PlannerConfig, tree_bytes,
+    Budget, ConfigError, DEFAULT_TREE_BYTES, Knowledge, MIN_TREE_BYTES, PlannerConfig, tree_bytes,
 };
 pub use model::{DENSE_OBS, GrowingPomdp, Pomdp, Step};
 pub use planner::{

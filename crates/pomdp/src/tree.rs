@@ -111,7 +111,6 @@ impl<O: Clone + Eq + Hash> ObsTable<O> {
 /// An observation node `h`: visit count `N(h)`, its action nodes, its
 /// particles `B(h)`.
 #[derive(Clone, Debug)]
-#[repr(align(32))]
 pub(crate) struct ObsNode {
     /// `N(h)`.
     pub(crate) visits: u32,
@@ -122,8 +121,6 @@ pub(crate) struct ObsNode {
     /// `B(h)`: states that reached this node (bounded), in
     /// [`Tree::particles`].
     pub(crate) particles: ParticleList,
-    /// Where the node hangs in the tree.
-    link: Link,
 }
 
 impl ObsNode {
@@ -132,7 +129,6 @@ impl ObsNode {
         first_action: NONE,
         n_actions: 0,
         particles: ParticleList::EMPTY,
-        link: Link::ROOT,
     };
 
     /// Whether the action nodes exist (Algorithm 4, "if Not Node(ha)").
@@ -143,12 +139,10 @@ impl ObsNode {
 }
 
 /// Where an observation node hangs in the tree: the observation on the edge
-/// from its parent action node and the parent's next child. Inside the
-/// [`ObsNode`] (32 bytes, half a cache line, in all): the sibling walk of
-/// [`Tree::find_child`] ends on the line that the simulation reads next
-/// (the node's visits, actions and particles), one cache miss per tree
-/// level where a separate array of links cost two (Tag at 131072
-/// simulations: docs/results.md, "Cost near the floor").
+/// from its parent action node and the parent's next child. Kept apart from
+/// [`ObsNode`] so that a walk over siblings ([`Tree::find_child`], a step
+/// of every simulation) reads 8 bytes a node: the links of a whole tree stay
+/// in cache where the nodes would not.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Link {
     /// Interned observation on the edge from the parent action node.
@@ -173,11 +167,8 @@ pub(crate) struct ActionNode<A> {
     pub(crate) visits: u32,
     /// `Q(h,a)`, the running mean of returns (prior included).
     pub(crate) value: f64,
-    /// Prior visits put in at creation (smart initialisation), at most
-    /// [`crate::config::MAX_PRIOR_COUNT`]: two bytes keep the node at 24 bytes for actions
-    /// of up to two bytes, so that the five to sixteen action nodes a
-    /// selection scans take a cache line fewer.
-    pub(crate) prior_visits: u16,
+    /// Prior visits put in at creation (smart initialisation).
+    pub(crate) prior_visits: u32,
     /// Replayed visits whose two-way replay would have observed differently
     /// (Algorithm 4's belief-difference estimate).
     pub(crate) n_replay_differs: u32,
@@ -189,7 +180,7 @@ impl<A> ActionNode<A> {
     /// Visits by simulations (fresh or replayed), prior excluded.
     #[inline]
     pub(crate) fn real_visits(&self) -> u32 {
-        self.visits - u32::from(self.prior_visits)
+        self.visits - self.prior_visits
     }
 }
 
@@ -198,6 +189,8 @@ impl<A> ActionNode<A> {
 pub(crate) struct Tree<S, A> {
     /// Observation nodes; index 0 is the root.
     pub(crate) obs_nodes: Vec<ObsNode>,
+    /// [`Link`]s of the observation nodes, parallel to `obs_nodes`.
+    links: Vec<Link>,
     /// Action nodes.
     pub(crate) action_nodes: Vec<ActionNode<A>>,
     /// Bytes this tree and its owner's tables may take
@@ -230,6 +223,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     pub(crate) fn new() -> Self {
         Self {
             obs_nodes: vec![ObsNode::NEW],
+            links: vec![Link::ROOT],
             action_nodes: Vec::new(),
             budget: crate::config::DEFAULT_TREE_BYTES,
             sink: NONE,
@@ -241,8 +235,10 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// Back to a bare root, keeping the arenas' capacity and the budget.
     pub(crate) fn clear(&mut self) {
         self.obs_nodes.clear();
+        self.links.clear();
         self.action_nodes.clear();
         self.obs_nodes.push(ObsNode::NEW);
+        self.links.push(Link::ROOT);
         self.sink = NONE;
         self.particles.clear();
     }
@@ -256,7 +252,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     /// Bytes counted against the budget: nodes, particles in use and the
     /// owner's tables.
     pub(crate) fn used_bytes(&self) -> usize {
-        self.obs_nodes.len() * core::mem::size_of::<ObsNode>()
+        self.obs_nodes.len() * (core::mem::size_of::<ObsNode>() + core::mem::size_of::<Link>())
             + self.action_nodes.len() * core::mem::size_of::<ActionNode<A>>()
             + self.particles.bytes()
             + self.outside_bytes
@@ -275,7 +271,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
 
     /// Whether the budget is spent: no more observation nodes are created.
     pub(crate) fn is_full(&self) -> bool {
-        !self.fits(core::mem::size_of::<ObsNode>())
+        !self.fits(core::mem::size_of::<ObsNode>() + core::mem::size_of::<Link>())
     }
 
     /// The frontier leaf of a full tree (see [`Tree::child_or_insert`]).
@@ -283,6 +279,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         if self.sink == NONE {
             self.sink = self.obs_nodes.len() as u32;
             self.obs_nodes.push(ObsNode::NEW);
+            self.links.push(Link::ROOT);
         }
         self.sink
     }
@@ -342,16 +339,11 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
                 Some(old) => self.action_nodes[old as usize].clone(),
                 None => {
                     let p = preferred.contains(&a);
-                    let prior = if p {
-                        prior_count.min(crate::config::MAX_PRIOR_COUNT)
-                    } else {
-                        0
-                    };
                     ActionNode {
                         action: a,
-                        visits: prior,
+                        visits: if p { prior_count } else { 0 },
                         value: if p { prior_value } else { 0.0 },
-                        prior_visits: prior as u16,
+                        prior_visits: if p { prior_count } else { 0 },
                         n_replay_differs: 0,
                         first_child: NONE,
                     }
@@ -375,7 +367,7 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     pub(crate) fn find_child(&self, ha: u32, obs_id: u32) -> Option<u32> {
         let mut c = self.action_nodes[ha as usize].first_child;
         while c != NONE {
-            let l = self.obs_nodes[c as usize].link;
+            let l = self.links[c as usize];
             if l.obs_id == obs_id {
                 return Some(c);
             }
@@ -388,14 +380,14 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
     pub(crate) fn children(&self, ha: u32) -> impl Iterator<Item = u32> + '_ {
         let first = self.action_nodes[ha as usize].first_child;
         core::iter::successors((first != NONE).then_some(first), |&c| {
-            let next = self.obs_nodes[c as usize].link.next_sibling;
+            let next = self.links[c as usize].next_sibling;
             (next != NONE).then_some(next)
         })
     }
 
     /// The interned observation on the edge into observation node `c`.
     pub(crate) fn obs_id(&self, c: u32) -> u32 {
-        self.obs_nodes[c as usize].link.obs_id
+        self.links[c as usize].obs_id
     }
 
     /// The child of `ha` for `obs_id`, created if missing. When the tree is
@@ -412,12 +404,10 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
             return self.sink();
         }
         let c = self.obs_nodes.len() as u32;
-        self.obs_nodes.push(ObsNode {
-            link: Link {
-                obs_id,
-                next_sibling: self.action_nodes[ha as usize].first_child,
-            },
-            ..ObsNode::NEW
+        self.obs_nodes.push(ObsNode::NEW);
+        self.links.push(Link {
+            obs_id,
+            next_sibling: self.action_nodes[ha as usize].first_child,
         });
         self.action_nodes[ha as usize].first_child = c;
         c
@@ -516,12 +506,14 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         );
         compact(&mut self.obs_nodes, &obs_map, |n| {
             n.first_action = remap(&act_map, n.first_action);
-            n.link.next_sibling = remap(&obs_map, n.link.next_sibling);
+        });
+        compact(&mut self.links, &obs_map, |l| {
+            l.next_sibling = remap(&obs_map, l.next_sibling);
         });
         compact(&mut self.action_nodes, &act_map, |an| {
             an.first_child = remap(&obs_map, an.first_child);
         });
-        self.obs_nodes[ROOT as usize].link = Link::ROOT;
+        self.links[ROOT as usize] = Link::ROOT;
         self.sink = NONE;
         self.reverse_children();
         self.particles
@@ -560,8 +552,8 @@ impl<S: Clone, A: Copy + Eq> Tree<S, A> {
         for ha in 0..self.action_nodes.len() {
             let (mut prev, mut c) = (NONE, self.action_nodes[ha].first_child);
             while c != NONE {
-                let next = self.obs_nodes[c as usize].link.next_sibling;
-                self.obs_nodes[c as usize].link.next_sibling = prev;
+                let next = self.links[c as usize].next_sibling;
+                self.links[c as usize].next_sibling = prev;
                 (prev, c) = (c, next);
             }
             self.action_nodes[ha].first_child = prev;
@@ -633,23 +625,8 @@ mod tests {
     }
 
     #[test]
-    fn nodes_keep_the_sizes_that_their_cache_lines_were_counted_for() {
-        // An observation node is half a line and never straddles two; an
-        // action node of a one- or two-byte action is 24 bytes (see the
-        // fields' docs and docs/results.md, "Cost near the floor").
-        assert_eq!(
-            (size_of::<ObsNode>(), core::mem::align_of::<ObsNode>()),
-            (32, 32)
-        );
-        assert_eq!(size_of::<ActionNode<u8>>(), 24);
-        assert_eq!(size_of::<ActionNode<u16>>(), 24);
-        let t: Tree<u8, u8> = Tree::new();
-        assert_eq!(t.obs_nodes.as_ptr() as usize % 32, 0);
-    }
-
-    #[test]
     fn a_full_tree_creates_no_node_and_hands_out_the_frontier_leaf() {
-        let obs = size_of::<ObsNode>();
+        let obs = size_of::<ObsNode>() + size_of::<Link>();
         let act = size_of::<ActionNode<u8>>();
         let mut t: Tree<u8, u8> = Tree::new();
         t.set_budget(3 * obs + 3 * act);
