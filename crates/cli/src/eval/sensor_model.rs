@@ -33,6 +33,12 @@ pub struct SensorModelArgs {
     /// Tours run at once (default: every core); 1 for per-frame timings on one core.
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Tour twice and score the second tour against the first tour's
+    /// reports from the same configuration (the planner's model with
+    /// `--delivered-views`: what the pipeline reported from a view is what
+    /// it expects from it again) instead of the sight model.
+    #[arg(long)]
+    pub records: bool,
     #[command(flatten)]
     pub pipeline: super::PipelineArgs,
     #[command(flatten)]
@@ -76,6 +82,36 @@ impl Agreement {
                 self.by_cells[k][j] += o.by_cells[k][j];
                 self.target_by_cells[k][j] += o.target_by_cells[k][j];
             }
+        }
+    }
+
+    /// Counts one (view, object) pair: `pred` cells predicted, `predicted`
+    /// whether that counts as seen, `reported` the report's seen cells.
+    fn tally(&mut self, pred: u32, predicted: bool, reported: Option<u32>, is_target: bool) {
+        if pred > 0 {
+            let k = pred as usize;
+            self.by_cells[k][0] += 1;
+            self.by_cells[k][1] += usize::from(reported.is_some());
+            if is_target {
+                self.target_by_cells[k][0] += 1;
+                self.target_by_cells[k][1] += usize::from(reported.is_some());
+            }
+        }
+        match (predicted, reported) {
+            (true, Some(r)) => {
+                self.both += 1;
+                self.target_both += usize::from(is_target);
+                self.cell_count_error += (i64::from(pred) - i64::from(r)).unsigned_abs() as usize;
+            }
+            (true, None) => {
+                self.predicted_only += 1;
+                self.target_predicted_only += usize::from(is_target);
+            }
+            (false, Some(_)) => {
+                self.reported_only += 1;
+                self.target_reported_only += usize::from(is_target);
+            }
+            (false, None) => {}
         }
     }
 
@@ -147,39 +183,70 @@ pub fn run(a: SensorModelArgs) -> anyhow::Result<()> {
     eprintln!("touring {} scenes x {} seeds ...", scenes.len(), a.seeds);
     let results = super::run_jobs(&pool, &jobs, "tours", |&(i, seed)| {
         let scene = &scenes[i];
-        tour(scene, seed, a.min_cells_seen, &overrides)
+        tour(scene, seed, a.min_cells_seen, a.records, &overrides)
             .with_context(|| format!("touring scene '{}' (seed {seed})", scene.name))
-            .map(|(g, ms)| (i, g, ms))
+            .map(|(g, r, ms)| (i, g, r, ms))
     });
-    let mut per_scene = vec![Agreement::default(); scenes.len()];
+    let mut per_scene = vec![(Agreement::default(), Agreement::default()); scenes.len()];
     let mut ms = vec![Vec::new(); scenes.len()];
     for r in results {
-        let (i, g, t) = r?;
-        per_scene[i].add(&g);
+        let (i, g, rec, t) = r?;
+        per_scene[i].0.add(&g);
+        per_scene[i].1.add(&rec);
         ms[i].extend(t);
     }
-    let mut all = Agreement::default();
+    let tours = if a.records {
+        "two tours per seed, scored on the second"
+    } else {
+        "one tour per seed"
+    };
     let mut table = vec![format!(
-        "min_cells_seen {}, {} tour(s) per scene, {} tour(s) at once\n\n{HEAD}",
+        "{tours}; min_cells_seen {}, {} seed(s) per scene, {} tour(s) at once",
         a.min_cells_seen,
         a.seeds,
         pool.current_num_threads()
     )];
-    for ((s, g), t) in scenes.iter().zip(&per_scene).zip(&ms) {
-        all.add(g);
-        table.push(format!("{} {:.1} |", g.row(&s.name), median(t.clone())));
+    let models: &[(&str, bool)] = if a.records {
+        &[
+            ("the sight model", false),
+            (
+                "the first tour's reports from the same configuration (what `--delivered-views` expects)",
+                true,
+            ),
+        ]
+    } else {
+        &[("the sight model", false)]
+    };
+    for &(name, rec) in models {
+        let pick = |p: &(Agreement, Agreement)| if rec { p.1 } else { p.0 };
+        let mut all = Agreement::default();
+        table.push(format!("\nPredictions: {name}.\n\n{HEAD}"));
+        for ((s, p), t) in scenes.iter().zip(&per_scene).zip(&ms) {
+            all.add(&pick(p));
+            table.push(format!(
+                "{} {:.1} |",
+                pick(p).row(&s.name),
+                median(t.clone())
+            ));
+        }
+        let all_ms = median(ms.concat());
+        table.push(format!("{} {all_ms:.1} |", all.row("**all**")));
+        table.push(format!(
+            "\nAll scenes, by the cells predicted ({name}):\n\n{}",
+            all.cells_table()
+        ));
     }
-    let all_ms = median(ms.concat());
-    table.push(format!("{} {all_ms:.1} |", all.row("**all**")));
-    table.push(format!(
-        "\nAll scenes, by the cells the planner predicts:\n\n{}",
-        all.cells_table()
-    ));
     report.line(table.join("\n"));
     let json: Vec<_> = scenes
         .iter()
         .zip(&per_scene)
-        .map(|(s, g)| serde_json::json!({"scene": s.name, "counts": g}))
+        .map(|(s, (g, r))| {
+            let mut v = serde_json::json!({"scene": s.name, "counts": g});
+            if a.records {
+                v["records"] = serde_json::json!(r);
+            }
+            v
+        })
         .collect();
     report.finish(&serde_json::Value::Array(json))?;
     Ok(())
@@ -199,13 +266,20 @@ fn tour_commands(scene: &Scene) -> Vec<Command> {
     out
 }
 
-/// One tour's agreement counts and the pipeline's time per frame (ms).
+/// What the pipeline reported from one configuration: per scene object,
+/// the seen cells of the report that stands for it (0: none).
+type Record = Vec<u8>;
+
+/// One tour's agreement counts (the sight model's, and with `records` the
+/// first tour's reports' as predictions of a second tour, scored on that
+/// second tour) and the pipeline's time per frame (ms).
 fn tour(
     scene: &Scene,
     seed: u64,
     min_cells: u32,
+    records: bool,
     overrides: &super::PipelineOverrides,
-) -> anyhow::Result<(Agreement, Vec<f64>)> {
+) -> anyhow::Result<(Agreement, Agreement, Vec<f64>)> {
     let mut robot = SimRobot::new(
         scene.clone(),
         LocalizationNoise::default(),
@@ -217,14 +291,37 @@ fn tour(
         overrides.config(crate::settings::perception_seed(seed)),
     )?;
     let occ = Occluders::from_scene(scene);
-    let mut g = Agreement::default();
-    let first = robot.sense()?;
-    score_frame(scene, &occ, &first, &mut perc, min_cells, &mut g)?;
-    for c in tour_commands(scene) {
-        let f = robot.execute(c)?;
-        score_frame(scene, &occ, &f, &mut perc, min_cells, &mut g)?;
+    let (mut sight, mut recorded) = (Agreement::default(), Agreement::default());
+    let mut seen: std::collections::HashMap<(u8, u8, u8), Record> = Default::default();
+    let passes = if records { 2 } else { 1 };
+    for pass in 0..passes {
+        let scored = pass + 1 == passes;
+        let mut f = robot.sense()?;
+        let mut commands = tour_commands(scene).into_iter();
+        loop {
+            let key = (f.conf.waypoint, f.conf.lift, f.conf.head);
+            let prior = if records && scored {
+                seen.get(&key)
+            } else {
+                None
+            };
+            let (mut s0, mut r0) = (Agreement::default(), Agreement::default());
+            let (s, r) = if scored {
+                (&mut sight, &mut recorded)
+            } else {
+                (&mut s0, &mut r0)
+            };
+            let rec = score_frame(scene, &occ, &f, &mut perc, min_cells, prior, s, r)?;
+            seen.insert(key, rec);
+            let Some(c) = commands.next() else { break };
+            f = robot.execute(c)?;
+        }
     }
-    Ok((g, perc.timings.iter().map(|t| t.total_ms).collect()))
+    Ok((
+        sight,
+        recorded,
+        perc.timings.iter().map(|t| t.total_ms).collect(),
+    ))
 }
 
 /// The median of `v` (0 when empty).
@@ -241,14 +338,21 @@ fn covers(r: &OBox, t: &OBox) -> bool {
     iou > 0.1 || (contained > 0.6 && iou > 0.0)
 }
 
+/// Scores one frame: each object's predicted cells, by the sight model on
+/// its true box into `sight` and, where `prior` is given, by `prior`'s
+/// reported cells into `recorded`, against the pipeline's report; returns
+/// this frame's reports.
+#[allow(clippy::too_many_arguments)]
 fn score_frame(
     scene: &Scene,
     occ: &Occluders,
     f: &SensorFrame,
     perc: &mut PointCloudPerception,
     min_cells: u32,
-    g: &mut Agreement,
-) -> anyhow::Result<()> {
+    prior: Option<&Record>,
+    sight: &mut Agreement,
+    recorded: &mut Agreement,
+) -> anyhow::Result<Record> {
     let obs = perc.perceive(f)?;
     let truth = f.truth.as_ref().context("the simulator gives its truth")?;
     let cfg = Config {
@@ -263,41 +367,63 @@ fn score_frame(
     let view = View::new(pose, &scene.robot.intrinsics());
     let boxes: Vec<OBox> = scene.objects.iter().map(|o| o.obox).collect();
     let active = world::active_mask(truth.present.iter().copied());
-    g.frames += 1;
+    sight.frames += 1;
+    recorded.frames += usize::from(prior.is_some());
+    let mut record = vec![0u8; boxes.len()];
     for (i, b) in boxes.iter().enumerate() {
         if !truth.present[i] {
             continue;
         }
-        let pred = world::visible_cells(&view, b, occ, &boxes, active, i).count_ones();
         let report = obs.objects.iter().find(|r| covers(&r.obox, b));
-        let predicted = pred >= min_cells;
+        let reported = report.map(|r| r.seen_cells.count_ones());
+        record[i] = report.map_or(0, |r| r.seen_cells.max(1));
         let is_target = i == scene.target;
-        if pred > 0 {
-            let k = pred as usize;
-            g.by_cells[k][0] += 1;
-            g.by_cells[k][1] += usize::from(report.is_some());
-            if is_target {
-                g.target_by_cells[k][0] += 1;
-                g.target_by_cells[k][1] += usize::from(report.is_some());
-            }
-        }
-        match (predicted, report) {
-            (true, Some(r)) => {
-                g.both += 1;
-                g.target_both += usize::from(is_target);
-                g.cell_count_error +=
-                    (pred as i64 - r.seen_cells.count_ones() as i64).unsigned_abs() as usize;
-            }
-            (true, None) => {
-                g.predicted_only += 1;
-                g.target_predicted_only += usize::from(is_target);
-            }
-            (false, Some(_)) => {
-                g.reported_only += 1;
-                g.target_reported_only += usize::from(is_target);
-            }
-            (false, None) => {}
+        let k = world::visible_cells(&view, b, occ, &boxes, active, i).count_ones();
+        sight.tally(k, k >= min_cells, reported, is_target);
+        if let Some(p) = prior {
+            let k = p.get(i).copied().unwrap_or(0).count_ones();
+            recorded.tally(k, k > 0, reported, is_target);
         }
     }
-    Ok(())
+    Ok(record)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tally_counts_each_pair_where_it_belongs() {
+        let mut g = Agreement::default();
+        g.tally(3, true, Some(2), true); // predicted and reported, 1 cell off
+        g.tally(2, false, Some(4), false); // reported though below the rule
+        g.tally(5, true, None, false); // expected, never came
+        g.tally(0, false, None, false); // neither: not counted
+        assert_eq!((g.both, g.reported_only, g.predicted_only), (1, 1, 1));
+        assert_eq!((g.target_both, g.target_predicted_only), (1, 0));
+        assert_eq!(g.cell_count_error, 1);
+        assert_eq!(g.by_cells[3], [1, 1]);
+        assert_eq!(g.by_cells[2], [1, 1]);
+        assert_eq!(g.by_cells[5], [1, 0]);
+        assert_eq!(g.target_by_cells[3], [1, 1]);
+        assert!((g.disagreement() - 2.0 / 3.0).abs() < 1e-12);
+    }
+
+    /// The delivered-views model on one_side, whose mill only one side
+    /// shows: the first tour's reports predict the second tour's far better
+    /// than the sight model does (docs/results.md, "Sensor model").
+    #[test]
+    fn the_last_report_from_a_view_predicts_the_next_better_than_the_sight_model() {
+        let scene = Scene::builtin("one_side").unwrap();
+        let overrides = super::super::PipelineArgs::default().resolve().unwrap();
+        let (sight, recorded, _) = tour(&scene, 0, 3, true, &overrides).unwrap();
+        assert_eq!(sight.frames, recorded.frames);
+        assert!(
+            recorded.disagreement() < 0.6 * sight.disagreement(),
+            "records {:.3} against the sight model {:.3}",
+            recorded.disagreement(),
+            sight.disagreement()
+        );
+        assert!(recorded.target_reported_only < sight.target_reported_only);
+    }
 }
