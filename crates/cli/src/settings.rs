@@ -103,6 +103,13 @@ pub struct SolverArgs {
     /// or `footprint` (odds times the object's share of the grid's area)
     #[arg(long = "target-weights", value_parser = parse_target_weights)]
     pub target_weights: Option<search::params::TargetWeights>,
+    /// How a particle drawn afresh weighs the guess (the target not among
+    /// the detected objects): `unseen` (the share of grid cells never seen;
+    /// one empty view rules a cell out) or `likelihood` (the cells' mean
+    /// likelihood ratio; each empty view scales a cell by exp(-Delta_g),
+    /// for a pipeline that misses the target in some views)
+    #[arg(long = "guess-share", value_parser = parse_guess_share)]
+    pub guess_share: Option<search::params::GuessShare>,
     /// Rollout policy beyond the tree: `random` (Algorithm 6),
     /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
     /// of the particle's target that sees the most cells still needed).
@@ -157,6 +164,11 @@ fn parse_guess_cells(s: &str) -> Result<search::episode::GuessCells, String> {
 fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string()))
         .map_err(|_| format!("unknown target weights '{s}': expected odds, sigmoid or footprint"))
+}
+
+fn parse_guess_share(s: &str) -> Result<search::params::GuessShare, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|_| format!("unknown guess share '{s}': expected unseen or likelihood"))
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
@@ -251,6 +263,9 @@ fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<
     }
     if let Some(w) = s.target_weights {
         cfg.params.target_weights = w;
+    }
+    if let Some(g) = s.guess_share {
+        cfg.params.guess_share = g;
     }
     if let Some(g) = s.guess_cells {
         cfg.guess_cells = g;

@@ -5,7 +5,7 @@
 use rand::{Rng, RngExt};
 
 use crate::guess_grid::GuessGrid;
-use crate::params::{SearchParams, TargetWeights, logit, mean_extreme, sigmoid};
+use crate::params::{GuessShare, SearchParams, TargetWeights, logit, mean_extreme, sigmoid};
 use crate::problem::{NewObject, ObjectSearch};
 use crate::state::{MAX_OBJECTS, ObjState, RobotConf, SearchState, Target};
 use world::OBox;
@@ -350,7 +350,11 @@ pub fn fresh_particle<R: Rng + ?Sized>(
         s.objects[i] = ObjState::fresh(k.removable_from(), rng.random::<f32>() < r);
     }
     overwrite_known(&mut s, known, n);
-    let none_weight = grid.unseen_share().max(1e-3);
+    let none_weight = match problem.params.guess_share {
+        GuessShare::Unseen => grid.unseen_share(),
+        GuessShare::Likelihood => grid.likelihood_share(),
+    }
+    .max(1e-3);
     // A scan of the grid per particle: only the footprint weights read it.
     let area = match problem.params.target_weights {
         TargetWeights::Footprint => grid.usable_area(),

@@ -42,6 +42,8 @@ pub struct GuessGrid {
     pub l_max: f32,
     /// Cumulative normalised probabilities, rebuilt after each update.
     cdf: Vec<f64>,
+    /// [`Self::likelihood_share`], rebuilt with `cdf`.
+    likelihood_share: f32,
 }
 
 /// Errors of grid construction.
@@ -90,6 +92,7 @@ impl GuessGrid {
             delta_g,
             l_max,
             cdf: Vec::with_capacity(n),
+            likelihood_share: 1.0,
         };
         g.rebuild_cdf();
         Ok(g)
@@ -156,10 +159,16 @@ impl GuessGrid {
     fn rebuild_cdf(&mut self) {
         self.cdf.clear();
         let mut acc = 0.0f64;
+        let (mut ratios, mut usable) = (0.0f64, 0usize);
         for (&lo, &u) in self.log_odds.iter().zip(&self.usable) {
             acc += if u { sigmoid(lo) as f64 } else { 0.0 };
             self.cdf.push(acc);
+            if u {
+                ratios += f64::from(lo.min(0.0)).exp();
+                usable += 1;
+            }
         }
+        self.likelihood_share = (ratios / usable.max(1) as f64) as f32;
     }
 
     /// The normalised probability that the target stands on cell `c`.
@@ -205,6 +214,20 @@ impl GuessGrid {
     pub fn usable_area(&self) -> f32 {
         let r = self.grid.resolution;
         self.usable.iter().filter(|u| **u).count() as f32 * r * r
+    }
+
+    /// The mean over usable cells of each one's likelihood ratio, "the
+    /// target stands here" against no observation, capped at 1: `exp` of its
+    /// log-odds, each view that saw the cell empty multiplying it by
+    /// `exp(-Delta_g)` (0.43). The weight of "the target is not among the
+    /// detected objects" as evidence of the strength the objects' own
+    /// weights take ([`crate::params::TargetWeights::Odds`]: an object seen
+    /// once at a low score keeps `exp(-1.4)` = 0.25 of its weight), where
+    /// [`Self::unseen_share`] drops a cell at its first empty view; a
+    /// pipeline that misses the target in some views needs the softer one
+    /// ([`crate::params::GuessShare`]).
+    pub fn likelihood_share(&self) -> f32 {
+        self.likelihood_share
     }
 
     /// Share of cells never seen: the weight of "the target is not among the
@@ -277,6 +300,29 @@ mod tests {
         assert!(g.ever_seen[0] && g.ever_seen[2] && !g.ever_seen[3]);
         assert!(g.probability(2) > g.probability(3) && g.probability(3) > g.probability(0));
         assert!(g.unseen_share() < 1.0);
+    }
+
+    #[test]
+    fn the_likelihood_share_scales_each_cell_seen_empty_by_its_ratio() {
+        let mut g = grid(0.10);
+        assert_eq!(g.likelihood_share(), 1.0);
+        let usable: Vec<usize> = (0..g.len()).filter(|&c| g.usable[c]).collect();
+        let n = usable.len() as f32;
+        // Every usable cell seen empty once: each keeps exp(-0.85).
+        let mut cases = vec![CellCase::Unseen; g.len()];
+        for &c in &usable {
+            cases[c] = CellCase::SeenFree;
+        }
+        g.update(&cases);
+        assert_eq!(g.unseen_share(), 0.0, "every cell seen: ruled out");
+        assert!((g.likelihood_share() - (-0.85f32).exp()).abs() < 1e-5);
+        // A cell under a reported target adds no more than an unseen one.
+        let mut cases = vec![CellCase::Unseen; g.len()];
+        cases[usable[0]] = CellCase::UnderTarget;
+        g.update(&cases);
+        g.update(&cases);
+        let want = ((n - 1.0) * (-0.85f32).exp() + 1.0) / n;
+        assert!((g.likelihood_share() - want).abs() < 1e-5);
     }
 
     #[test]

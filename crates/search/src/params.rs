@@ -81,6 +81,25 @@ pub struct SearchParams {
     /// target (MODEL.md section 6).
     #[serde(default)]
     pub target_weights: TargetWeights,
+    /// How it weighs the guess (the target not among the detected objects).
+    #[serde(default)]
+    pub guess_share: GuessShare,
+}
+
+/// The weight of the guess as the target of a freshly drawn particle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuessShare {
+    /// The share of usable grid cells never seen
+    /// ([`crate::guess_grid::GuessGrid::unseen_share`]): one empty view of a cell rules
+    /// it out, as it does for a sensor that never misses (the oracle).
+    #[default]
+    Unseen,
+    /// The grid cells' mean likelihood ratio
+    /// ([`crate::guess_grid::GuessGrid::likelihood_share`]): each empty view of a cell
+    /// scales its share by `exp(-Delta_g)`, evidence of the strength the
+    /// objects' odds weights take from a low score.
+    Likelihood,
 }
 
 /// The weight of a detected object as the target of a particle drawn
@@ -163,6 +182,7 @@ impl Default for SearchParams {
             deliverable_cells: false,
             miss_likelihood: default_miss_likelihood(),
             target_weights: TargetWeights::Odds,
+            guess_share: GuessShare::Unseen,
         }
     }
 }
