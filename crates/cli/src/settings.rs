@@ -196,19 +196,27 @@ pub fn episode_config(
     apply_model_flags(&mut cfg, s)?;
     apply_search_flags(&mut cfg, s)?;
     apply_memory_flags(&mut cfg, s)?;
-    cfg.params.min_cells_seen = min_cells_seen(s, cfg.params.min_cells_seen)?;
-    cfg.params.correlated_scores = s.correlated_scores.unwrap_or(match s.perception_kind() {
-        PerceptionKind::Pointcloud => search::pointcloud::CORRELATED_SCORES,
-        PerceptionKind::Oracle => false,
-    });
-    cfg.params.delivered_views = s.delivered_views.unwrap_or(match s.perception_kind() {
-        PerceptionKind::Pointcloud => search::pointcloud::DELIVERED_VIEWS,
-        PerceptionKind::Oracle => false,
-    });
-    cfg.params.deliverable_cells = s.deliverable_cells.unwrap_or(match s.perception_kind() {
-        PerceptionKind::Pointcloud => search::pointcloud::DELIVERABLE_CELLS,
-        PerceptionKind::Oracle => false,
-    });
+    search::pointcloud::apply_sensor_model(
+        &mut cfg.params,
+        s.perception_kind() == PerceptionKind::Pointcloud,
+    );
+    if let Some(k) = s.min_cells_seen {
+        anyhow::ensure!(
+            (1..=8).contains(&k),
+            "--min-cells-seen must be in 1..=8 (an object has 8 cells), got {k}"
+        );
+        cfg.params.min_cells_seen = k;
+    }
+    let flags = [
+        (s.correlated_scores, &mut cfg.params.correlated_scores),
+        (s.delivered_views, &mut cfg.params.delivered_views),
+        (s.deliverable_cells, &mut cfg.params.deliverable_cells),
+    ];
+    for (flag, field) in flags {
+        if let Some(b) = flag {
+            *field = b;
+        }
+    }
     if let Some(m) = s.miss_likelihood {
         cfg.params.miss_likelihood = m;
     }
@@ -333,22 +341,6 @@ fn apply_memory_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result
         cfg.replay_share = Some(r);
     }
     Ok(())
-}
-
-/// The planner's `min_cells_seen`: `--min-cells-seen`, else 3 with the point
-/// cloud, else `default` (the oracle's, from the defaults and the scene).
-fn min_cells_seen(s: &SolverArgs, default: u32) -> anyhow::Result<u32> {
-    Ok(match (s.min_cells_seen, s.perception_kind()) {
-        (Some(k), _) => {
-            anyhow::ensure!(
-                (1..=8).contains(&k),
-                "--min-cells-seen must be in 1..=8 (an object has 8 cells), got {k}"
-            );
-            k
-        }
-        (None, PerceptionKind::Pointcloud) => search::pointcloud::MIN_CELLS_SEEN,
-        (None, PerceptionKind::Oracle) => default,
-    })
 }
 
 /// Seeds of the robot and the perception, derived from the episode seed.

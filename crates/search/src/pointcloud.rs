@@ -34,6 +34,22 @@ pub const DELIVERED_VIEWS: bool = true;
 /// some view still delivers.
 pub const DELIVERABLE_CELLS: bool = true;
 
+/// The planner's sensor model for a perception, in one place for every
+/// command (`run`, `experiment`, the eval harness); flags override it after.
+/// With this pipeline: [`MIN_CELLS_SEEN`], [`CORRELATED_SCORES`],
+/// [`DELIVERED_VIEWS`] and [`DELIVERABLE_CELLS`]. With the oracle, which
+/// reports what the sight model says with an independent score per view:
+/// none of the three corrections, and `min_cells_seen` as the defaults and
+/// the scene set it.
+pub fn apply_sensor_model(params: &mut crate::SearchParams, pointcloud: bool) {
+    if pointcloud {
+        params.min_cells_seen = MIN_CELLS_SEEN;
+    }
+    params.correlated_scores = pointcloud && CORRELATED_SCORES;
+    params.delivered_views = pointcloud && DELIVERED_VIEWS;
+    params.deliverable_cells = pointcloud && DELIVERABLE_CELLS;
+}
+
 /// The rollout policy of the default profile with this pipeline:
 /// view-seeking towards detected targets. Its declares need a score above the
 /// ceiling's 0.73 at views that show the cells still short of `C_t`, which

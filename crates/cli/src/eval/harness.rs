@@ -173,11 +173,8 @@ pub fn episode_config(
         ..Default::default()
     }
     .with_scene_overrides(scene);
+    search::pointcloud::apply_sensor_model(&mut cfg.params, pointcloud);
     if pointcloud {
-        cfg.params.min_cells_seen = search::pointcloud::MIN_CELLS_SEEN;
-        cfg.params.correlated_scores = search::pointcloud::CORRELATED_SCORES;
-        cfg.params.delivered_views = search::pointcloud::DELIVERED_VIEWS;
-        cfg.params.deliverable_cells = search::pointcloud::DELIVERABLE_CELLS;
         cfg.rollout = search::pointcloud::ROLLOUT;
     }
     if let Some(k) = min_cells_seen {
