@@ -74,10 +74,11 @@ pub struct SolverArgs {
     /// whose score is a moving average; false with the oracle)
     #[arg(long = "correlated-scores", value_name = "BOOL")]
     pub correlated_scores: Option<bool>,
-    /// Whether the tree expects from a view at most the cells the pipeline
-    /// last reported from it, per object (none where it missed the object),
-    /// so that it stops planning for views that never show what the sight
-    /// model predicts (default: true with `pointcloud`, false with the
+    /// Whether the tree expects from a view the cells the pipeline last
+    /// reported from it, per object (none where it missed the object),
+    /// instead of what the sight model predicts of the estimated box, so
+    /// that it stops planning for views that never show the object and
+    /// plans for those that do (default: true with `pointcloud`, false with the
     /// oracle, which reports what the sight model predicts)
     #[arg(long = "delivered-views", value_name = "BOOL")]
     pub delivered_views: Option<bool>,

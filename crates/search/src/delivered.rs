@@ -119,17 +119,20 @@ impl Delivered {
         }
     }
 
-    /// The cells of object `i` that some configuration can still deliver,
-    /// as [`Self::set_counted`] last set them (all 8 until then).
+    /// The cells of object `i` that its declaring rule counts, as
+    /// [`Self::set_counted`] last set them (all 8 until then).
     #[inline]
     pub fn counted(&self, i: usize) -> u8 {
         self.counted.get(i).map_or(ANY, |m| m.load(Relaxed))
     }
 
-    /// Sets [`Self::counted`] of object `i` from the sight model's cells of
-    /// it per configuration, `sight_cells(cfg)`, each limited to the record
-    /// there ([`Self::limit`], with the real frames' objects occluding):
-    /// the union over every configuration.
+    /// Sets [`Self::counted`] of object `i`: the cells some configuration
+    /// can still deliver, the union over configurations of what each shows
+    /// ([`Self::shown`]: the record, or the sight model's `sight_cells(cfg)`,
+    /// with the real frames' objects occluding); all 8 where that is fewer
+    /// than [`crate::params::MIN_COUNTED_CELLS`]
+    /// ([`crate::params::counted_or_all`]), so that every reader gets the
+    /// mask the rule uses.
     pub fn set_counted(&self, i: usize, sight_cells: impl Fn(usize) -> u8) {
         let Some(slot) = self.counted.get(i) else {
             return;
@@ -138,7 +141,7 @@ impl Delivered {
         let mask = (0..self.n_views).fold(0u8, |m, cfg| {
             m | self.shown(i, cfg, active, || sight_cells(cfg))
         });
-        slot.store(mask, Relaxed);
+        slot.store(crate::params::counted_or_all(mask), Relaxed);
     }
 
     /// Changes so far (see the field).
@@ -204,25 +207,34 @@ mod tests {
         assert_eq!(d.counted(0), ANY, "nothing set: every cell counts");
         // The sight model: view 0 shows cells 0-3, view 1 cells 2-5, view 2 none.
         let sight = |cfg: usize| [0b0000_1111u8, 0b0011_1100, 0][cfg];
-        d.set_counted(0, sight);
-        assert_eq!(d.counted(0), 0b0011_1111, "no record: the sight model's");
-        d.record(0, 1, 0b0000_1100);
-        d.set_counted(0, sight);
-        assert_eq!(
-            d.counted(0),
-            0b0000_1111,
-            "view 1 never showed cells 4 and 5"
-        );
-        d.record(0, 0, 0);
-        d.set_counted(0, sight);
-        assert_eq!(d.counted(0), 0b0000_1100);
-        d.record(0, 2, 0b1000_0001);
-        d.set_counted(0, sight);
-        assert_eq!(
-            d.counted(0),
-            0b1000_1101,
-            "view 2 delivered what the sight model denies"
-        );
+        // Each step records what a frame from `cfg` delivered, then refreshes.
+        // (a frame from view `.0` delivered cells `.1`, or none; then the mask)
+        type Step = (Option<(usize, u8)>, u8, &'static str);
+        let steps: [Step; 4] = [
+            (None, 0b0011_1111, "no record: the sight model's"),
+            (
+                Some((1, 0b0000_1100)),
+                0b0000_1111,
+                "view 1 never showed cells 4 and 5",
+            ),
+            (
+                Some((0, 0)),
+                ANY,
+                "2 cells left, fewer than MIN_COUNTED_CELLS: all 8",
+            ),
+            (
+                Some((2, 0b1000_0001)),
+                0b1000_1101,
+                "view 2 delivered what the sight model denies",
+            ),
+        ];
+        for (rec, want, why) in steps {
+            if let Some((cfg, cells)) = rec {
+                d.record(0, cfg, cells);
+            }
+            d.set_counted(0, sight);
+            assert_eq!(d.counted(0), want, "{why}");
+        }
         assert_eq!(d.counted(1), ANY, "another object");
         d.set_real_active(0b01);
         assert_eq!(d.counted(0), ANY, "a real removal forgets");

@@ -42,8 +42,10 @@ pub struct GuessGrid {
     pub l_max: f32,
     /// Cumulative normalised probabilities, rebuilt after each update.
     cdf: Vec<f64>,
-    /// [`Self::likelihood_share`], rebuilt with `cdf`.
-    likelihood_share: f32,
+    /// Sum over usable cells of each one's likelihood ratio
+    /// ([`Self::likelihood_share`]), kept up to date cell by cell as
+    /// updates change them (an `exp` per changed cell, not per cell).
+    ratio_sum: f64,
 }
 
 /// Errors of grid construction.
@@ -92,9 +94,10 @@ impl GuessGrid {
             delta_g,
             l_max,
             cdf: Vec::with_capacity(n),
-            likelihood_share: 1.0,
+            ratio_sum: 0.0,
         };
         g.rebuild_cdf();
+        g.recount_ratios();
         Ok(g)
     }
 
@@ -139,36 +142,46 @@ impl GuessGrid {
     /// Applies one observation's cases (appendix A: a, b get `-Delta_g`, c
     /// gets `+Delta_g`, d is unchanged) and renormalises.
     pub fn update(&mut self, cases: &[CellCase]) {
-        for ((lo, seen), case) in self
+        for (((lo, seen), case), usable) in self
             .log_odds
             .iter_mut()
             .zip(self.ever_seen.iter_mut())
             .zip(cases)
+            .zip(&self.usable)
         {
             let d = match case {
                 CellCase::SeenFree | CellCase::UnderNonTarget => -self.delta_g,
                 CellCase::UnderTarget => self.delta_g,
                 CellCase::Unseen => continue,
             };
+            let before = *lo;
             *lo = (*lo + d).clamp(-self.l_max, self.l_max);
             *seen = true;
+            if *usable {
+                self.ratio_sum += ratio(*lo) - ratio(before);
+            }
         }
         self.rebuild_cdf();
+    }
+
+    /// [`Self::ratio_sum`] from scratch (the usable cells changed).
+    fn recount_ratios(&mut self) {
+        self.ratio_sum = self
+            .log_odds
+            .iter()
+            .zip(&self.usable)
+            .filter(|(_, u)| **u)
+            .map(|(&lo, _)| ratio(lo))
+            .sum();
     }
 
     fn rebuild_cdf(&mut self) {
         self.cdf.clear();
         let mut acc = 0.0f64;
-        let (mut ratios, mut usable) = (0.0f64, 0usize);
         for (&lo, &u) in self.log_odds.iter().zip(&self.usable) {
             acc += if u { sigmoid(lo) as f64 } else { 0.0 };
             self.cdf.push(acc);
-            if u {
-                ratios += f64::from(lo.min(0.0)).exp();
-                usable += 1;
-            }
         }
-        self.likelihood_share = (ratios / usable.max(1) as f64) as f32;
     }
 
     /// The normalised probability that the target stands on cell `c`.
@@ -207,6 +220,7 @@ impl GuessGrid {
         if kept.iter().any(|k| *k) {
             self.usable = kept;
             self.rebuild_cdf();
+            self.recount_ratios();
         }
     }
 
@@ -227,7 +241,8 @@ impl GuessGrid {
     /// pipeline that misses the target in some views needs the softer one
     /// ([`crate::params::GuessShare`]).
     pub fn likelihood_share(&self) -> f32 {
-        self.likelihood_share
+        let usable = self.usable.iter().filter(|u| **u).count().max(1);
+        (self.ratio_sum / usable as f64) as f32
     }
 
     /// Share of cells never seen: the weight of "the target is not among the
@@ -242,6 +257,12 @@ impl GuessGrid {
             .count();
         unseen as f32 / usable as f32
     }
+}
+
+/// A cell's likelihood ratio, "the target stands here" against no
+/// observation, from its log-odds: `exp`, capped at 1.
+fn ratio(lo: f32) -> f64 {
+    f64::from(lo.min(0.0)).exp()
 }
 
 /// Whether a cell centre lies in the footprint of `b` and at its base height.
@@ -322,6 +343,9 @@ mod tests {
         g.update(&cases);
         g.update(&cases);
         let want = ((n - 1.0) * (-0.85f32).exp() + 1.0) / n;
+        assert!((g.likelihood_share() - want).abs() < 1e-5);
+        // Counted afresh (a restriction recounts): the same share.
+        g.restrict(|_| true, [0.05, 0.05, 0.05]);
         assert!((g.likelihood_share() - want).abs() < 1e-5);
     }
 

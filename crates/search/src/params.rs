@@ -50,8 +50,9 @@ pub struct SearchParams {
     /// middling score cannot pass the declaring rule.
     #[serde(default)]
     pub correlated_scores: bool,
-    /// Whether the tree's detection model sees from a view at most the cells
-    /// the real pipeline last reported from it ([`crate::delivered`]): on
+    /// Whether the tree's detection model sees from a view the cells the
+    /// real pipeline last reported from it, where the robot has been there,
+    /// instead of the sight model's ([`crate::delivered`]): on
     /// with the point cloud, whose detections miss partly hidden objects
     /// that the sight model counts as seen; off with the oracle, which
     /// reports what the sight model says.

@@ -26,8 +26,8 @@ pub const MIN_CELLS_SEEN: u32 = 3;
 /// (`perception::PipelineConfig::score_ema`), not a fresh draw per view.
 pub const CORRELATED_SCORES: bool = true;
 /// [`crate::SearchParams::delivered_views`] when planning with this
-/// perception: the tree expects from a view at most what the pipeline last
-/// reported from it ([`crate::delivered`]).
+/// perception: the tree expects from a view what the pipeline last reported
+/// from it ([`crate::delivered`]).
 pub const DELIVERED_VIEWS: bool = true;
 /// [`crate::SearchParams::deliverable_cells`] when planning with this
 /// perception: a detected object's declaring rule counts only the cells

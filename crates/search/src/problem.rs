@@ -200,7 +200,8 @@ impl ObjectSearch {
     }
 
     /// The cells of detected object `i` that its declaring rule counts:
-    /// those some view can still deliver, or all 8.
+    /// those some view can still deliver, or all 8 (where fewer than
+    /// [`crate::params::MIN_COUNTED_CELLS`] are, or nothing is set).
     #[inline]
     pub fn counted_cells(&self, i: usize) -> u8 {
         self.counted().map_or(u8::MAX, |d| d.counted(i))
@@ -559,8 +560,7 @@ impl ObjectSearch {
             ),
             _ => return None,
         };
-        let needed = crate::seek::needed_cells(lo, self.params.c_t)
-            & crate::params::counted_or_all(self.counted_cells(skip));
+        let needed = crate::seek::needed_cells(lo, self.params.c_t) & self.counted_cells(skip);
         if needed == 0 {
             return None;
         }
@@ -829,6 +829,20 @@ mod tests {
                 Some((sc, name))
             })
             .expect("some built-in scene has a graspable object")
+    }
+
+    /// A problem over hidden_1 with `params` and a state holding every one of
+    /// the scene's objects as detected.
+    fn with_every_object(params: SearchParams) -> (Scene, ObjectSearch, SearchState) {
+        let (scene, _) = setup();
+        let p = ObjectSearch::new(&scene, params, RolloutPolicy::Random, true).unwrap();
+        let objs: Vec<NewObject> = scene
+            .objects
+            .iter()
+            .map(|o| new_object(&scene, &o.name))
+            .collect();
+        let s = with_objects(&p, &objs);
+        (scene, p, s)
     }
 
     fn with_objects(p: &ObjectSearch, objs: &[NewObject]) -> SearchState {
@@ -1331,19 +1345,11 @@ mod tests {
 
     #[test]
     fn a_view_the_pipeline_missed_an_object_from_shows_it_no_more() {
-        let (scene, _) = setup();
-        let params = SearchParams {
+        let (scene, p, s0) = with_every_object(SearchParams {
             delivered_views: true,
             ..Default::default()
-        };
-        let p = ObjectSearch::new(&scene, params, RolloutPolicy::Random, true).unwrap();
-        let objs: Vec<NewObject> = scene
-            .objects
-            .iter()
-            .map(|o| new_object(&scene, &o.name))
-            .collect();
-        assert!(objs.len() >= 2);
-        let s0 = with_objects(&p, &objs);
+        });
+        assert!(s0.n >= 2);
         let (n, active) = (s0.n as usize, s0.active_mask());
         let seen = |c: RobotConf, active: u64| {
             p.seen_cells(
@@ -1422,19 +1428,11 @@ mod tests {
 
     #[test]
     fn a_delivered_view_shows_what_the_sight_model_denies_and_sets_the_counted_cells() {
-        let (scene, _) = setup();
-        let params = SearchParams {
+        let (scene, p, mut s) = with_every_object(SearchParams {
             delivered_views: true,
             deliverable_cells: true,
             ..Default::default()
-        };
-        let p = ObjectSearch::new(&scene, params, RolloutPolicy::Random, true).unwrap();
-        let objs: Vec<NewObject> = scene
-            .objects
-            .iter()
-            .map(|o| new_object(&scene, &o.name))
-            .collect();
-        let mut s = with_objects(&p, &objs);
+        });
         let (n, active) = (s.n as usize, s.active_mask());
         let sight = |c: usize| p.sight.cells(c, &s.boxes[0], &s.boxes[..n], active, 0);
         let n_views = p.sight.views.len();

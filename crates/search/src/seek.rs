@@ -136,7 +136,7 @@ fn target_of(s: &SearchState, c_t: f32, counted: Option<&Delivered>) -> Option<(
         ),
         _ => return None,
     };
-    let counted = counted.map_or(u8::MAX, |d| crate::params::counted_or_all(d.counted(skip)));
+    let counted = counted.map_or(u8::MAX, |d| d.counted(skip));
     Some((b, needed_cells(lo, c_t) & counted, skip))
 }
 
