@@ -101,14 +101,18 @@ pub struct SolverArgs {
     /// How a particle drawn afresh weighs each detected object as its
     /// target: `odds` (exp of the mean cell log-odds; the default),
     /// `sigmoid` (sigma of it, MODEL.md's first choice; the paper profile's)
-    /// or `footprint` (odds times the object's share of the grid's area)
+    /// `footprint` (odds times the object's share of the grid's area) or
+    /// `score` (the odds of the object's latest score, one piece of
+    /// evidence however many views)
     #[arg(long = "target-weights", value_parser = parse_target_weights)]
     pub target_weights: Option<search::params::TargetWeights>,
     /// How a particle drawn afresh weighs the guess (the target not among
     /// the detected objects): `unseen` (the share of grid cells never seen;
     /// one empty view rules a cell out) or `likelihood` (the cells' mean
     /// likelihood ratio; each empty view scales a cell by exp(-Delta_g),
-    /// for a pipeline that misses the target in some views)
+    /// for a pipeline that misses the target in some views) or `density`
+    /// (the expected number of objects on the unseen cells at the seen
+    /// cells' density, each detected object weighing 1)
     #[arg(long = "guess-share", value_parser = parse_guess_share)]
     pub guess_share: Option<search::params::GuessShare>,
     /// Rollout policy beyond the tree: `random` (Algorithm 6),
@@ -163,13 +167,14 @@ fn parse_guess_cells(s: &str) -> Result<search::episode::GuessCells, String> {
 }
 
 fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
-    serde_json::from_value(serde_json::Value::String(s.to_string()))
-        .map_err(|_| format!("unknown target weights '{s}': expected odds, sigmoid or footprint"))
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        format!("unknown target weights '{s}': expected odds, sigmoid, footprint or score")
+    })
 }
 
 fn parse_guess_share(s: &str) -> Result<search::params::GuessShare, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string()))
-        .map_err(|_| format!("unknown guess share '{s}': expected unseen or likelihood"))
+        .map_err(|_| format!("unknown guess share '{s}': expected unseen, likelihood or density"))
 }
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {

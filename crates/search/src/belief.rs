@@ -5,7 +5,7 @@
 use rand::{Rng, RngExt};
 
 use crate::guess_grid::GuessGrid;
-use crate::params::{GuessShare, SearchParams, TargetWeights, logit, mean_extreme, sigmoid};
+use crate::params::{SearchParams, TargetWeights, logit, mean_extreme, sigmoid};
 use crate::problem::{NewObject, ObjectSearch};
 use crate::state::{MAX_OBJECTS, ObjState, RobotConf, SearchState, Target};
 use world::OBox;
@@ -30,6 +30,9 @@ pub struct TrackedObject {
     pub grasp_from: u64,
     /// Mean of the detection scores reported so far.
     pub mean_score: f32,
+    /// The latest detection score: the pipeline's running estimate of the
+    /// object ([`crate::params::TargetWeights::Score`]).
+    pub last_score: f32,
     /// Mean of `max(s, 1 - s)` over the reports: how decisive the detector
     /// is on this object ([`Self::detection_probability`]).
     #[serde(default)]
@@ -75,6 +78,7 @@ impl TrackedObject {
     pub fn report(&mut self, score: f32, seen_cells: u8, p: &SearchParams) {
         self.reports += 1;
         self.mean_score += (score - self.mean_score) / self.reports as f32;
+        self.last_score = score;
         if self.obstacle {
             return;
         }
@@ -124,9 +128,11 @@ impl TrackedObject {
         } else {
             let footprint = 4.0 * self.obox.half.x * self.obox.half.y / usable_area.max(1e-6);
             let missed = p.miss_likelihood.powi(self.misses.min(64) as i32);
-            p.target_weights
-                .of(mean_extreme(&self.log_odds, 8, true), footprint.min(1.0))
-                * missed
+            p.target_weights.of(
+                mean_extreme(&self.log_odds, 8, true),
+                footprint.min(1.0),
+                self.last_score,
+            ) * missed
         }
     }
 
@@ -350,15 +356,15 @@ pub fn fresh_particle<R: Rng + ?Sized>(
         s.objects[i] = ObjState::fresh(k.removable_from(), rng.random::<f32>() < r);
     }
     overwrite_known(&mut s, known, n);
-    let none_weight = match problem.params.guess_share {
-        GuessShare::Unseen => grid.unseen_share(),
-        GuessShare::Likelihood => grid.likelihood_share(),
-    }
-    .max(1e-3);
+    let none_weight = problem
+        .params
+        .guess_share
+        .weight(grid, known.objects.len())
+        .max(1e-3);
     // A scan of the grid per particle: only the footprint weights read it.
     let area = match problem.params.target_weights {
         TargetWeights::Footprint => grid.usable_area(),
-        TargetWeights::Odds | TargetWeights::Sigmoid => 1.0,
+        TargetWeights::Odds | TargetWeights::Sigmoid | TargetWeights::Score => 1.0,
     };
     let total: f32 = none_weight
         + known
@@ -451,6 +457,7 @@ mod tests {
             obstacle: false,
             grasp_from: 0,
             mean_score: 0.5,
+            last_score: 0.5,
             decisiveness: 0.5,
             reports: 1,
             ceiling: u8::MAX,
@@ -704,6 +711,43 @@ mod tests {
             f < 0.01 && (got - want).abs() < 0.01,
             "{got} against {want} (footprint {f})"
         );
+    }
+
+    #[test]
+    fn score_weights_count_the_latest_score_once_whatever_the_views() {
+        use crate::params::SCORE_ODDS_RANGE;
+        let (scene, _, _, _) = setup();
+        let p = SearchParams {
+            target_weights: TargetWeights::Score,
+            correlated_scores: true,
+            ..SearchParams::default()
+        };
+        // One cell a view: never enough for the obstacle rule (C_d).
+        let mut low = known_object(&scene, 0, 0.0);
+        low.report(0.05, 0b1, &p);
+        let once = low.target_weight(&p, 1.0);
+        assert!((once - 0.05 / 0.95).abs() < 1e-4, "{once}");
+        low.report(0.05, 0b1, &p);
+        low.report(0.05, 0b1, &p);
+        assert!(!low.obstacle);
+        assert_eq!(low.target_weight(&p, 1.0), once, "views do not add up");
+        // The odds weights cap one report at exp(-Delta) on the cells seen:
+        // all 8 seen once at 0.05 weigh 0.25.
+        let odds = SearchParams {
+            target_weights: TargetWeights::Odds,
+            ..p
+        };
+        let mut fresh = known_object(&scene, 0, 0.0);
+        fresh.report(0.05, 0xff, &odds);
+        assert!((fresh.target_weight(&odds, 1.0) - 0.25).abs() < 0.01);
+        let mut high = known_object(&scene, 1, 0.0);
+        high.report(0.95, 0b1, &p);
+        assert!((high.target_weight(&p, 1.0) - 19.0).abs() < 1e-3);
+        // Within the range: one score is neither proof nor a ruling-out.
+        high.report(1.0, 0b1, &p);
+        assert_eq!(high.target_weight(&p, 1.0), SCORE_ODDS_RANGE.1);
+        low.report(0.0, 0b1, &p);
+        assert_eq!(low.target_weight(&p, 1.0), SCORE_ODDS_RANGE.0);
     }
 
     #[test]

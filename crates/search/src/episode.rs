@@ -804,6 +804,7 @@ impl<'s> Loop<'s> {
                         obstacle: false,
                         grasp_from,
                         mean_score: 0.0,
+                        last_score: 0.5,
                         decisiveness: 0.0,
                         reports: 0,
                         ceiling: u8::MAX,

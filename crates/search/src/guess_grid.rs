@@ -350,6 +350,32 @@ mod tests {
     }
 
     #[test]
+    fn the_density_share_weighs_the_unseen_cells_by_the_objects_seen() {
+        use crate::params::GuessShare;
+        let mut g = grid(0.10);
+        // Nothing seen: the guess weighs one object, whatever the count.
+        assert_eq!(GuessShare::Density.weight(&g, 0), 1.0);
+        let usable: Vec<usize> = (0..g.len()).filter(|&c| g.usable[c]).collect();
+        let mut cases = vec![CellCase::Unseen; g.len()];
+        for &c in &usable[..usable.len() * 4 / 5] {
+            cases[c] = CellCase::SeenFree;
+        }
+        g.update(&cases);
+        let u = g.unseen_share();
+        assert!((u - 0.2).abs() < 0.01, "a fifth unseen, got {u}");
+        assert_eq!(GuessShare::Unseen.weight(&g, 8), u);
+        // Eight objects on four fifths of the room: two expected on the
+        // fifth left at their density, one with the prior's pull towards
+        // one object per room.
+        let d = GuessShare::Density.weight(&g, 8);
+        assert!(
+            (d - u * 9.0 / (2.0 - u)).abs() < 1e-6 && d > 0.9 && d < 1.1,
+            "{d}"
+        );
+        assert!(GuessShare::Density.weight(&g, 2) < d / 2.0);
+    }
+
+    #[test]
     fn classify_puts_cells_under_objects_in_cases_b_and_c() {
         let g = grid(0.02);
         let c0 = g.grid.cells[g.usable.iter().position(|u| *u).unwrap() + 200].center;

@@ -101,6 +101,32 @@ pub enum GuessShare {
     /// scales its share by `exp(-Delta_g)`, evidence of the strength the
     /// objects' odds weights take from a low score.
     Likelihood,
+    /// The expected number of objects on the cells never seen, at the
+    /// density the seen cells showed: `U (1 + n) / (2 - U)` for an unseen
+    /// share `U` and `n` detected objects, the posterior mean of a Poisson
+    /// density with a Gamma(1, 1 room) prior. "The target is one of the
+    /// room's objects" then weighs each detected object at 1 (times its
+    /// odds, [`TargetWeights::Odds`]) and the hidden ones at their expected
+    /// count, where [`Self::Unseen`] weighs all the hidden ones together
+    /// like a single detected object: with eight objects detected and a
+    /// fifth of the room unseen, 0.2 against 1.0. An option: on the tuning
+    /// scenes it does worse than the unseen share (docs/results.md, "What
+    /// the gap to the oracle is made of").
+    Density,
+}
+
+impl GuessShare {
+    /// The guess's weight on `grid` with `detected` objects detected.
+    pub fn weight(self, grid: &crate::guess_grid::GuessGrid, detected: usize) -> f32 {
+        match self {
+            Self::Unseen => grid.unseen_share(),
+            Self::Likelihood => grid.likelihood_share(),
+            Self::Density => {
+                let u = grid.unseen_share();
+                u * (1.0 + detected as f32) / (2.0 - u)
+            }
+        }
+    }
 }
 
 /// The weight of a detected object as the target of a particle drawn
@@ -126,16 +152,37 @@ pub enum TargetWeights {
     /// share. A look-alike seen often at 0.6 then weighs less than a tenth
     /// of the room never seen.
     Footprint,
+    /// The odds `s / (1 - s)` of the object's latest score `s`, within
+    /// [`SCORE_ODDS_RANGE`]: with a score calibrated on balanced classes
+    /// that is the likelihood ratio of what the detector saw, counted once
+    /// whatever the number of views, as correlated scores read them
+    /// ([`SearchParams::correlated_scores`]). `exp(L)` caps one report's
+    /// ratio at `exp(Delta)` = 4 either way, so a new object seen once at
+    /// 0.05 weighs 0.3, often more than the room's unseen share, and took
+    /// the belief from the guess (two_deep: a second track of the flour
+    /// bag, 0.86 from one report); here it weighs 0.05, and an object at
+    /// 0.95 weighs 19. An option: on the tuning scenes it does worse than
+    /// the odds (docs/results.md, "What the gap to the oracle is made of").
+    Score,
 }
 
+/// The odds a [`TargetWeights::Score`] weight is kept within (scores 0.02
+/// to 0.98): one score must neither rule an object out nor make it proof.
+pub const SCORE_ODDS_RANGE: (f32, f32) = (0.02 / 0.98, 0.98 / 0.02);
+
 impl TargetWeights {
-    /// The weight of an object whose mean cell log-odds is `l` and whose
-    /// footprint is `footprint_share` of the grid's usable area.
-    pub fn of(self, l: f32, footprint_share: f32) -> f32 {
+    /// The weight of an object whose mean cell log-odds is `l`, whose
+    /// footprint is `footprint_share` of the grid's usable area and whose
+    /// latest score is `score`.
+    pub fn of(self, l: f32, footprint_share: f32, score: f32) -> f32 {
         match self {
             Self::Odds => l.exp(),
             Self::Sigmoid => sigmoid(l),
             Self::Footprint => l.exp() * footprint_share,
+            Self::Score => {
+                let (lo, hi) = SCORE_ODDS_RANGE;
+                (score / (1.0 - score).max(1e-6)).clamp(lo, hi)
+            }
         }
     }
 }

@@ -54,6 +54,7 @@ fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
             obstacle: false,
             grasp_from: grasp_mask(&scene.robot, &o.obox),
             mean_score: 0.5,
+            last_score: 0.5,
             decisiveness: 0.5,
             reports: 1,
             ceiling: u8::MAX,
