@@ -43,6 +43,12 @@ pub struct AssociationConfig {
     /// mostly inside a bigger box matched in a later frame is a sliver of
     /// that object tracked on its own ([`ObjectTracker::absorb_slivers`]).
     pub sliver_thickness: f32,
+    /// Whether a known object of any thickness that lies mostly inside a
+    /// bigger box matched in a later frame, and does not look like the
+    /// target (score below 0.5), is absorbed too
+    /// ([`ObjectTracker::absorb_slivers`]). Off: no better on the tuning
+    /// scenes (docs/results.md, "What the gap to the oracle is made of").
+    pub absorb_contained: bool,
 }
 
 impl Default for AssociationConfig {
@@ -56,6 +62,7 @@ impl Default for AssociationConfig {
             min_cell_points: 1,
             box_margin: 0.015,
             sliver_thickness: 0.03,
+            absorb_contained: false,
         }
     }
 }
@@ -230,7 +237,17 @@ impl ObjectTracker {
         for k in 0..self.objects.len() {
             let o = &self.objects[k];
             let thin = 2.0 * o.obox.half.min() < self.cfg.sliver_thickness;
-            if !thin || o.absorbed_into.is_some() || matched.iter().any(|a| a.id == k) {
+            // A thicker one inside a matched box was merged into it with a
+            // neighbour or is part of it (tune_lab: a reagent bottle 3.5 cm
+            // from a sample box, inside their merged box from the third
+            // frame on): no view reports it on its own again, and one that
+            // does not look like the target would stay a candidate the
+            // belief can never rule out.
+            let contained = self.cfg.absorb_contained && o.score_ema < 0.5;
+            if !(thin || contained)
+                || o.absorbed_into.is_some()
+                || matched.iter().any(|a| a.id == k)
+            {
                 continue;
             }
             // A sliver that looks more like the target than its host is
@@ -358,6 +375,36 @@ mod tests {
         let ids2 = t.associate(&[whole], 2);
         assert!(ids.iter().all(|a| a.is_new));
         assert!(t.absorb_slivers(&ids2).is_empty());
+    }
+
+    #[test]
+    fn an_object_merged_into_its_neighbours_box_is_absorbed_unless_target_like() {
+        let mut t = ObjectTracker::new(AssociationConfig {
+            absorb_contained: true,
+            ..AssociationConfig::default()
+        });
+        // Frame 1: a sample box and, 3.5 cm beside it, a bottle, apart.
+        let sample_box = sized(0.0, 0.0, [0.2, 0.08, 0.18]);
+        let bottle = sized(0.185, 0.0, [0.1, 0.09, 0.24]);
+        let ids = t.associate(&[sample_box, bottle], 1);
+        assert!(ids.iter().all(|a| a.is_new), "{ids:?}");
+        t.objects[1].add_score(0.05, 0.5);
+        let mut target_like = t.clone();
+        // Frame 2: the fused cloud bridges the gap, one box holds both.
+        let merged = sized(0.07, 0.0, [0.33, 0.09, 0.24]);
+        let ids = t.associate(&[merged], 2);
+        assert_eq!(ids[0].id, 0, "the merged box keeps the bigger object's id");
+        assert_eq!(t.absorb_slivers(&ids), vec![(1, 0)]);
+        // One that looks like the target stays an object of its own.
+        target_like.objects[1].add_score(0.9, 1.0);
+        assert!(target_like.absorb_slivers(&ids).is_empty());
+        // And with the rule off (the default), only slivers go.
+        let mut off = ObjectTracker::new(AssociationConfig::default());
+        let ids = off.associate(&[sample_box, bottle], 1);
+        off.objects[1].add_score(0.05, 0.5);
+        assert!(ids.iter().all(|a| a.is_new));
+        let ids = off.associate(&[merged], 2);
+        assert!(off.absorb_slivers(&ids).is_empty());
     }
 
     #[test]
