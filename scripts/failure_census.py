@@ -11,7 +11,7 @@ beside the true objects they belong to, so each failure falls in one of:
 
 - `wrong declare`: the episode declared an object that is not the target;
 - `never reported`: no report of the target in the whole episode (a time-out);
-- `never declarable`: the target was reported, and the episode timed out
+- `reported, not declared`: the target was reported, and the episode timed out
   without declaring it (the highest score it got is printed).
 
 A replay that ends otherwise than its trial (steps or declare) is flagged:
@@ -71,7 +71,7 @@ def classify(text, target):
     elif best is None:
         cause = "never reported"
     else:
-        cause = "never declarable"
+        cause = "reported, not declared"
     return cause, best, steps, declared
 
 
@@ -120,7 +120,7 @@ def main(argv):
               file=sys.stderr, flush=True)
     print(f"{len(failures)} failures of `{args['--planner']}` in {folder}\n")
     print("| cause | episodes | scenes |\n|---|---|---|")
-    for cause in ("never reported", "never declarable", "wrong declare"):
+    for cause in ("never reported", "reported, not declared", "wrong declare"):
         per = by_cause.get(cause, {})
         listed = ", ".join(f"{s} {n}" for s, n in sorted(per.items()))
         print(f"| {cause} | {sum(per.values())} | {listed} |")
