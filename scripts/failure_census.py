@@ -16,6 +16,9 @@ beside the true objects they belong to, so each failure falls in one of:
 
 A replay that ends otherwise than its trial (steps or declare) is flagged:
 the replay must play the trial's episode for the census to mean anything.
+`eval episode` plans with the defaults of the perception it is given, so a
+folder run with other planner flags (`--target-weights`, `--rollout`, ...)
+replays as other episodes and every row says so.
 Prints a table per cause and a line per failure; `--keep` keeps each replay's
 text. Scene targets are read from the scene files (`scenarios/NAME.toml` for
 a built-in name, or the path the trial names).
