@@ -230,8 +230,10 @@ impl ObjectTracker {
     /// the rest; once a fuller view merges them, the frame's one box matches
     /// one of the two and the other stays behind, never seen again, and the
     /// belief would keep it as a candidate target forever. Objects do not
-    /// interpenetrate, so a thin box inside another is part of it. Each is
-    /// returned once, as `(sliver id, id it is part of)`.
+    /// interpenetrate, so a thin box inside another is part of it. With
+    /// [`AssociationConfig::absorb_contained`] an object of any thickness
+    /// scored below 0.5 goes the same way (merged with a neighbour into one
+    /// box). Each is returned once, as `(sliver id, id it is part of)`.
     pub fn absorb_slivers(&mut self, matched: &[Association]) -> Vec<(usize, usize)> {
         let mut out = Vec::new();
         for k in 0..self.objects.len() {
@@ -389,11 +391,11 @@ mod tests {
         let ids = t.associate(&[sample_box, bottle], 1);
         assert!(ids.iter().all(|a| a.is_new), "{ids:?}");
         t.objects[1].add_score(0.05, 0.5);
-        let mut target_like = t.clone();
         // Frame 2: the fused cloud bridges the gap, one box holds both.
         let merged = sized(0.07, 0.0, [0.33, 0.09, 0.24]);
         let ids = t.associate(&[merged], 2);
         assert_eq!(ids[0].id, 0, "the merged box keeps the bigger object's id");
+        let mut target_like = t.clone();
         assert_eq!(t.absorb_slivers(&ids), vec![(1, 0)]);
         // One that looks like the target stays an object of its own.
         target_like.objects[1].add_score(0.9, 1.0);
