@@ -116,14 +116,22 @@ pub struct SolverArgs {
     #[arg(long = "guess-share", value_parser = parse_guess_share)]
     pub guess_share: Option<search::params::GuessShare>,
     /// Rollout policy beyond the tree: `random` (Algorithm 6),
-    /// `declare_or_move`, `target_seeking` or `seek` (drive towards the view
-    /// of the particle's target that sees the most cells still needed).
+    /// `declare_or_move`, `target_seeking`, `seek` (drive towards the view
+    /// of the particle's target that sees the most cells still needed),
+    /// `seek_detected` (`seek` for detected targets, the point cloud's
+    /// default) or `cover` (`seek_detected`, and for the guess the view
+    /// that shows the most guess-grid mass; measured no better).
     #[arg(long, value_parser = parse_rollout)]
     pub rollout: Option<search::RolloutPolicy>,
     /// `C_r`: a rollout stops once gamma^depth falls below it, depth counted
     /// from the plan's root (default 0.3: 23 steps at gamma 0.95).
     #[arg(long = "rollout-cutoff")]
     pub rollout_cutoff: Option<f64>,
+    /// With `--rollout cover`: tree nodes expanded by a guess particle start
+    /// the move towards the view that shows the most guess-grid mass at
+    /// VISITS,VALUE (smart initialisation; default none)
+    #[arg(long = "cover-prior", value_parser = parse_cover_prior)]
+    pub cover_prior: Option<(u32, f64)>,
     /// Model choices: `default` (ours) or `paper` (the appendix's: per-object
     /// detection probability in the tree, its obstacle rule, uniform
     /// rollouts). Flags such as `--rollout` override the profile.
@@ -177,9 +185,21 @@ fn parse_guess_share(s: &str) -> Result<search::params::GuessShare, String> {
         .map_err(|_| format!("unknown guess share '{s}': expected unseen, likelihood or density"))
 }
 
+fn parse_cover_prior(s: &str) -> Result<(u32, f64), String> {
+    let bad =
+        || format!("--cover-prior takes VISITS,VALUE (a count and a finite value), got '{s}'");
+    let (n, v) = s.split_once(',').ok_or_else(bad)?;
+    let n: u32 = n.trim().parse().map_err(|_| bad())?;
+    let v: f64 = v.trim().parse().map_err(|_| bad())?;
+    if !v.is_finite() {
+        return Err(bad());
+    }
+    Ok((n, v))
+}
+
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
-        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking, seek or seek_detected")
+        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking, seek, seek_detected or cover")
     })
 }
 
@@ -286,6 +306,13 @@ fn apply_model_flags(cfg: &mut EpisodeConfig, s: &SolverArgs) -> anyhow::Result<
     }
     if let Some(r) = s.rollout {
         cfg.rollout = r;
+    }
+    if let Some(c) = s.cover_prior {
+        anyhow::ensure!(
+            cfg.rollout == search::RolloutPolicy::Cover,
+            "--cover-prior needs --rollout cover (its goal is the cover rollout's)"
+        );
+        cfg.cover_prior = c;
     }
     if let Some(c) = s.rollout_cutoff {
         anyhow::ensure!(

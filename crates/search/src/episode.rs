@@ -178,6 +178,13 @@ pub struct EpisodeConfig {
     /// reads as `All`, what it ran with.
     #[serde(default)]
     pub guess_cells: GuessCells,
+    /// With the [`RolloutPolicy::Cover`] rollout, the tree's nodes expanded
+    /// by a guess particle start the move towards the cover goal at
+    /// `cover_prior` = (visits, value) (POMCP's smart initialisation,
+    /// [`PlannerConfig::prior_count`] and [`PlannerConfig::prior_value`]);
+    /// (0, 0): no prior.
+    #[serde(default)]
+    pub cover_prior: (u32, f64),
 }
 
 /// The guess grid's cells that may hold the guessed target.
@@ -228,6 +235,7 @@ impl Default for EpisodeConfig {
             memory_mib: MEMORY_MIB_DEFAULT,
             replay_share: None,
             guess_cells: GuessCells::Whole,
+            cover_prior: (0, 0.0),
         }
     }
 }
@@ -304,14 +312,14 @@ impl EpisodeConfig {
             threads: self.threads.max(1),
             reuse: self.planner.reuses_tree(),
             // `Preferred` makes rollouts use the problem's rollout policy;
-            // the problem names no preferred actions, so no priors are added.
+            // the problem names preferred actions only for the cover rollout.
             knowledge: if self.rollout == RolloutPolicy::Random {
                 Knowledge::Legal
             } else {
                 Knowledge::Preferred
             },
-            prior_count: 0,
-            prior_value: 0.0,
+            prior_count: self.cover_prior.0,
+            prior_value: self.cover_prior.1,
             // Fair budgets (issue 12): replayed histories and grow time count
             // against the budget of the next plan, for every planner.
             count_replayed: true,
@@ -446,6 +454,9 @@ struct Loop<'s> {
     belief: SearchBelief,
     grid_view_cells: Vec<u32>,
     cells_seen: Vec<bool>,
+    /// Per configuration, the grid cells its view shows past the furniture:
+    /// [`RolloutPolicy::Cover`]'s table (empty for the other rollouts).
+    cover_cells: Vec<Vec<u32>>,
     cases: Vec<CellCase>,
     rng: Pcg64Mcg,
     target_size: [f32; 3],
@@ -530,6 +541,11 @@ impl<'s> Loop<'s> {
             grid.restrict(|b| problem.sight.shows_whole(b), target_size);
         }
         let n = grid.len();
+        let cover_cells = if cfg.rollout == RolloutPolicy::Cover {
+            cover_table(&problem.sight, &grid)
+        } else {
+            Vec::new()
+        };
         let known = Known {
             conf: problem.prior.conf,
             step: 0,
@@ -551,6 +567,7 @@ impl<'s> Loop<'s> {
             },
             grid_view_cells: Vec::new(),
             cells_seen: vec![false; n],
+            cover_cells,
             cases: Vec::with_capacity(n),
             rng,
             target_size,
@@ -570,6 +587,7 @@ impl<'s> Loop<'s> {
         log: &mut EpisodeLog,
         observer: &mut dyn FnMut(&StepView),
     ) -> Result<(f64, bool), EpisodeError> {
+        self.set_cover_goal();
         let plan = self
             .planner
             .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)?;
@@ -912,6 +930,43 @@ impl<'s> Loop<'s> {
         self.cases = cases;
     }
 
+    /// [`RolloutPolicy::Cover`]'s goal for the coming plan: the configuration
+    /// whose view shows the most of the guess grid's probability (the
+    /// current one among equals), none when the grid holds nothing any view shows.
+    fn set_cover_goal(&self) {
+        if self.cover_cells.is_empty() {
+            return;
+        }
+        let here = self.problem.conf_index(self.known.conf);
+        // The detected objects occlude too: a view across them shows the
+        // cells behind them no more than the real camera would.
+        let boxes: Vec<OBox> = self.known.objects.iter().map(|k| k.obox).collect();
+        let active = world::active_mask(self.known.objects.iter().map(|k| !k.removed));
+        let all = vec![u64::MAX; self.grid.len().div_ceil(64)];
+        let mut seen = Vec::new();
+        let visible: Vec<Vec<u32>> = self
+            .cover_cells
+            .iter()
+            .zip(&self.problem.sight.views)
+            .map(|(cells, view)| {
+                world::visible_grid_subset_masked(
+                    view,
+                    &self.grid.grid,
+                    &all,
+                    cells,
+                    &boxes,
+                    active,
+                    &mut seen,
+                );
+                seen.clone()
+            })
+            .collect();
+        let goal = cover_goal(&visible, |i| self.grid.probability(i), here);
+        self.problem
+            .cover_goal
+            .store(goal, std::sync::atomic::Ordering::Relaxed);
+    }
+
     fn belief_summary(&self) -> Vec<(String, f32)> {
         let mut out = Vec::new();
         if self.cfg.planner.uses_guess() {
@@ -929,9 +984,72 @@ impl<'s> Loop<'s> {
     }
 }
 
+/// The configuration whose cells (`cells[v]`) hold the most probability
+/// `p`, `here` among equals; [`crate::problem::NO_GOAL`] when none holds any.
+fn cover_goal(cells: &[Vec<u32>], p: impl Fn(usize) -> f64, here: usize) -> u32 {
+    cells
+        .iter()
+        .enumerate()
+        .map(|(v, c)| (v, c.iter().map(|&i| p(i as usize)).sum::<f64>()))
+        .filter(|&(_, m)| m > 0.0)
+        .max_by(|a, b| a.1.total_cmp(&b.1).then((a.0 == here).cmp(&(b.0 == here))))
+        .map_or(crate::problem::NO_GOAL, |(v, _)| v as u32)
+}
+
+/// The grid cells each configuration's view shows past the furniture alone,
+/// in the sight's configuration order.
+fn cover_table(sight: &crate::problem::Sight, grid: &GuessGrid) -> Vec<Vec<u32>> {
+    let mut cells = Vec::new();
+    sight
+        .views
+        .iter()
+        .map(|v| {
+            world::visible_grid_cells(v, &grid.grid, &sight.occluders, &[], 0, &mut cells);
+            cells.clone()
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cover goal is the view whose cells hold the most probability, the
+    /// robot's own among equals, and none where no view shows any.
+    #[test]
+    fn the_cover_goal_is_the_view_that_shows_most_guess_mass() {
+        let p = [0.1, 0.1, 0.5, 0.05, 0.05, 0.05, 0.0];
+        let cells = vec![vec![0, 1], vec![2], vec![3, 4, 5], vec![6]];
+        assert_eq!(cover_goal(&cells, |i| p[i], 0), 1);
+        let even = vec![vec![0], vec![1], vec![6]];
+        assert_eq!(cover_goal(&even, |i| p[i], 1), 1);
+        assert_eq!(cover_goal(&even, |i| p[i], 0), 0);
+        assert_eq!(cover_goal(&[vec![6]], |i| p[i], 0), crate::problem::NO_GOAL);
+    }
+
+    /// On a built-in scene every configuration's row of the cover table holds
+    /// cells the grid has, and some configuration sees a good part of it.
+    #[test]
+    fn the_cover_table_lists_what_each_view_shows_of_the_grid() {
+        let scene = Scene::builtin("hidden_2").unwrap();
+        let p = ObjectSearch::new(
+            &scene,
+            crate::SearchParams::default(),
+            RolloutPolicy::Cover,
+            true,
+        )
+        .unwrap();
+        let grid = GuessGrid::for_scene(&scene).unwrap();
+        let t = cover_table(&p.sight, &grid);
+        assert_eq!(t.len(), p.sight.views.len());
+        assert!(t.iter().flatten().all(|&i| (i as usize) < grid.len()));
+        let most = t.iter().map(Vec::len).max().unwrap();
+        assert!(
+            most * 20 > grid.len(),
+            "the best view shows {most} of {} cells",
+            grid.len()
+        );
+    }
 
     /// `memory_mib` is shared by the threads' trees.
     #[test]

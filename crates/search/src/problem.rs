@@ -40,6 +40,14 @@ pub enum RolloutPolicy {
     /// rollout finds its guess within a few steps), which hides the value of
     /// the views that clear the most grid mass.
     SeekDetected,
+    /// `Seek` when the particle's target is a detected object, and for the
+    /// guess a drive towards the configuration whose view shows the most of
+    /// the guess grid's probability ([`ObjectSearch::cover_goal`], set from
+    /// the real belief before each plan, the same for every particle): the
+    /// greedy next-best view. Unlike seeking the particle's own guess it
+    /// does not find every guess within a few steps, so the views that
+    /// clear the most grid mass are worth more than the others.
+    Cover,
 }
 
 /// A newly detected object, as the filter hands it to every particle.
@@ -140,7 +148,13 @@ pub struct ObjectSearch {
     /// What the pipeline really reported from each view, when
     /// [`SearchParams::delivered_views`] is set.
     pub delivered: crate::delivered::Delivered,
+    /// The [`RolloutPolicy::Cover`] rollouts' goal: a configuration index,
+    /// [`NO_GOAL`] when none is set.
+    pub cover_goal: std::sync::atomic::AtomicU32,
 }
+
+/// [`ObjectSearch::cover_goal`] unset.
+pub const NO_GOAL: u32 = u32::MAX;
 
 impl ObjectSearch {
     /// Bit of a configuration's base pose in `grasp_from` masks: the waypoint
@@ -532,6 +546,35 @@ impl ObjectSearch {
             .map(|i| Action::DeclareObject(i as u8))
     }
 
+    /// The [`RolloutPolicy::Cover`] move: the first move towards
+    /// [`Self::cover_goal`] (looking again once there), a random move a
+    /// quarter of the time, when no goal is set or when that move is not legal.
+    fn cover_move<R: Rng + ?Sized>(
+        &self,
+        s: &SearchState,
+        legal: &[Action],
+        rng: &mut R,
+    ) -> Action {
+        let goal = self.cover_goal.load(std::sync::atomic::Ordering::Relaxed);
+        if goal == NO_GOAL || rng.random::<f32>() < crate::seek::EXPLORE {
+            return self.random_move(legal, rng);
+        }
+        let a = crate::seek::step_towards(s.conf, self.dims().conf(goal as u16));
+        if legal.contains(&a) {
+            a
+        } else {
+            self.random_move(legal, rng)
+        }
+    }
+
+    /// The configuration table's dimensions.
+    pub(crate) fn dims(&self) -> crate::seek::Dims {
+        crate::seek::Dims {
+            lifts: self.n_lifts,
+            heads: self.n_heads,
+        }
+    }
+
     /// A uniformly random legal action that is not a declare.
     fn random_move<R: Rng + ?Sized>(&self, legal: &[Action], rng: &mut R) -> Action {
         let is_move = |a: &&Action| !matches!(a, Action::DeclareObject(_) | Action::DeclareGuess);
@@ -598,10 +641,7 @@ impl ObjectSearch {
             delivered: self.delivered(),
             counted: self.counted(),
             table: &self.views,
-            dims: crate::seek::Dims {
-                lifts: self.n_lifts,
-                heads: self.n_heads,
-            },
+            dims: self.dims(),
             c_t: self.params.c_t,
         }
     }
@@ -651,6 +691,22 @@ impl Pomdp for ObjectSearch {
         self.prior
     }
 
+    /// With the cover rollout, a guess particle prefers the first move
+    /// towards the cover goal (none once there, or without a goal).
+    fn preferred_actions(&self, s: &SearchState, _depth: u32, out: &mut Vec<Action>) {
+        if self.rollout != RolloutPolicy::Cover || s.target != Target::Guess {
+            return;
+        }
+        let goal = self.cover_goal.load(std::sync::atomic::Ordering::Relaxed);
+        if goal == NO_GOAL || self.conf_index(s.conf) == goal as usize {
+            return;
+        }
+        out.push(crate::seek::step_towards(
+            s.conf,
+            self.dims().conf(goal as u16),
+        ));
+    }
+
     fn rollout_action<R: Rng + ?Sized>(
         &self,
         s: &SearchState,
@@ -674,7 +730,10 @@ impl Pomdp for ObjectSearch {
             RolloutPolicy::SeekDetected if s.target == Target::Guess => self
                 .declare_if_possible(s, depth)
                 .unwrap_or_else(|| self.random_move(legal, rng)),
-            RolloutPolicy::Seek | RolloutPolicy::SeekDetected => {
+            RolloutPolicy::Cover if s.target == Target::Guess => self
+                .declare_if_possible(s, depth)
+                .unwrap_or_else(|| self.cover_move(s, legal, rng)),
+            RolloutPolicy::Seek | RolloutPolicy::SeekDetected | RolloutPolicy::Cover => {
                 self.declare_if_possible(s, depth).unwrap_or_else(|| {
                     self.seeker()
                         .action(s, rng)
@@ -781,6 +840,7 @@ impl ObjectSearch {
             prior,
             views: Default::default(),
             delivered: crate::delivered::Delivered::new(n_views),
+            cover_goal: std::sync::atomic::AtomicU32::new(NO_GOAL),
         })
     }
 }
@@ -1309,6 +1369,72 @@ mod tests {
             "seek declared the target in {seek} of 40 rollouts"
         );
         assert!(random <= 4, "a random walk declared it in {random} of 40");
+    }
+
+    /// A cover rollout drives a guess particle towards the goal view (base,
+    /// then lift, then head), whatever the particle's own guess, looks again
+    /// once there, and moves at random without a goal.
+    #[test]
+    fn the_cover_rollout_drives_a_guess_towards_the_goal_view() {
+        let scene = Scene::builtin("hidden_2").unwrap();
+        let p =
+            ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Cover, true).unwrap();
+        let mut s = p.prior;
+        s.target = Target::Guess;
+        let goal = RobotConf {
+            waypoint: (s.conf.waypoint + 1) % p.n_waypoints,
+            lift: (s.conf.lift + 1) % p.n_lifts,
+            head: (s.conf.head + 1) % p.n_heads,
+        };
+        p.cover_goal.store(
+            p.conf_index(goal) as u32,
+            std::sync::atomic::Ordering::Relaxed,
+        );
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let mut legal = Vec::new();
+        let share = |s: &SearchState, a: Action, rng: &mut Pcg64Mcg, legal: &mut Vec<Action>| {
+            legal.clear();
+            p.actions(s, 1, legal);
+            (0..1000)
+                .filter(|_| p.rollout_action(s, 1, legal, rng) == a)
+                .count()
+        };
+        let to_base = share(&s, Action::MoveBase(goal.waypoint), &mut rng, &mut legal);
+        assert!(
+            (700..900).contains(&to_base),
+            "{to_base} of 1000 to the goal's base"
+        );
+        let mut x = s;
+        x.conf = RobotConf {
+            head: s.conf.head,
+            lift: s.conf.lift,
+            ..goal
+        };
+        let to_lift = share(&x, Action::MoveLift(goal.lift), &mut rng, &mut legal);
+        assert!(
+            (700..900).contains(&to_lift),
+            "{to_lift} of 1000 to the goal's lift"
+        );
+        x.conf = goal;
+        let again = share(&x, Action::MoveHead(goal.head), &mut rng, &mut legal);
+        assert!((700..900).contains(&again), "{again} of 1000 look again");
+        // The tree's preferred action (the cover prior) is the same move,
+        // for a guess particle away from the goal only.
+        let preferred = |s: &SearchState| {
+            let mut out = Vec::new();
+            p.preferred_actions(s, 0, &mut out);
+            out
+        };
+        assert_eq!(preferred(&s), vec![Action::MoveBase(goal.waypoint)]);
+        assert_eq!(preferred(&x), vec![], "at the goal");
+        let mut detected = with_objects(&p, &[new_object(&scene, &scene.objects[0].name)]);
+        detected.target = Target::Object(0);
+        assert_eq!(preferred(&detected), vec![], "a detected target");
+        p.cover_goal
+            .store(NO_GOAL, std::sync::atomic::Ordering::Relaxed);
+        assert_eq!(preferred(&s), vec![], "no goal");
+        let none = share(&s, Action::MoveBase(goal.waypoint), &mut rng, &mut legal);
+        assert!(none < 200, "{none} of 1000 without a goal");
     }
 
     #[test]

@@ -33,7 +33,7 @@ const MAX_ENTRIES: usize = 20_000;
 
 /// Chance that a rollout step takes a uniformly random move instead of the
 /// seeking one, so that rollouts still explore views the table ranks low.
-const EXPLORE: f32 = 0.25;
+pub(crate) const EXPLORE: f32 = 0.25;
 
 /// Configurations that see some cell of one target box, with their masks.
 type Views = Arc<[(u16, u8)]>;
@@ -111,7 +111,7 @@ pub struct Dims {
 }
 
 impl Dims {
-    fn conf(self, c: u16) -> RobotConf {
+    pub(crate) fn conf(self, c: u16) -> RobotConf {
         let c = c as usize;
         let (h, l) = (self.heads as usize, self.lifts as usize);
         RobotConf {
@@ -152,7 +152,7 @@ pub(crate) fn needed_cells(log_odds: &[f32; 8], c_t: f32) -> u8 {
 
 /// The first move on the way from `from` to `to`: base, then lift, then
 /// head; at `to` already, look again (the current head preset).
-fn step_towards(from: RobotConf, to: RobotConf) -> Action {
+pub(crate) fn step_towards(from: RobotConf, to: RobotConf) -> Action {
     if from.waypoint != to.waypoint {
         Action::MoveBase(to.waypoint)
     } else if from.lift != to.lift {
