@@ -139,3 +139,22 @@ fn run_refuses_a_rollout_cutoff_outside_0_1() {
         assert!(e.contains("--rollout-cutoff must be in [0, 1)"), "{c}: {e}");
     }
 }
+
+#[test]
+fn run_refuses_a_cover_prior_without_its_rollout_or_with_a_bad_value() {
+    let base = [
+        "run",
+        "--scenario",
+        "hidden_1",
+        "--sims",
+        "10",
+        "--no-pictures",
+    ];
+    let e = refused(&[&base[..], &["--cover-prior", "10,50000"]].concat());
+    assert!(e.contains("--cover-prior needs --rollout cover"), "{e}");
+    for bad in ["10", "x,1", "10,inf", "-1,5"] {
+        let flag = format!("--cover-prior={bad}");
+        let e = refused(&[&base[..], &["--rollout", "cover", flag.as_str()]].concat());
+        assert!(e.contains("--cover-prior takes VISITS,VALUE"), "{bad}: {e}");
+    }
+}
