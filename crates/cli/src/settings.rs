@@ -119,8 +119,10 @@ pub struct SolverArgs {
     /// `declare_or_move`, `target_seeking`, `seek` (drive towards the view
     /// of the particle's target that sees the most cells still needed),
     /// `seek_detected` (`seek` for detected targets, the point cloud's
-    /// default) or `cover` (`seek_detected`, and for the guess the view
-    /// that shows the most guess-grid mass; measured no better).
+    /// default), `cover` (`seek_detected`, and for the guess the view
+    /// that shows the most guess-grid mass) or `seek_unblock`
+    /// (`seek_detected`, and for a guess no view shows the removal that
+    /// opens one); the last two measured no better.
     #[arg(long, value_parser = parse_rollout)]
     pub rollout: Option<search::RolloutPolicy>,
     /// `C_r`: a rollout stops once gamma^depth falls below it, depth counted
@@ -199,7 +201,7 @@ fn parse_cover_prior(s: &str) -> Result<(u32, f64), String> {
 
 fn parse_rollout(s: &str) -> Result<search::RolloutPolicy, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
-        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking, seek, seek_detected or cover")
+        format!("unknown rollout '{s}': expected random, declare_or_move, target_seeking, seek, seek_detected, cover or seek_unblock")
     })
 }
 

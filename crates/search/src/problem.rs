@@ -48,6 +48,12 @@ pub enum RolloutPolicy {
     /// does not find every guess within a few steps, so the views that
     /// clear the most grid mass are worth more than the others.
     Cover,
+    /// `Seek` when the particle's target is a detected object; for the
+    /// guess `DeclareOrMove`, but when every view of the particle's guess
+    /// is blocked by detected objects, the removal that opens one (the half
+    /// of `Seek` that does not flatten the guess's values: it acts only
+    /// where a random walk could never show the guess).
+    SeekUnblock,
 }
 
 /// A newly detected object, as the filter hands it to every particle.
@@ -733,7 +739,18 @@ impl Pomdp for ObjectSearch {
             RolloutPolicy::Cover if s.target == Target::Guess => self
                 .declare_if_possible(s, depth)
                 .unwrap_or_else(|| self.cover_move(s, legal, rng)),
-            RolloutPolicy::Seek | RolloutPolicy::SeekDetected | RolloutPolicy::Cover => {
+            RolloutPolicy::SeekUnblock if s.target == Target::Guess => {
+                self.declare_if_possible(s, depth).unwrap_or_else(|| {
+                    self.seeker()
+                        .unblock(s, rng)
+                        .filter(|a| legal.contains(a))
+                        .unwrap_or_else(|| self.random_move(legal, rng))
+                })
+            }
+            RolloutPolicy::Seek
+            | RolloutPolicy::SeekDetected
+            | RolloutPolicy::Cover
+            | RolloutPolicy::SeekUnblock => {
                 self.declare_if_possible(s, depth).unwrap_or_else(|| {
                     self.seeker()
                         .action(s, rng)
@@ -1435,6 +1452,88 @@ mod tests {
         assert_eq!(preferred(&s), vec![], "no goal");
         let none = share(&s, Action::MoveBase(goal.waypoint), &mut rng, &mut legal);
         assert!(none < 200, "{none} of 1000 without a goal");
+    }
+
+    /// The unblocking rollout removes (or drives to remove) an occluder for
+    /// a guess that no view shows past the detected objects, and otherwise
+    /// moves at random for the guess rather than seeking it.
+    #[test]
+    fn the_unblock_rollout_removes_what_hides_a_guess_and_nothing_else() {
+        let mut opened = None;
+        for name in [
+            "hidden_1",
+            "hidden_2",
+            "hidden_3",
+            "hidden_4",
+            "graspable_target",
+        ] {
+            let scene = Scene::builtin(name).unwrap();
+            let p = ObjectSearch::new(
+                &scene,
+                SearchParams::default(),
+                RolloutPolicy::SeekUnblock,
+                true,
+            )
+            .unwrap();
+            let others: Vec<_> = scene
+                .objects
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| i != scene.target)
+                .map(|(_, o)| new_object(&scene, &o.name))
+                .collect();
+            let mut s = with_objects(&p, &others);
+            s.target = Target::Guess;
+            s.guess_box = scene.objects[scene.target].obox;
+            // The cells some view shows past the objects are seen already:
+            // what the guess still needs, no view shows.
+            let shown = (0..p.sight.views.len()).fold(0u8, |m, c| {
+                m | p.sight.cells(
+                    c,
+                    &s.guess_box,
+                    &s.boxes[..s.n as usize],
+                    s.active_mask(),
+                    usize::MAX,
+                )
+            });
+            if shown == u8::MAX {
+                continue;
+            }
+            for c in 0..8 {
+                if shown & (1 << c) != 0 {
+                    s.guess.log_odds[c] = p.params.l_max;
+                }
+            }
+            let mut rng = Pcg64Mcg::seed_from_u64(9);
+            let mut legal = Vec::new();
+            p.actions(&s, 1, &mut legal);
+            let picks: Vec<Action> = (0..400)
+                .map(|_| p.rollout_action(&s, 1, &legal, &mut rng))
+                .collect();
+            let clearing = picks
+                .iter()
+                .filter(|a| matches!(a, Action::RemoveObject(_) | Action::MoveBase(_)))
+                .count();
+            if clearing > 250 {
+                opened = Some((name, p, s, clearing));
+                break;
+            }
+        }
+        let (name, p, mut s, clearing) =
+            opened.expect("some built-in target is hidden from every view by one removable object");
+        assert!(clearing > 250, "{name}: {clearing} of 400");
+        // The same guess with nothing detected in front of it: random moves.
+        s.n = 0;
+        let mut rng = Pcg64Mcg::seed_from_u64(9);
+        let mut legal = Vec::new();
+        p.actions(&s, 1, &mut legal);
+        let picks: std::collections::HashSet<_> = (0..200)
+            .map(|_| p.rollout_action(&s, 1, &legal, &mut rng))
+            .collect();
+        assert!(
+            picks.len() > 5,
+            "{name}: random moves in open view, got {picks:?}"
+        );
     }
 
     #[test]

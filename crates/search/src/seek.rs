@@ -197,6 +197,18 @@ impl Seeker<'_> {
     /// holds). `None` when the target cannot be seen even after one removal:
     /// the caller then moves at random.
     pub fn action<R: Rng + ?Sized>(&self, s: &SearchState, rng: &mut R) -> Option<Action> {
+        self.seek(s, true, rng)
+    }
+
+    /// The removal half of [`Self::action`] alone: `None` unless every
+    /// view of the particle's still-needed target cells is blocked, then the
+    /// occluder removal (or the approach to it) that opens one.
+    pub fn unblock<R: Rng + ?Sized>(&self, s: &SearchState, rng: &mut R) -> Option<Action> {
+        self.seek(s, false, rng)
+    }
+
+    /// [`Self::action`], driving to the best view only when `drive` is set.
+    fn seek<R: Rng + ?Sized>(&self, s: &SearchState, drive: bool, rng: &mut R) -> Option<Action> {
         if rng.random::<f32>() < EXPLORE {
             return None;
         }
@@ -205,13 +217,16 @@ impl Seeker<'_> {
             return None;
         }
         let n = s.n as usize;
-        let boxes = &s.boxes[..n];
-        let active = s.active_mask();
-        let views = self
-            .table
-            .views(self.sight, self.delivered, &tbox, boxes, active, skip);
+        let views = self.table.views(
+            self.sight,
+            self.delivered,
+            &tbox,
+            &s.boxes[..n],
+            s.active_mask(),
+            skip,
+        );
         if let Some(to) = best_view(&views, needed, self.dims, s.conf) {
-            return Some(step_towards(s.conf, to));
+            return drive.then(|| step_towards(s.conf, to));
         }
         self.open_a_view(s, &tbox, needed, skip)
     }
