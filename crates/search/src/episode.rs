@@ -939,12 +939,14 @@ impl<'s> Loop<'s> {
         }
         let here = self.problem.conf_index(self.known.conf);
         // The detected objects occlude too: a view across them shows the
-        // cells behind them no more than the real camera would.
+        // cells behind them no more than the real camera would. Each row
+        // already holds only cells the furniture lets through, hence the
+        // all-ones static mask.
         let boxes: Vec<OBox> = self.known.objects.iter().map(|k| k.obox).collect();
         let active = world::active_mask(self.known.objects.iter().map(|k| !k.removed));
         let all = vec![u64::MAX; self.grid.len().div_ceil(64)];
         let mut seen = Vec::new();
-        let visible: Vec<Vec<u32>> = self
+        let mass: Vec<f64> = self
             .cover_cells
             .iter()
             .zip(&self.problem.sight.views)
@@ -958,13 +960,15 @@ impl<'s> Loop<'s> {
                     active,
                     &mut seen,
                 );
-                seen.clone()
+                seen.iter()
+                    .map(|&i| self.grid.probability(i as usize))
+                    .sum()
             })
             .collect();
-        let goal = cover_goal(&visible, |i| self.grid.probability(i), here);
-        self.problem
-            .cover_goal
-            .store(goal, std::sync::atomic::Ordering::Relaxed);
+        self.problem.cover_goal.store(
+            cover_goal(&mass, here),
+            std::sync::atomic::Ordering::Relaxed,
+        );
     }
 
     fn belief_summary(&self) -> Vec<(String, f32)> {
@@ -984,15 +988,13 @@ impl<'s> Loop<'s> {
     }
 }
 
-/// The configuration whose cells (`cells[v]`) hold the most probability
-/// `p`, `here` among equals; [`crate::problem::NO_GOAL`] when none holds any.
-fn cover_goal(cells: &[Vec<u32>], p: impl Fn(usize) -> f64, here: usize) -> u32 {
-    cells
-        .iter()
+/// The configuration whose view holds the most probability (`mass[v]`),
+/// `here` among equals; [`crate::problem::NO_GOAL`] when none holds any.
+fn cover_goal(mass: &[f64], here: usize) -> u32 {
+    mass.iter()
         .enumerate()
-        .map(|(v, c)| (v, c.iter().map(|&i| p(i as usize)).sum::<f64>()))
-        .filter(|&(_, m)| m > 0.0)
-        .max_by(|a, b| a.1.total_cmp(&b.1).then((a.0 == here).cmp(&(b.0 == here))))
+        .filter(|&(_, &m)| m > 0.0)
+        .max_by(|a, b| a.1.total_cmp(b.1).then((a.0 == here).cmp(&(b.0 == here))))
         .map_or(crate::problem::NO_GOAL, |(v, _)| v as u32)
 }
 
@@ -1014,17 +1016,19 @@ fn cover_table(sight: &crate::problem::Sight, grid: &GuessGrid) -> Vec<Vec<u32>>
 mod tests {
     use super::*;
 
-    /// The cover goal is the view whose cells hold the most probability, the
-    /// robot's own among equals, and none where no view shows any.
+    /// The cover goal is the view that holds the most probability, the
+    /// robot's own among equals, and none where no view holds any.
     #[test]
     fn the_cover_goal_is_the_view_that_shows_most_guess_mass() {
-        let p = [0.1, 0.1, 0.5, 0.05, 0.05, 0.05, 0.0];
-        let cells = vec![vec![0, 1], vec![2], vec![3, 4, 5], vec![6]];
-        assert_eq!(cover_goal(&cells, |i| p[i], 0), 1);
-        let even = vec![vec![0], vec![1], vec![6]];
-        assert_eq!(cover_goal(&even, |i| p[i], 1), 1);
-        assert_eq!(cover_goal(&even, |i| p[i], 0), 0);
-        assert_eq!(cover_goal(&[vec![6]], |i| p[i], 0), crate::problem::NO_GOAL);
+        assert_eq!(cover_goal(&[0.2, 0.5, 0.15, 0.0], 0), 1);
+        assert_eq!(cover_goal(&[0.1, 0.1, 0.0], 1), 1);
+        assert_eq!(cover_goal(&[0.1, 0.1, 0.0], 0), 0);
+        assert_eq!(
+            cover_goal(&[0.1, 0.1, 0.0], 2),
+            1,
+            "the last of equals otherwise"
+        );
+        assert_eq!(cover_goal(&[0.0], 0), crate::problem::NO_GOAL);
     }
 
     /// On a built-in scene every configuration's row of the cover table holds
