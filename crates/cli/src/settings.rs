@@ -90,6 +90,12 @@ pub struct SolverArgs {
     /// false with the oracle)
     #[arg(long = "deliverable-cells", value_name = "BOOL")]
     pub deliverable_cells: Option<bool>,
+    /// Whether an object the robot has put away stays a candidate target of
+    /// the belief. It can be neither seen nor declared again, so particles
+    /// that make it the target plan nothing, and they outlast every view
+    /// (default false: dropped; true keeps them, as before)
+    #[arg(long = "removed-candidates", value_name = "BOOL")]
+    pub removed_candidates: Option<bool>,
     /// Likelihood ratio, real object against phantom, of a frame that misses
     /// an object from a view that should show at least 5 of its cells: each
     /// such miss multiplies the object's weight as the target by it, so that
@@ -101,9 +107,11 @@ pub struct SolverArgs {
     /// How a particle drawn afresh weighs each detected object as its
     /// target: `odds` (exp of the mean cell log-odds; the default),
     /// `sigmoid` (sigma of it, MODEL.md's first choice; the paper profile's)
-    /// `footprint` (odds times the object's share of the grid's area) or
+    /// `footprint` (odds times the object's share of the grid's area),
     /// `score` (the odds of the object's latest score, one piece of
-    /// evidence however many views)
+    /// evidence however many views) or `reports` (exp of the reports'
+    /// summed evidence, each report counted once for the whole object
+    /// however many of its cells it showed)
     #[arg(long = "target-weights", value_parser = parse_target_weights)]
     pub target_weights: Option<search::params::TargetWeights>,
     /// How a particle drawn afresh weighs the guess (the target not among
@@ -178,7 +186,7 @@ fn parse_guess_cells(s: &str) -> Result<search::episode::GuessCells, String> {
 
 fn parse_target_weights(s: &str) -> Result<search::params::TargetWeights, String> {
     serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
-        format!("unknown target weights '{s}': expected odds, sigmoid, footprint or score")
+        format!("unknown target weights '{s}': expected odds, sigmoid, footprint, score or reports")
     })
 }
 
@@ -239,6 +247,7 @@ pub fn episode_config(
         (s.correlated_scores, &mut cfg.params.correlated_scores),
         (s.delivered_views, &mut cfg.params.delivered_views),
         (s.deliverable_cells, &mut cfg.params.deliverable_cells),
+        (s.removed_candidates, &mut cfg.params.removed_candidates),
     ];
     for (flag, field) in flags {
         if let Some(b) = flag {

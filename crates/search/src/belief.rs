@@ -38,6 +38,11 @@ pub struct TrackedObject {
     #[serde(default)]
     pub decisiveness: f32,
     pub reports: u32,
+    /// The reports' summed evidence on the object as a whole: each one's
+    /// `logit(s)` clamped to `Delta`, the sum kept within the cells' range
+    /// ([`crate::params::TargetWeights::Reports`]).
+    #[serde(default)]
+    pub evidence: f32,
     /// Ceiling of the log-odds from the latest score ([`ObjState::ceiling`]).
     pub ceiling: u8,
     /// Real frames that missed it from a view the sight model says shows it
@@ -92,6 +97,7 @@ impl TrackedObject {
             // The latest score revises the object's evidence as a whole.
             *lo = lo.clamp(-p.l_max, top);
         }
+        self.evidence = (self.evidence + d).clamp(-p.l_max, top);
         self.decisiveness += (score.max(1.0 - score) - self.decisiveness) / self.reports as f32;
         self.obstacle = p.is_obstacle(&self.log_odds);
     }
@@ -123,17 +129,25 @@ impl TrackedObject {
     /// ([`crate::params::TargetWeights`]).
     /// `usable_area` is the guess grid's (m^2), for the footprint weights.
     pub fn target_weight(&self, p: &SearchParams, usable_area: f32) -> f32 {
-        if self.obstacle {
+        if !self.is_candidate(p) {
             0.0
         } else {
             let footprint = 4.0 * self.obox.half.x * self.obox.half.y / usable_area.max(1e-6);
             let missed = p.miss_likelihood.powi(self.misses.min(64) as i32);
             p.target_weights.of(
                 mean_extreme(&self.log_odds, 8, true),
+                self.evidence,
                 footprint.min(1.0),
                 self.last_score,
             ) * missed
         }
+    }
+
+    /// Whether the object may be the target of a particle: not ruled out
+    /// by its cells, and in the room unless
+    /// [`SearchParams::removed_candidates`] keeps removed ones.
+    pub fn is_candidate(&self, p: &SearchParams) -> bool {
+        !self.obstacle && (!self.removed || p.removed_candidates)
     }
 
     pub fn as_new_object(&self) -> NewObject {
@@ -242,7 +256,7 @@ impl SearchBelief {
             if s.has_guess && guess_contradicted(&s, cells_seen) {
                 place_guess(&mut s, grid, target_size, rng);
             }
-            if !target_consistent(&s, known) {
+            if !target_consistent(&s, known, &problem.params) {
                 continue;
             }
             self.particles.push(s);
@@ -306,10 +320,14 @@ fn overwrite_known(s: &mut SearchState, known: &Known, n: usize) {
     }
 }
 
-/// A particle's target must not be an object the real history ruled out.
-fn target_consistent(s: &SearchState, known: &Known) -> bool {
+/// A particle's target must be a candidate of the real history: not ruled
+/// out, and not put away ([`TrackedObject::is_candidate`]).
+fn target_consistent(s: &SearchState, known: &Known, p: &SearchParams) -> bool {
     match s.target {
-        Target::Object(i) => known.objects.get(i as usize).is_some_and(|k| !k.obstacle),
+        Target::Object(i) => known
+            .objects
+            .get(i as usize)
+            .is_some_and(|k| k.is_candidate(p)),
         Target::Guess | Target::Unknown => true,
     }
 }
@@ -364,7 +382,10 @@ pub fn fresh_particle<R: Rng + ?Sized>(
     // A scan of the grid per particle: only the footprint weights read it.
     let area = match problem.params.target_weights {
         TargetWeights::Footprint => grid.usable_area(),
-        TargetWeights::Odds | TargetWeights::Sigmoid | TargetWeights::Score => 1.0,
+        TargetWeights::Odds
+        | TargetWeights::Sigmoid
+        | TargetWeights::Score
+        | TargetWeights::Reports => 1.0,
     };
     let total: f32 = none_weight
         + known
@@ -459,6 +480,7 @@ mod tests {
             mean_score: 0.5,
             last_score: 0.5,
             decisiveness: 0.5,
+            evidence: 0.0,
             reports: 1,
             ceiling: u8::MAX,
             misses: 0,
@@ -649,6 +671,51 @@ mod tests {
         assert_eq!(b2.target_share(Target::Object(1)), 0.0);
     }
 
+    /// A particle whose target the robot has put away plans nothing and
+    /// outlasts every view: by default it is dropped and no fresh particle
+    /// draws that target; `removed_candidates` keeps both.
+    #[test]
+    fn a_removed_object_stops_being_a_target_unless_removed_candidates() {
+        let (scene, p, g, ts) = setup();
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        let mut known = Known::default();
+        known.objects.push(known_object(&scene, 0, 0.0));
+        known.objects.push(known_object(&scene, 1, 0.0));
+        let b = SearchBelief::initial(&p, &known, &g, ts, 2000, &mut rng);
+        let before = b.target_share(Target::Object(1));
+        assert!(before > 0.2, "{before}: weights 1, 1 and the guess's 1");
+        known.objects[1].removed = true;
+        let seen = vec![false; g.len()];
+        let keep = ObjectSearch::new(
+            &scene,
+            SearchParams {
+                removed_candidates: true,
+                ..SearchParams::default()
+            },
+            RolloutPolicy::Random,
+            true,
+        )
+        .unwrap();
+        for (problem, kept_share) in [(&p, false), (&keep, true)] {
+            let mut after = b.clone();
+            after.update(&b.particles, problem, &known, 2, &g, &seen, ts, &mut rng);
+            let survivors = after.particles.len() - after.reinvigorated;
+            let share = after.target_share(Target::Object(1));
+            if kept_share {
+                assert_eq!(survivors, b.particles.len());
+                assert!((share - before).abs() < 1e-6, "{share} against {before}");
+            } else {
+                let others = b
+                    .particles
+                    .iter()
+                    .filter(|s| s.target != Target::Object(1))
+                    .count();
+                assert_eq!(survivors, others);
+                assert_eq!(share, 0.0, "neither survivors nor fresh draws");
+            }
+        }
+    }
+
     /// graspable_target through the point cloud (seed 2): eight slivers of
     /// the wall and ceiling, each reported once at 0.05, held 0.6 of the
     /// belief against the mug seen view after view at 0.95 (0.3), and the
@@ -748,6 +815,43 @@ mod tests {
         assert_eq!(high.target_weight(&p, 1.0), SCORE_ODDS_RANGE.1);
         low.report(0.0, 0b1, &p);
         assert_eq!(low.target_weight(&p, 1.0), SCORE_ODDS_RANGE.0);
+    }
+
+    /// `Reports` counts each report once for the object as a whole: a look
+    /// at 4 of its cells moves its weight as far as a look at all 8, where
+    /// the odds of the cells' mean move it half as far.
+    #[test]
+    fn report_weights_count_each_report_once_whatever_cells_it_showed() {
+        let (scene, _, _, _) = setup();
+        let p = SearchParams {
+            target_weights: TargetWeights::Reports,
+            ..SearchParams::default()
+        };
+        let odds = SearchParams {
+            target_weights: TargetWeights::Odds,
+            ..p
+        };
+        let delta = p.delta();
+        let mut half = known_object(&scene, 0, 0.0);
+        half.report(0.2, 0x0f, &p);
+        let w = half.target_weight(&p, 1.0);
+        assert!((w - 0.25).abs() < 1e-3, "exp(-Delta) = 0.25, got {w}");
+        let w_odds = half.target_weight(&odds, 1.0);
+        assert!((w_odds - (-delta / 2.0).exp()).abs() < 1e-3, "{w_odds}");
+        let mut whole = known_object(&scene, 1, 0.0);
+        whole.report(0.2, 0xff, &p);
+        assert!((whole.target_weight(&p, 1.0) - w).abs() < 1e-6);
+        // Reports add up, within the cells' range; a confident score is
+        // clamped to Delta like a cell's step.
+        half.report(0.2, 0xf0, &p);
+        assert!((half.target_weight(&p, 1.0) - 0.0625).abs() < 1e-3);
+        let mut peek = known_object(&scene, 2, 0.0);
+        peek.report(0.96, 0b111, &p);
+        assert!((peek.target_weight(&p, 1.0) - delta.exp()).abs() < 1e-3);
+        for _ in 0..20 {
+            peek.report(0.96, 0b111, &p);
+        }
+        assert!(peek.evidence <= p.l_max, "{}", peek.evidence);
     }
 
     #[test]

@@ -824,6 +824,7 @@ impl<'s> Loop<'s> {
                         mean_score: 0.0,
                         last_score: 0.5,
                         decisiveness: 0.0,
+                        evidence: 0.0,
                         reports: 0,
                         ceiling: u8::MAX,
                         misses: 0,

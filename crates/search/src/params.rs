@@ -69,6 +69,21 @@ pub struct SearchParams {
     /// [`MIN_COUNTED_CELLS`] cells.
     #[serde(default)]
     pub deliverable_cells: bool,
+    /// Whether an object the robot has put away stays a candidate target
+    /// of the belief's particles. A removed object can be neither seen nor
+    /// declared, in the model and in the simulator, so a particle whose
+    /// target it is earns the same whatever the robot does next: it plans
+    /// nothing and only thins out the particles that do. Kept, such
+    /// particles also survive every later view (none can contradict them)
+    /// while those of the guess and of the objects still in view die off,
+    /// so a removed object seen once at a low score came to hold most of
+    /// the belief (hidden_3 seed 2: 0.26 when put away, 0.93 twenty steps
+    /// later, the robot wandering until step 50). Off (the default) drops
+    /// them: the belief plans for the worlds where the target can still be
+    /// found, and the declaring rule, which reads the object's own cells
+    /// and not the particles' shares, still guards every declare.
+    #[serde(default)]
+    pub removed_candidates: bool,
     /// Likelihood ratio, real object against phantom, of a miss: a real
     /// frame from a view that the sight model says shows at least
     /// [`crate::delivered::MISS_CELLS`] of a known object's cells, and no
@@ -164,6 +179,17 @@ pub enum TargetWeights {
     /// 0.95 weighs 19. An option: on the tuning scenes it does worse than
     /// the odds (docs/results.md, "What the gap to the oracle is made of").
     Score,
+    /// `exp(E)`, E the object's summed report evidence
+    /// ([`crate::belief::TrackedObject::evidence`]): each report's
+    /// `logit(s)`, clamped to `Delta` as on the cells, counted once for the
+    /// object as a whole however many of its cells the view showed. The
+    /// score is a verdict on the whole object (it is the target or not),
+    /// while `exp(L)` averages over all 8 cells, so a report on 4 of them
+    /// moves the odds by half its evidence and a partly hidden object
+    /// keeps its weight: 0.5 after one look at 0.2 where Bayes' rule with
+    /// the tree's `p_d` gives 0.25, and a target peeking out on 3 cells at
+    /// 0.96 weighs 1.7 where it should weigh 4.
+    Reports,
 }
 
 /// The odds a [`TargetWeights::Score`] weight is kept within (scores 0.02
@@ -172,11 +198,13 @@ pub const SCORE_ODDS_RANGE: (f32, f32) = (0.02 / 0.98, 0.98 / 0.02);
 
 impl TargetWeights {
     /// The weight of an object whose mean cell log-odds is `l`, whose
-    /// footprint is `footprint_share` of the grid's usable area and whose
-    /// latest score is `score`.
-    pub fn of(self, l: f32, footprint_share: f32, score: f32) -> f32 {
+    /// summed report evidence is `evidence`, whose footprint is
+    /// `footprint_share` of the grid's usable area and whose latest score
+    /// is `score`.
+    pub fn of(self, l: f32, evidence: f32, footprint_share: f32, score: f32) -> f32 {
         match self {
             Self::Odds => l.exp(),
+            Self::Reports => evidence.exp(),
             Self::Sigmoid => sigmoid(l),
             Self::Footprint => l.exp() * footprint_share,
             Self::Score => {
@@ -228,6 +256,7 @@ impl Default for SearchParams {
             correlated_scores: false,
             delivered_views: false,
             deliverable_cells: false,
+            removed_candidates: false,
             miss_likelihood: default_miss_likelihood(),
             target_weights: TargetWeights::Odds,
             guess_share: GuessShare::Unseen,

@@ -56,6 +56,7 @@ fn particle(p: &ObjectSearch, scene: &Scene) -> SearchState {
             mean_score: 0.5,
             last_score: 0.5,
             decisiveness: 0.5,
+            evidence: 0.0,
             reports: 1,
             ceiling: u8::MAX,
             misses: 0,
