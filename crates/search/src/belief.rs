@@ -423,8 +423,7 @@ mod tests {
 
     fn setup() -> (Scene, ObjectSearch, GuessGrid, [f32; 3]) {
         let scene = Scene::builtin("hidden_2").unwrap();
-        let p = ObjectSearch::new(&scene, SearchParams::default(), RolloutPolicy::Random, true)
-            .unwrap();
+        let p = with_params(&scene, SearchParams::default());
         let t = scene.target_size;
         let ts = [t.x, t.y, t.z];
         let g = GuessGrid::new(
@@ -458,13 +457,18 @@ mod tests {
         assert_eq!(k.movable_probability(), 0.0, "too large to grasp stays 0");
     }
 
+    /// The setup's problem with other parameters.
+    fn with_params(scene: &Scene, params: SearchParams) -> ObjectSearch {
+        ObjectSearch::new(scene, params, RolloutPolicy::Random, true).unwrap()
+    }
+
     /// The setup's problem with other target weights.
     fn weighing(scene: &Scene, w: TargetWeights) -> ObjectSearch {
         let params = SearchParams {
             target_weights: w,
             ..SearchParams::default()
         };
-        ObjectSearch::new(scene, params, RolloutPolicy::Random, true).unwrap()
+        with_params(scene, params)
     }
 
     fn known_object(scene: &Scene, i: usize, lo: f32) -> TrackedObject {
@@ -686,16 +690,13 @@ mod tests {
         assert!(before > 0.2, "{before}: weights 1, 1 and the guess's 1");
         known.objects[1].removed = true;
         let seen = vec![false; g.len()];
-        let keep = ObjectSearch::new(
+        let keep = with_params(
             &scene,
             SearchParams {
                 removed_candidates: true,
                 ..SearchParams::default()
             },
-            RolloutPolicy::Random,
-            true,
-        )
-        .unwrap();
+        );
         for (problem, kept_share) in [(&p, false), (&keep, true)] {
             let mut after = b.clone();
             after.update(&b.particles, problem, &known, 2, &g, &seen, ts, &mut rng);
