@@ -89,6 +89,40 @@ fn a_view_prints_its_reports_beside_the_truth_with_the_overrides() {
     assert!(e.contains("--score-ema"), "{e}");
 }
 
+/// large_room's cup behind the picture frame shows 25 fused points from
+/// waypoint 5: too few for a cluster, enough for a target-coloured peek.
+#[test]
+fn a_target_peeking_past_the_object_in_front_is_reported_unless_peeks_are_off() {
+    let cup_scores = |extra: &[&str]| -> Vec<f64> {
+        let dir = tmp("eval-view-peek");
+        let d = dir.to_str().unwrap().to_string();
+        let mut argv = vec![
+            "eval",
+            "view",
+            "--scene",
+            "large_room",
+            "--view",
+            "5,4,0",
+            "--out",
+            &d,
+        ];
+        argv.extend_from_slice(extra);
+        ok(&argv);
+        let (_, j) = report(&dir, "view", "--view 5,4,0");
+        j["reports"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["truth"] == "cup_t")
+            .map(|r| r["score"].as_f64().unwrap())
+            .collect()
+    };
+    let on = cup_scores(&[]);
+    assert_eq!(on.len(), 1, "{on:?}");
+    assert!(on[0] > 0.9, "{on:?}");
+    assert!(cup_scores(&["--peek-min-cluster", "30"]).is_empty());
+}
+
 #[test]
 fn bad_views_scenes_and_resolutions_are_named() {
     for v in ["2,4", "2,4,x", "99,0,0"] {

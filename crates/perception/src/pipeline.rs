@@ -498,6 +498,17 @@ impl Pipeline {
         Ok(out)
     }
 
+    /// Whether a component too small for a cluster looks like the target:
+    /// its colours' similarity with the target's reference views at least
+    /// the backprojection's `min_similarity` (the bar a split-off target
+    /// candidate must pass). Without a target, nothing does.
+    fn is_target_coloured(&self, fused: &FrameCloud, members: &[usize]) -> bool {
+        self.target_hist.as_ref().is_some_and(|t| {
+            ColorHistogram::from_colors(members.iter().map(|&i| &fused.colors[i])).similarity(t)
+                >= self.cfg.backprojection.min_similarity
+        })
+    }
+
     /// Whether most of a cluster's points lie on a mapped surface (plane
     /// distance, see [`PipelineConfig::fragment_share`]).
     fn is_map_fragment(&self, pts: &[Point3<f32>], members: &[usize]) -> bool {

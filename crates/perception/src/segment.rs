@@ -11,8 +11,14 @@ pub struct ClusterConfig {
     /// Neighbour radius (m); about 2 voxel sizes. 1.8 cm on rendered frames:
     /// 2.5 cm merged a cup standing 2 cm behind two bottles into them (hidden_4).
     pub radius: f32,
-    /// Clusters with fewer points are noise and dropped.
+    /// Clusters with fewer points are noise and dropped ...
     pub min_size: usize,
+    /// ... unless they hold at least this many and look like the target
+    /// ([`euclidean_clusters_and_peeks`]'s second list; the pipeline keeps
+    /// those whose colours match the target's): a target peeking out past
+    /// the object in front of it shows a sliver of 15-25 fused points from
+    /// the views that see it at all. `min_size` or more: off.
+    pub peek_min_size: usize,
     /// Clusters with more points are not objects (unmapped structure) and dropped.
     pub max_size: usize,
     /// A cluster below `min_size` with a point within this of a cluster of at
@@ -27,11 +33,15 @@ impl Default for ClusterConfig {
         Self {
             radius: 0.018,
             min_size: 30,
+            peek_min_size: 15,
             max_size: 60_000,
             attach_radius: 0.022,
         }
     }
 }
+
+/// Point index lists, one per cluster (or peek).
+pub type IndexLists = Vec<Vec<usize>>;
 
 /// Algorithm 7, line 4: index lists of the clusters of `points`, in order of
 /// their lowest point index (deterministic). `index` must index `points`.
@@ -40,6 +50,21 @@ pub fn euclidean_clusters(
     index: &PointIndex,
     cfg: &ClusterConfig,
 ) -> Result<Vec<Vec<usize>>, PerceptionError> {
+    let off = ClusterConfig {
+        peek_min_size: cfg.min_size,
+        ..cfg.clone()
+    };
+    Ok(euclidean_clusters_and_peeks(points, index, &off)?.0)
+}
+
+/// [`euclidean_clusters`], and beside them the components too small for a
+/// cluster that hold at least `peek_min_size` points and joined none
+/// (candidates for a target seen in part), in the same order.
+pub fn euclidean_clusters_and_peeks(
+    points: &[Point3<f32>],
+    index: &PointIndex,
+    cfg: &ClusterConfig,
+) -> Result<(IndexLists, IndexLists), PerceptionError> {
     if index.len() != points.len() {
         return Err(PerceptionError::InvalidConfig(
             "index does not match the cloud".into(),
@@ -100,16 +125,22 @@ pub fn euclidean_clusters(
             }
         }
     }
-    let mut clusters: Vec<Vec<usize>> = comps
-        .into_iter()
-        .filter(|c| (cfg.min_size..=cfg.max_size).contains(&c.len()))
-        .map(|mut c| {
-            c.sort_unstable();
-            c
-        })
-        .collect();
-    clusters.sort_by_key(|c| c[0]);
-    Ok(clusters)
+    let (mut clusters, mut peeks) = (Vec::new(), Vec::new());
+    for mut c in comps {
+        let n = c.len();
+        let list = if n >= cfg.min_size.max(1) && n <= cfg.max_size {
+            &mut clusters
+        } else if n >= cfg.peek_min_size.max(1) && n < cfg.min_size {
+            &mut peeks
+        } else {
+            continue;
+        };
+        c.sort_unstable();
+        list.push(c);
+    }
+    clusters.sort_by_key(|c: &Vec<usize>| c[0]);
+    peeks.sort_by_key(|c: &Vec<usize>| c[0]);
+    Ok((clusters, peeks))
 }
 
 #[cfg(test)]
@@ -149,6 +180,7 @@ mod tests {
             &ClusterConfig {
                 radius: 0.02,
                 min_size: 10,
+                peek_min_size: 10,
                 max_size: 100_000,
                 attach_radius: 0.0,
             },
@@ -157,6 +189,39 @@ mod tests {
         assert_eq!(cl.len(), 3);
         let got: Vec<usize> = cl.iter().map(|c| c.len()).collect();
         assert_eq!(got, sizes);
+    }
+
+    #[test]
+    fn components_between_the_peek_floor_and_the_cluster_floor_are_peeks() {
+        // a 40-point row, a 20-point row and a 5-point row, far apart
+        let row =
+            |x0: f32, n: usize| (0..n).map(move |i| Point3::new(x0 + 0.01 * i as f32, 0.0, 0.0));
+        let pts: Vec<Point3<f32>> = row(0.0, 40)
+            .chain(row(2.0, 20))
+            .chain(row(4.0, 5))
+            .collect();
+        let idx = PointIndex::new(&pts).unwrap();
+        let cfg = ClusterConfig {
+            radius: 0.015,
+            min_size: 30,
+            peek_min_size: 15,
+            max_size: 1000,
+            attach_radius: 0.0,
+        };
+        let (cl, peeks) = euclidean_clusters_and_peeks(&pts, &idx, &cfg).unwrap();
+        assert_eq!(cl.iter().map(Vec::len).collect::<Vec<_>>(), [40]);
+        assert_eq!(peeks, [(40..60).collect::<Vec<usize>>()]);
+        assert_eq!(euclidean_clusters(&pts, &idx, &cfg).unwrap(), cl);
+        let off = ClusterConfig {
+            peek_min_size: 30,
+            ..cfg
+        };
+        assert!(
+            euclidean_clusters_and_peeks(&pts, &idx, &off)
+                .unwrap()
+                .1
+                .is_empty()
+        );
     }
 
     #[test]
@@ -170,6 +235,7 @@ mod tests {
             &ClusterConfig {
                 radius: 0.02,
                 min_size: 10,
+                peek_min_size: 10,
                 max_size: 1000,
                 attach_radius: 0.0,
             },

@@ -40,6 +40,9 @@ pub struct PipelineOverrides {
     /// Clusters with fewer points are noise and dropped: `cluster.min_size`.
     #[arg(long)]
     pub min_cluster: Option<usize>,
+    /// Smaller components with at least this many points are kept when target-coloured (`min-cluster` or more: off): `cluster.peek_min_size`.
+    #[arg(long)]
+    pub peek_min_cluster: Option<usize>,
     /// Points of the frame inside an object's box for it to count as seen: `min_frame_points`.
     #[arg(long)]
     pub min_frame_points: Option<usize>,
@@ -116,6 +119,7 @@ impl PipelineOverrides {
             cluster_radius: self.cluster_radius.or(other.cluster_radius),
             attach_radius: self.attach_radius.or(other.attach_radius),
             min_cluster: self.min_cluster.or(other.min_cluster),
+            peek_min_cluster: self.peek_min_cluster.or(other.peek_min_cluster),
             min_frame_points: self.min_frame_points.or(other.min_frame_points),
             absent_cells: self.absent_cells.or(other.absent_cells),
             cell_points: self.cell_points.or(other.cell_points),
@@ -193,6 +197,9 @@ impl PipelineOverrides {
         if let Some(v) = self.min_cluster {
             cfg.cluster.min_size = v;
         }
+        if let Some(v) = self.peek_min_cluster {
+            cfg.cluster.peek_min_size = v;
+        }
         if let Some(v) = self.min_frame_points {
             cfg.min_frame_points = v;
         }
@@ -235,6 +242,7 @@ impl PipelineOverrides {
         put("cluster_radius", self.cluster_radius.map(|v| json!(v)));
         put("attach_radius", self.attach_radius.map(|v| json!(v)));
         put("min_cluster", self.min_cluster.map(|v| json!(v)));
+        put("peek_min_cluster", self.peek_min_cluster.map(|v| json!(v)));
         put("min_frame_points", self.min_frame_points.map(|v| json!(v)));
         put("absent_cells", self.absent_cells.map(|v| json!(v)));
         put("cell_points", self.cell_points.map(|v| json!(v)));

@@ -18,7 +18,7 @@ use crate::freespace::depth_seen_cells;
 use crate::grasp::{BasePose, Obstacles, estimate_move_ability};
 use crate::icp::IcpResult;
 use crate::obb::{complete_to_size, fit_obox};
-use crate::segment::euclidean_clusters;
+use crate::segment::euclidean_clusters_and_peeks;
 use crate::{ObjectReport, Observation, PerceptionError, PointIndex};
 
 /// Line 1's output: the frame under the corrected pose.
@@ -191,14 +191,26 @@ impl Pipeline {
     /// Algorithm 7, line 4: Euclidean clusters of the fused cloud, less the
     /// map's leftover fragments, with the target split off the clusters it
     /// merged into ([`Pipeline::split_targets`]) and each cluster's far shell
-    /// left out ([`Pipeline::drop_far_shells`]).
+    /// left out ([`Pipeline::drop_far_shells`]); after them the target-coloured
+    /// components too small for a cluster (`ClusterConfig::peek_min_size`):
+    /// the oracle reports a target that peeks out on 2 cells (large_room's
+    /// cup over the picture frame), the 30-point floor dropped it.
     pub(super) fn segment(&self, fused: &Fused) -> Result<Segments, PerceptionError> {
         let points = &fused.cloud.points;
         let index = PointIndex::new(points)?;
-        let mut clusters = euclidean_clusters(points, &index, &self.cfg.cluster)?;
+        let (mut clusters, mut peeks) =
+            euclidean_clusters_and_peeks(points, &index, &self.cfg.cluster)?;
         clusters.retain(|m| !self.is_map_fragment(points, m));
+        peeks.retain(|m| {
+            self.is_target_coloured(&fused.cloud, m) && !self.is_map_fragment(points, m)
+        });
         let clusters = self.split_targets(&fused.cloud, clusters)?;
-        let (clusters, shells) = self.drop_far_shells(clusters, &fused.ranges);
+        let (mut clusters, mut shells) =
+            self.drop_far_shells(clusters, &fused.ranges, self.cfg.cluster.min_size);
+        let (peeks, peek_shells) =
+            self.drop_far_shells(peeks, &fused.ranges, self.cfg.cluster.peek_min_size);
+        clusters.extend(peeks);
+        shells.extend(peek_shells);
         let mut labels = vec![usize::MAX; points.len()];
         for (c, (members, shell)) in clusters.iter().zip(&shells).enumerate() {
             members.iter().chain(shell).for_each(|&i| labels[i] = c);
@@ -214,11 +226,12 @@ impl Pipeline {
     /// its voxels seen only from much farther away (a noisy shell, 2 sigma =
     /// 5 cm at 4 m) are left out of its box (they keep the cluster's label:
     /// the grasp check must not take them for another object's points).
-    /// Returns the clusters that keep enough points, and their shells.
+    /// Returns the clusters that keep `floor` points or more, and their shells.
     fn drop_far_shells(
         &self,
         clusters: Vec<Vec<usize>>,
         ranges: &[f32],
+        floor: usize,
     ) -> (Vec<Vec<usize>>, Vec<Vec<usize>>) {
         let mut shells: Vec<Vec<usize>> = Vec::with_capacity(clusters.len());
         let mut kept_clusters = Vec::with_capacity(clusters.len());
@@ -235,7 +248,7 @@ impl Pipeline {
                     k
                 });
             }
-            if m.len() >= self.cfg.cluster.min_size {
+            if m.len() >= floor {
                 kept_clusters.push(m);
                 shells.push(shell);
             }
