@@ -104,6 +104,13 @@ pub struct SolverArgs {
     /// scenes, docs/results.md)
     #[arg(long = "miss-likelihood", value_name = "RATIO")]
     pub miss_likelihood: Option<f32>,
+    /// The farthest depth perception uses, and the planner's camera range
+    /// with it, in metres (default 0: the scene camera's far plane; 3.46 is
+    /// where one standard deviation of the simulated depth noise reaches
+    /// the point cloud's clustering radius; measured no better on the
+    /// tuning scenes, docs/results.md)
+    #[arg(long = "sensor-range", value_name = "M")]
+    pub sensor_range: Option<f32>,
     /// How a particle drawn afresh weighs each detected object as its
     /// target: `odds` (exp of the mean cell log-odds; the default),
     /// `sigmoid` (sigma of it, MODEL.md's first choice; the paper profile's)
@@ -256,6 +263,14 @@ pub fn episode_config(
     }
     if let Some(m) = s.miss_likelihood {
         cfg.params.miss_likelihood = m;
+    }
+    if let Some(r) = s.sensor_range {
+        let near = scene.robot.camera.near;
+        anyhow::ensure!(
+            r == 0.0 || (r.is_finite() && r > near),
+            "--sensor-range must be 0 (the camera's far plane) or beyond the camera's near plane ({near} m), got {r}"
+        );
+        cfg.params.sensor_range = (r > 0.0).then_some(r);
     }
     search::params::check_limits(&cfg, scene)
         .map_err(|e| anyhow::anyhow!("invalid settings for scene {}: {e}", scene.name))?;

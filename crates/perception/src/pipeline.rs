@@ -126,6 +126,15 @@ pub struct PipelineConfig {
     pub match_completed: bool,
 }
 
+impl PipelineConfig {
+    /// The range (m) at which one standard deviation of the depth noise,
+    /// `map_noise_k / 3 r^2`, reaches the clustering radius: beyond it the
+    /// noise alone splits and bridges clusters.
+    pub fn reliable_range(&self) -> f32 {
+        (self.cluster.radius / (self.map_noise_k / 3.0)).sqrt()
+    }
+}
+
 impl Default for PipelineConfig {
     fn default() -> Self {
         Self {

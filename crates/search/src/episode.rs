@@ -463,6 +463,30 @@ struct Loop<'s> {
     dropped_objects: usize,
 }
 
+/// `scene` with its camera's far plane at most `range` (m): the planner's
+/// sight model and guess grid then see no farther than perception does
+/// ([`crate::SearchParams::sensor_range`]).
+pub fn within_range(scene: &Scene, range: f32) -> Scene {
+    let mut s = scene.clone();
+    s.robot.camera.far = s.robot.camera.far.min(range);
+    s
+}
+
+/// Cuts the frame's depth at `range` (m): returns beyond it become no
+/// return, as from a camera whose far plane is there.
+fn cut_depth(frame: &mut SensorFrame, range: Option<f32>) {
+    let (Some(r), Some(f)) = (range, frame.rgbd.as_mut()) else {
+        return;
+    };
+    if f.intrinsics.far > r {
+        f.intrinsics.far = r;
+        f.depth
+            .iter_mut()
+            .filter(|d| **d > r)
+            .for_each(|d| *d = 0.0);
+    }
+}
+
 /// Runs one episode. Errors before the first step come back as `Err`; an
 /// error later (robot or perception) ends the episode with the steps taken
 /// so far and the error recorded in the log.
@@ -473,6 +497,8 @@ pub fn run_episode(
     perceiver: &mut dyn Perceiver,
     observer: &mut dyn FnMut(&StepView),
 ) -> Result<EpisodeLog, EpisodeError> {
+    let ranged = cfg.params.sensor_range.map(|r| within_range(scene, r));
+    let scene = ranged.as_ref().unwrap_or(scene);
     let mut lp = Loop::new(scene, cfg.clone())?;
     let mut log = EpisodeLog {
         scene: scene.name.clone(),
@@ -487,7 +513,8 @@ pub fn run_episode(
         error: None,
         objects_detected: 0,
     };
-    let frame = robot.sense()?;
+    let mut frame = robot.sense()?;
+    cut_depth(&mut frame, cfg.params.sensor_range);
     let obs = perceiver.perceive(&frame)?;
     lp.integrate(&obs, None);
     lp.belief = SearchBelief::initial(
@@ -592,6 +619,7 @@ impl<'s> Loop<'s> {
             .planner
             .plan(&self.belief.particles, self.cfg.budget(), &mut self.rng)?;
         let mut executed = self.execute(robot, plan.action, log)?;
+        cut_depth(&mut executed.frame, self.cfg.params.sensor_range);
         let n_before = self.known.objects.len();
         let (obs, real_key) = self.perceive(perceiver, &executed.frame, n_before)?;
         if executed.done {
@@ -1016,6 +1044,40 @@ fn cover_table(sight: &crate::problem::Sight, grid: &GuessGrid) -> Vec<Vec<u32>>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// With a sensor range the frame's depth stops there, and the planner's
+    /// camera with it; without one nothing changes.
+    #[test]
+    fn the_sensor_range_cuts_the_frames_depth_and_the_planners_far_plane() {
+        let scene = Scene::builtin("hidden_1").unwrap();
+        let mut robot = crate::sim::SimRobot::new(
+            scene.clone(),
+            crate::sim::LocalizationNoise::default(),
+            true,
+            1,
+        );
+        let frame = robot.sense().unwrap();
+        let depth = |f: &SensorFrame| f.rgbd.as_ref().unwrap().depth.clone();
+        let raw = depth(&frame);
+        assert!(
+            raw.iter().any(|&d| d > 3.0),
+            "hidden_1's start sees past 3 m"
+        );
+        let mut same = frame.clone();
+        cut_depth(&mut same, None);
+        assert_eq!(depth(&same), raw);
+        let mut cut = frame.clone();
+        cut_depth(&mut cut, Some(3.0));
+        assert_eq!(cut.rgbd.as_ref().unwrap().intrinsics.far, 3.0);
+        for (c, r) in depth(&cut).iter().zip(&raw) {
+            assert_eq!(*c, if *r > 3.0 { 0.0 } else { *r });
+        }
+        assert_eq!(within_range(&scene, 3.0).robot.camera.far, 3.0);
+        assert_eq!(
+            within_range(&scene, 9.0).robot.camera.far,
+            scene.robot.camera.far
+        );
+    }
 
     /// The cover goal is the view that holds the most probability, the
     /// robot's own among equals, and none where no view holds any.

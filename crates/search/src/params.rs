@@ -84,6 +84,13 @@ pub struct SearchParams {
     /// and not the particles' shares, still guards every declare.
     #[serde(default)]
     pub removed_candidates: bool,
+    /// The farthest depth perception uses and the planner's camera range
+    /// with it (m; `None`: the scene camera's `far`): the episode cuts each
+    /// frame's depth there and plans with that far plane, so that the tree
+    /// expects to see only what the pipeline can segment
+    /// (`--sensor-range`; off by default, see [`crate::pointcloud::sensor_range`]).
+    #[serde(default)]
+    pub sensor_range: Option<f32>,
     /// Likelihood ratio, real object against phantom, of a miss: a real
     /// frame from a view that the sight model says shows at least
     /// [`crate::delivered::MISS_CELLS`] of a known object's cells, and no
@@ -257,6 +264,7 @@ impl Default for SearchParams {
             delivered_views: false,
             deliverable_cells: false,
             removed_candidates: false,
+            sensor_range: None,
             miss_likelihood: default_miss_likelihood(),
             target_weights: TargetWeights::Odds,
             guess_share: GuessShare::Unseen,
@@ -280,6 +288,8 @@ pub enum ParamsError {
     MinCellsSeen(u32),
     #[error("miss_likelihood must be in (0, 1] (1 ignores misses), got {0}")]
     MissLikelihood(f32),
+    #[error("sensor_range must be a positive number of metres, got {0}")]
+    SensorRange(f32),
 }
 
 impl SearchParams {
@@ -321,6 +331,9 @@ impl SearchParams {
         }
         if !(self.miss_likelihood > 0.0 && self.miss_likelihood <= 1.0) {
             return Err(ParamsError::MissLikelihood(self.miss_likelihood));
+        }
+        if let Some(r) = self.sensor_range.filter(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(ParamsError::SensorRange(r));
         }
         Ok(())
     }

@@ -34,6 +34,20 @@ pub const DELIVERED_VIEWS: bool = true;
 /// some view still delivers.
 pub const DELIVERABLE_CELLS: bool = true;
 
+/// A [`crate::SearchParams::sensor_range`] for this perception (an option,
+/// `--sensor-range`; off by default): where one standard deviation of the
+/// depth noise reaches the clustering radius
+/// ([`PipelineConfig::reliable_range`], 3.46 m). Farther out, noise splits
+/// one object into several clusters and bridges neighbours: large_room's
+/// bowl seen from 4 m came out as three tracks that, reported once at 0.05
+/// and never matched again, held a sixth of the belief each for the rest
+/// of the episode. On the held-out tuning scenes the cut did no better
+/// and declared wrongly more often (docs/results.md, "What the gap to the
+/// oracle is made of").
+pub fn sensor_range() -> f32 {
+    PipelineConfig::default().reliable_range()
+}
+
 /// The planner's sensor model for a perception, in one place for every
 /// command (`run`, `experiment`, the eval harness); flags override it after.
 /// With this pipeline: [`MIN_CELLS_SEEN`], [`CORRELATED_SCORES`],
@@ -207,5 +221,23 @@ impl Perceiver for PointCloudPerception {
 
     fn name(&self) -> &'static str {
         "pointcloud"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The range depth noise allows is the clustering radius over the noise's
+    /// standard deviation per squared metre; neither perception cuts by default.
+    #[test]
+    fn the_noise_limited_range_is_derived_and_off_by_default() {
+        let r = sensor_range();
+        assert!((r - (0.018f32 / 0.0015).sqrt()).abs() < 1e-4, "{r}");
+        let mut p = crate::SearchParams::default();
+        for pointcloud in [true, false] {
+            apply_sensor_model(&mut p, pointcloud);
+            assert_eq!(p.sensor_range, None);
+        }
     }
 }
