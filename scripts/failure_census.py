@@ -27,6 +27,7 @@ import json
 import os
 import re
 import subprocess
+import tempfile
 import sys
 import tomllib
 
@@ -50,7 +51,9 @@ def replay(binary, trial):
            "--as-run", "--sims", str(trial["sims"] or 2000)]
     if trial.get("perception") == "oracle":
         cmd.append("--oracle")
-    out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    # A folder of its own: one under reports/eval may be cleaned away mid-run.
+    with tempfile.TemporaryDirectory(prefix="census-") as folder:
+        out = subprocess.run(cmd + ["--out", folder], capture_output=True, text=True, check=False)
     if out.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {out.returncode}\n{out.stderr}")
     return out.stdout
