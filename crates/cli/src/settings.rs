@@ -108,7 +108,7 @@ pub struct SolverArgs {
     /// with it, in metres (default 0: the scene camera's far plane; 3.46 is
     /// where one standard deviation of the simulated depth noise reaches
     /// the point cloud's clustering radius; measured no better on the
-    /// tuning scenes, docs/results.md)
+    /// tuning scenes and worse on the built-in ones, docs/results.md)
     #[arg(long = "sensor-range", value_name = "M")]
     pub sensor_range: Option<f32>,
     /// How a particle drawn afresh weighs each detected object as its

@@ -42,8 +42,9 @@ pub const DELIVERABLE_CELLS: bool = true;
 /// bowl seen from 4 m came out as three tracks that, reported once at 0.05
 /// and never matched again, held a sixth of the belief each for the rest
 /// of the episode. On the held-out tuning scenes the cut did no better
-/// and declared wrongly more often (docs/results.md, "What the gap to the
-/// oracle is made of").
+/// and declared wrongly more often, and on the built-in ones it lost 5
+/// points (a start that sees the target's shelf from 4 m no longer does;
+/// docs/results.md, "Point cloud against the oracle").
 pub fn sensor_range() -> f32 {
     PipelineConfig::default().reliable_range()
 }
