@@ -188,7 +188,7 @@ fn largest_component(
 }
 
 /// Colour similarity of the points `idx` with the target's histogram.
-fn similarity(colors: &[[u8; 3]], idx: &[usize], target: &ColorHistogram) -> f32 {
+pub(crate) fn similarity(colors: &[[u8; 3]], idx: &[usize], target: &ColorHistogram) -> f32 {
     ColorHistogram::from_colors(idx.iter().map(|&i| &colors[i])).similarity(target)
 }
 

@@ -20,7 +20,7 @@ use world::RgbdFrame;
 
 use crate::appearance::{ColorHistogram, ReferenceView};
 use crate::association::{AssociationConfig, ObjectTracker};
-use crate::backproject::{BackprojectionConfig, TargetModel, split_target};
+use crate::backproject::{BackprojectionConfig, TargetModel, similarity, split_target};
 use crate::cloud::FrameCloud;
 use crate::detector::{
     DetectorConfig, PixelRect, SemanticScorer, SiftMatcher, SizeColorScorer, TargetClass,
@@ -513,8 +513,7 @@ impl Pipeline {
     /// candidate must pass). Without a target, nothing does.
     fn is_target_coloured(&self, fused: &FrameCloud, members: &[usize]) -> bool {
         self.target_hist.as_ref().is_some_and(|t| {
-            ColorHistogram::from_colors(members.iter().map(|&i| &fused.colors[i])).similarity(t)
-                >= self.cfg.backprojection.min_similarity
+            similarity(&fused.colors, members, t) >= self.cfg.backprojection.min_similarity
         })
     }
 

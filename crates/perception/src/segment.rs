@@ -49,7 +49,7 @@ pub fn euclidean_clusters(
     points: &[Point3<f32>],
     index: &PointIndex,
     cfg: &ClusterConfig,
-) -> Result<Vec<Vec<usize>>, PerceptionError> {
+) -> Result<IndexLists, PerceptionError> {
     let off = ClusterConfig {
         peek_min_size: cfg.min_size,
         ..cfg.clone()
