@@ -96,6 +96,11 @@ pub struct SolverArgs {
     /// (default false: dropped; true keeps them, as before)
     #[arg(long = "removed-candidates", value_name = "BOOL")]
     pub removed_candidates: Option<bool>,
+    /// Whether the guess grid counts a cell as seen only where the frame's
+    /// depth image shows nothing in front of it (point cloud only: the
+    /// oracle's frames carry no depth; default false)
+    #[arg(long = "grid-depth-test", value_name = "BOOL")]
+    pub grid_depth_test: Option<bool>,
     /// Likelihood ratio, real object against phantom, of a frame that misses
     /// an object from a view that should show at least 5 of its cells: each
     /// such miss multiplies the object's weight as the target by it, so that
@@ -255,6 +260,7 @@ pub fn episode_config(
         (s.delivered_views, &mut cfg.params.delivered_views),
         (s.deliverable_cells, &mut cfg.params.deliverable_cells),
         (s.removed_candidates, &mut cfg.params.removed_candidates),
+        (s.grid_depth_test, &mut cfg.params.grid_depth_test),
     ];
     for (flag, field) in flags {
         if let Some(b) = flag {

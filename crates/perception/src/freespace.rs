@@ -104,7 +104,7 @@ pub fn depth_seen_cells(
 /// Outside the image or depth range, or without a return, it says nothing
 /// against (true): callers ask it of points a geometric model already
 /// predicts seen.
-fn depth_sees(
+pub fn depth_sees(
     depth: &[f32],
     k: &Intrinsics,
     world_to_cam: &Isometry3<f32>,

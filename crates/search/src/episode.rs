@@ -487,6 +487,33 @@ fn cut_depth(frame: &mut SensorFrame, range: Option<f32>) {
     }
 }
 
+/// Keeps the grid cells whose aim point `frame`'s depth image shows nothing
+/// in front of, from the corrected camera pose `camera`: the test
+/// perception applies to known objects' boxes (the return nearer than the
+/// point by more than three sigma of the depth noise, `map_noise_k z^2`, at
+/// least `absent_tolerance`). [`SearchParams::grid_depth_test`].
+fn retain_depth_seen(
+    cells: &mut Vec<u32>,
+    grid: &SurfaceGrid,
+    frame: &world::RgbdFrame,
+    camera: &nalgebra::Isometry3<f32>,
+) {
+    let pc = perception::PipelineConfig::default();
+    let world_to_cam = camera.inverse();
+    cells.retain(|&c| {
+        grid.aim(c as usize).is_none_or(|[x, y, z]| {
+            perception::freespace::depth_sees(
+                &frame.depth,
+                &frame.intrinsics,
+                &world_to_cam,
+                &nalgebra::Point3::new(x, y, z),
+                pc.map_noise_k,
+                pc.absent_tolerance,
+            )
+        })
+    });
+}
+
 /// Runs one episode. Errors before the first step come back as `Err`; an
 /// error later (robot or perception) ends the episode with the steps taken
 /// so far and the error recorded in the log.
@@ -516,7 +543,7 @@ pub fn run_episode(
     let mut frame = robot.sense()?;
     cut_depth(&mut frame, cfg.params.sensor_range);
     let obs = perceiver.perceive(&frame)?;
-    lp.integrate(&obs, None);
+    lp.integrate(&obs, frame.rgbd.as_ref(), None);
     lp.belief = SearchBelief::initial(
         &lp.problem,
         &lp.known,
@@ -696,7 +723,7 @@ impl<'s> Loop<'s> {
         n_before: usize,
     ) -> Result<(Observation, ObsKey), EpisodeError> {
         let obs = perceiver.perceive(frame)?;
-        let real_key = self.integrate(&obs, Some(n_before));
+        let real_key = self.integrate(&obs, frame.rgbd.as_ref(), Some(n_before));
         Ok((obs, real_key))
     }
 
@@ -827,7 +854,14 @@ impl<'s> Loop<'s> {
     /// Folds one real observation into the known state and the guess grid.
     /// Returns the coarse key of the objects known before it (`n_before`),
     /// the part of the observation the old tree could have predicted.
-    fn integrate(&mut self, obs: &Observation, n_before: Option<usize>) -> ObsKey {
+    /// `frame` is the observation's RGB-D frame, when the robot sent one
+    /// ([`SearchParams::grid_depth_test`]).
+    fn integrate(
+        &mut self,
+        obs: &Observation,
+        frame: Option<&world::RgbdFrame>,
+        n_before: Option<usize>,
+    ) -> ObsKey {
         let p = self.cfg.params;
         let mut key = ObsKey::default();
         let mut seen_boxes: Vec<(OBox, bool)> = Vec::new();
@@ -899,7 +933,8 @@ impl<'s> Loop<'s> {
             }
         }
         self.record_delivered(&delivered);
-        self.update_grid(&obs.camera_pose, &seen_boxes);
+        let depth = frame.filter(|_| p.grid_depth_test);
+        self.update_grid(&obs.camera_pose, depth, &seen_boxes);
         key
     }
 
@@ -936,8 +971,14 @@ impl<'s> Loop<'s> {
     }
 
     /// Appendix A's grid update from the corrected camera pose: cells seen
-    /// past furniture and the detected (non-removed) objects.
-    fn update_grid(&mut self, camera: &nalgebra::Isometry3<f32>, seen_boxes: &[(OBox, bool)]) {
+    /// past furniture and the detected (non-removed) objects, and, given the
+    /// frame's depth, not behind anything it shows in front of them.
+    fn update_grid(
+        &mut self,
+        camera: &nalgebra::Isometry3<f32>,
+        depth: Option<&world::RgbdFrame>,
+        seen_boxes: &[(OBox, bool)],
+    ) {
         let view = View::new(*camera, &self.scene.robot.intrinsics());
         let boxes: Vec<OBox> = self.known.objects.iter().map(|k| k.obox).collect();
         let active = world::active_mask(self.known.objects.iter().map(|k| !k.removed));
@@ -949,6 +990,9 @@ impl<'s> Loop<'s> {
             active,
             &mut self.grid_view_cells,
         );
+        if let Some(f) = depth {
+            retain_depth_seen(&mut self.grid_view_cells, &self.grid.grid, f, camera);
+        }
         self.cells_seen.iter_mut().for_each(|c| *c = false);
         for &c in &self.grid_view_cells {
             self.cells_seen[c as usize] = true;
@@ -1115,6 +1159,51 @@ mod tests {
             most * 20 > grid.len(),
             "the best view shows {most} of {} cells",
             grid.len()
+        );
+    }
+
+    /// The depth test leaves unseen the grid cells behind objects the planner
+    /// does not know of (none here): on hidden_1's start view, the cells it
+    /// keeps are those the true boxes leave visible, to within one in twenty
+    /// (it loses some seen at a grazing angle, where the pixel's ray meets the
+    /// board a little before the cell's aim point: no evidence, not wrong
+    /// evidence).
+    #[test]
+    fn the_depth_test_keeps_the_cells_that_nothing_unknown_hides() {
+        let scene = Scene::builtin("hidden_1").unwrap();
+        let mut robot = crate::sim::SimRobot::new(
+            scene.clone(),
+            crate::sim::LocalizationNoise::default(),
+            true,
+            1,
+        );
+        let frame = robot.sense().unwrap();
+        let truth = frame.truth.as_ref().unwrap();
+        let rgbd = frame.rgbd.as_ref().unwrap();
+        let grid = GuessGrid::for_scene(&scene).unwrap();
+        let view = View::new(truth.camera_pose, &scene.robot.intrinsics());
+        let occ = world::visibility::Occluders::from_scene(&scene);
+        let mut no_objects = Vec::new();
+        world::visible_grid_cells(&view, &grid.grid, &occ, &[], 0, &mut no_objects);
+        let boxes: Vec<OBox> = scene.objects.iter().map(|o| o.obox).collect();
+        let mut truly = Vec::new();
+        let all = world::active_mask(boxes.iter().map(|_| true));
+        world::visible_grid_cells(&view, &grid.grid, &occ, &boxes, all, &mut truly);
+        assert!(
+            truly.len() + 5 < no_objects.len(),
+            "the objects hide some cells"
+        );
+        let mut tested = no_objects.clone();
+        retain_depth_seen(&mut tested, &grid.grid, rgbd, &truth.camera_pose);
+        let missing = truly.iter().filter(|c| !tested.contains(c)).count();
+        let extra = tested.iter().filter(|c| !truly.contains(c)).count();
+        let hidden = no_objects.len() - truly.len();
+        assert!(
+            missing * 20 <= truly.len() && extra * 20 <= hidden,
+            "{} cells seen past furniture, {} past the objects too; the depth test keeps {}: {missing} of the visible ones lost, {extra} hidden ones kept",
+            no_objects.len(),
+            truly.len(),
+            tested.len()
         );
     }
 

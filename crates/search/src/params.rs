@@ -91,6 +91,15 @@ pub struct SearchParams {
     /// (`--sensor-range`; off by default, see [`crate::pointcloud::sensor_range`]).
     #[serde(default)]
     pub sensor_range: Option<f32>,
+    /// Whether the guess grid's cells count as seen only where the frame's
+    /// depth image agrees: a cell the sight model shows (past furniture and
+    /// the known objects' boxes) is left unseen when the depth return at its
+    /// aim point is nearer than the point (beyond the depth noise), as when
+    /// an object the pipeline boxed too small or never reported stands in
+    /// front of it. Only frames with depth are tested (the point cloud's; the
+    /// oracle's boxes are the truth). `--grid-depth-test`.
+    #[serde(default)]
+    pub grid_depth_test: bool,
     /// Likelihood ratio, real object against phantom, of a miss: a real
     /// frame from a view that the sight model says shows at least
     /// [`crate::delivered::MISS_CELLS`] of a known object's cells, and no
@@ -265,6 +274,7 @@ impl Default for SearchParams {
             deliverable_cells: false,
             removed_candidates: false,
             sensor_range: None,
+            grid_depth_test: false,
             miss_likelihood: default_miss_likelihood(),
             target_weights: TargetWeights::Odds,
             guess_share: GuessShare::Unseen,

@@ -91,6 +91,9 @@ pub struct PipelineOverrides {
     /// Also try a level grasp approach across the closing axis: `grasp.level_approach`.
     #[arg(long, value_name = "BOOL")]
     pub level_approach: Option<bool>,
+    /// A known object of any thickness scored below 0.5 that lies mostly inside a bigger box matched later is absorbed into it: `association.absorb_contained`.
+    #[arg(long, value_name = "BOOL")]
+    pub absorb_contained: Option<bool>,
 }
 
 impl PipelineArgs {
@@ -136,6 +139,7 @@ impl PipelineOverrides {
             range_ratio: self.range_ratio.or(other.range_ratio),
             match_completed: self.match_completed.or(other.match_completed),
             level_approach: self.level_approach.or(other.level_approach),
+            absorb_contained: self.absorb_contained.or(other.absorb_contained),
         }
     }
 
@@ -227,6 +231,9 @@ impl PipelineOverrides {
         if let Some(v) = self.level_approach {
             cfg.grasp.level_approach = v;
         }
+        if let Some(v) = self.absorb_contained {
+            cfg.association.absorb_contained = v;
+        }
         cfg
     }
 
@@ -265,6 +272,7 @@ impl PipelineOverrides {
         put("range_ratio", self.range_ratio.map(|v| json!(v)));
         put("match_completed", self.match_completed.map(|v| json!(v)));
         put("level_approach", self.level_approach.map(|v| json!(v)));
+        put("absorb_contained", self.absorb_contained.map(|v| json!(v)));
         serde_json::Value::Object(m)
     }
 }
