@@ -98,7 +98,8 @@ pub struct SolverArgs {
     pub removed_candidates: Option<bool>,
     /// Whether the guess grid counts a cell as seen only where the frame's
     /// depth image shows nothing in front of it (point cloud only: the
-    /// oracle's frames carry no depth; default false)
+    /// oracle's frames carry no depth; default false: measured level on the
+    /// tuning and the built-in scenes, docs/results.md)
     #[arg(long = "grid-depth-test", value_name = "BOOL")]
     pub grid_depth_test: Option<bool>,
     /// Likelihood ratio, real object against phantom, of a frame that misses

@@ -46,8 +46,9 @@ pub struct AssociationConfig {
     /// Whether a known object of any thickness that lies mostly inside a
     /// bigger box matched in a later frame, and does not look like the
     /// target (score below 0.5), is absorbed too
-    /// ([`ObjectTracker::absorb_slivers`]). Off: no better on the tuning
-    /// scenes (docs/results.md, "What the gap to the oracle is made of").
+    /// ([`ObjectTracker::absorb_slivers`]). Off: level with it on the
+    /// tuning scenes and on the built-in ones (docs/results.md, "What the
+    /// gap to the oracle is made of"); `gpomcp eval ... --absorb-contained`.
     pub absorb_contained: bool,
 }
 

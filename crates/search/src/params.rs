@@ -97,7 +97,9 @@ pub struct SearchParams {
     /// aim point is nearer than the point (beyond the depth noise), as when
     /// an object the pipeline boxed too small or never reported stands in
     /// front of it. Only frames with depth are tested (the point cloud's; the
-    /// oracle's boxes are the truth). `--grid-depth-test`.
+    /// oracle's boxes are the truth). `--grid-depth-test`; off: level with
+    /// it on the held-out tuning scenes and on the built-in ones
+    /// (docs/results.md, "Point cloud against the oracle").
     #[serde(default)]
     pub grid_depth_test: bool,
     /// Likelihood ratio, real object against phantom, of a miss: a real
