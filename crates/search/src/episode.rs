@@ -1089,10 +1089,8 @@ fn cover_table(sight: &crate::problem::Sight, grid: &GuessGrid) -> Vec<Vec<u32>>
 mod tests {
     use super::*;
 
-    /// With a sensor range the frame's depth stops there, and the planner's
-    /// camera with it; without one nothing changes.
-    #[test]
-    fn the_sensor_range_cuts_the_frames_depth_and_the_planners_far_plane() {
+    /// hidden_1 and the rendered frame of its start configuration.
+    fn hidden_1_start() -> (Scene, SensorFrame) {
         let scene = Scene::builtin("hidden_1").unwrap();
         let mut robot = crate::sim::SimRobot::new(
             scene.clone(),
@@ -1101,6 +1099,14 @@ mod tests {
             1,
         );
         let frame = robot.sense().unwrap();
+        (scene, frame)
+    }
+
+    /// With a sensor range the frame's depth stops there, and the planner's
+    /// camera with it; without one nothing changes.
+    #[test]
+    fn the_sensor_range_cuts_the_frames_depth_and_the_planners_far_plane() {
+        let (scene, frame) = hidden_1_start();
         let depth = |f: &SensorFrame| f.rgbd.as_ref().unwrap().depth.clone();
         let raw = depth(&frame);
         assert!(
@@ -1170,14 +1176,7 @@ mod tests {
     /// evidence).
     #[test]
     fn the_depth_test_keeps_the_cells_that_nothing_unknown_hides() {
-        let scene = Scene::builtin("hidden_1").unwrap();
-        let mut robot = crate::sim::SimRobot::new(
-            scene.clone(),
-            crate::sim::LocalizationNoise::default(),
-            true,
-            1,
-        );
-        let frame = robot.sense().unwrap();
+        let (scene, frame) = hidden_1_start();
         let truth = frame.truth.as_ref().unwrap();
         let rgbd = frame.rgbd.as_ref().unwrap();
         let grid = GuessGrid::for_scene(&scene).unwrap();
