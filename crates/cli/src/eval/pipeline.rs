@@ -288,7 +288,7 @@ mod tests {
         let path = dir.join("p.toml");
         std::fs::write(
             &path,
-            "[pipeline]\ncluster_radius = 0.05\nsettle_frames = 7\ntarget_split = false\n",
+            "[pipeline]\ncluster_radius = 0.05\nsettle_frames = 7\ntarget_split = false\nabsorb_contained = true\npeek_min_cluster = 20\n",
         )
         .unwrap();
         let args = PipelineArgs {
@@ -305,6 +305,8 @@ mod tests {
         assert_eq!(cfg.cluster.radius, 0.05);
         assert_eq!(cfg.settle_frames, 2);
         assert!(!cfg.backprojection.enabled);
+        assert!(cfg.association.absorb_contained && !d.association.absorb_contained);
+        assert_eq!(cfg.cluster.peek_min_size, 20);
         assert_eq!(cfg.min_frame_points, d.min_frame_points);
         assert_eq!(cfg.score_ema, d.score_ema);
         // an unknown key is an error naming it
