@@ -89,38 +89,47 @@ fn a_view_prints_its_reports_beside_the_truth_with_the_overrides() {
     assert!(e.contains("--score-ema"), "{e}");
 }
 
+/// `field` of each report of one view (`eval view --scene SCENE --view VIEW`
+/// plus `extra`) whose truth is `truth`.
+fn view_reports(scene: &str, view: &str, extra: &[&str], truth: &str, field: &str) -> Vec<f64> {
+    // one folder per scene and view: tests run side by side
+    let dir = tmp(&format!("eval-view-{scene}-{}", view.replace(',', "-")));
+    let d = dir.to_str().unwrap().to_string();
+    let mut argv = vec![
+        "eval", "view", "--scene", scene, "--view", view, "--out", &d,
+    ];
+    argv.extend_from_slice(extra);
+    ok(&argv);
+    let (_, j) = report(&dir, "view", &format!("--view {view}"));
+    j["reports"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["truth"] == truth)
+        .map(|r| r[field].as_f64().unwrap())
+        .collect()
+}
+
 /// large_room's cup behind the picture frame shows 25 fused points from
 /// waypoint 5: too few for a cluster, enough for a target-coloured peek.
 #[test]
 fn a_target_peeking_past_the_object_in_front_is_reported_unless_peeks_are_off() {
-    let cup_scores = |extra: &[&str]| -> Vec<f64> {
-        let dir = tmp("eval-view-peek");
-        let d = dir.to_str().unwrap().to_string();
-        let mut argv = vec![
-            "eval",
-            "view",
-            "--scene",
-            "large_room",
-            "--view",
-            "5,4,0",
-            "--out",
-            &d,
-        ];
-        argv.extend_from_slice(extra);
-        ok(&argv);
-        let (_, j) = report(&dir, "view", "--view 5,4,0");
-        j["reports"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|r| r["truth"] == "cup_t")
-            .map(|r| r["score"].as_f64().unwrap())
-            .collect()
-    };
+    let cup_scores = |extra: &[&str]| view_reports("large_room", "5,4,0", extra, "cup_t", "score");
     let on = cup_scores(&[]);
     assert_eq!(on.len(), 1, "{on:?}");
     assert!(on[0] > 0.9, "{on:?}");
     assert!(cup_scores(&["--peek-min-cluster", "30"]).is_empty());
+}
+
+/// two_deep's jar (18 cm high) and flour bag (28 cm) stand 1.5 cm apart:
+/// one cluster, too wide to grasp, unless split at the step of its top.
+#[test]
+fn two_objects_fused_into_one_cluster_are_split_where_the_top_steps_unless_off() {
+    let jar_ious = |extra: &[&str]| view_reports("two_deep", "1,4,2", extra, "jar", "iou");
+    let on = jar_ious(&[]);
+    assert_eq!(on.len(), 1, "{on:?}");
+    assert!(on[0] > 0.3, "{on:?}");
+    assert!(jar_ious(&["--top-step", "0"]).is_empty());
 }
 
 #[test]

@@ -8,7 +8,7 @@
 //! | 1 | ICP scan matching against the prior map | [`icp`] |
 //! | 2 | fusion `P_j = M u F_0 u ... u F_j` in a voxel grid | [`fusion`] |
 //! | 3 | workspace crop and prior-map removal | [`filter`] |
-//! | 4 | Euclidean clustering, and the target split off merged clusters | [`segment`], [`backproject`] |
+//! | 4 | Euclidean clustering, clusters split where their top steps, and the target split off merged clusters | [`segment`], [`backproject`] |
 //! | 5 | minimal oriented bounding boxes | [`obb`] |
 //! | 6 | SIFT (+ semantic) detector, appendix C | [`detector`] |
 //! | 7 | move-ability from grasp candidates, appendix D | [`grasp`] |

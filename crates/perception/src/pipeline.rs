@@ -29,8 +29,8 @@ use crate::freespace::seen_through;
 use crate::fusion::VoxelCloud;
 use crate::grasp::{BasePose, GraspConfig, ReachModel};
 use crate::icp::{IcpConfig, IcpResult, PriorMap, icp_align};
-use crate::obb::ObbConfig;
-use crate::segment::ClusterConfig;
+use crate::obb::{ObbConfig, fit_obox};
+use crate::segment::{ClusterConfig, StepSplitConfig, split_at_top_step};
 use crate::{GrayImage, ObjectReport, Observation, PerceptionError, Surface, Workspace};
 
 /// The smallest depth difference (m) within which a neighbour joins a pixel's
@@ -76,6 +76,9 @@ pub struct PipelineConfig {
     /// Points this close above a support surface are the surface (m).
     pub min_height: f32,
     pub cluster: ClusterConfig,
+    /// Splitting clusters where their top steps (two objects of different
+    /// heights fused into one).
+    pub step_split: StepSplitConfig,
     /// Splitting the target off clusters it merged into.
     pub backprojection: BackprojectionConfig,
     pub obb: ObbConfig,
@@ -154,6 +157,7 @@ impl Default for PipelineConfig {
             min_thickness: 0.025,
             min_height: 0.01,
             cluster: ClusterConfig::default(),
+            step_split: StepSplitConfig::default(),
             backprojection: BackprojectionConfig::default(),
             obb: ObbConfig::default(),
             detector: DetectorConfig::default(),
@@ -500,6 +504,42 @@ impl Pipeline {
                     if s.rest.len() >= self.cfg.cluster.min_size {
                         out.push(s.rest);
                     }
+                }
+                None => out.push(m),
+            }
+        }
+        Ok(out)
+    }
+
+    /// Line 4, refined ([`split_at_top_step`]): each cluster whose top steps,
+    /// split in two along its long horizontal axis.
+    fn split_steps(
+        &self,
+        points: &[Point3<f32>],
+        clusters: Vec<Vec<usize>>,
+    ) -> Result<Vec<Vec<usize>>, PerceptionError> {
+        if self.cfg.step_split.min_step <= 0.0 {
+            return Ok(clusters);
+        }
+        let mut out = Vec::with_capacity(clusters.len() + 1);
+        for m in clusters {
+            let b = fit_obox(points, &m, Some(&self.ws), &self.cfg.obb)?;
+            let yaw = if b.half.x >= b.half.y {
+                b.yaw
+            } else {
+                b.yaw + std::f32::consts::FRAC_PI_2
+            };
+            let axis = nalgebra::Vector2::new(yaw.cos(), yaw.sin());
+            match split_at_top_step(
+                points,
+                &m,
+                axis,
+                self.cfg.cluster.min_size,
+                &self.cfg.step_split,
+            ) {
+                Some((l, r)) => {
+                    out.push(l);
+                    out.push(r);
                 }
                 None => out.push(m),
             }

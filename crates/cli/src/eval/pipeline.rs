@@ -94,6 +94,9 @@ pub struct PipelineOverrides {
     /// A known object of any thickness scored below 0.5 that lies mostly inside a bigger box matched later is absorbed into it: `association.absorb_contained`.
     #[arg(long, value_name = "BOOL")]
     pub absorb_contained: Option<bool>,
+    /// Clusters whose top steps by at least this are split in two at the step (m, 0: off): `step_split.min_step`.
+    #[arg(long)]
+    pub top_step: Option<f32>,
 }
 
 impl PipelineArgs {
@@ -140,6 +143,7 @@ impl PipelineOverrides {
             match_completed: self.match_completed.or(other.match_completed),
             level_approach: self.level_approach.or(other.level_approach),
             absorb_contained: self.absorb_contained.or(other.absorb_contained),
+            top_step: self.top_step.or(other.top_step),
         }
     }
 
@@ -154,6 +158,7 @@ impl PipelineOverrides {
             ("icp-warm-start", self.icp_warm_start),
             ("complete-target-above", self.complete_target_above),
             ("range-ratio", self.range_ratio),
+            ("top-step", self.top_step),
         ];
         for (name, v) in non_negative {
             if let Some(v) = v {
@@ -234,6 +239,9 @@ impl PipelineOverrides {
         if let Some(v) = self.absorb_contained {
             cfg.association.absorb_contained = v;
         }
+        if let Some(v) = self.top_step {
+            cfg.step_split.min_step = v;
+        }
         cfg
     }
 
@@ -273,6 +281,7 @@ impl PipelineOverrides {
         put("match_completed", self.match_completed.map(|v| json!(v)));
         put("level_approach", self.level_approach.map(|v| json!(v)));
         put("absorb_contained", self.absorb_contained.map(|v| json!(v)));
+        put("top_step", self.top_step.map(|v| json!(v)));
         serde_json::Value::Object(m)
     }
 }
@@ -288,7 +297,7 @@ mod tests {
         let path = dir.join("p.toml");
         std::fs::write(
             &path,
-            "[pipeline]\ncluster_radius = 0.05\nsettle_frames = 7\ntarget_split = false\nabsorb_contained = true\npeek_min_cluster = 20\n",
+            "[pipeline]\ncluster_radius = 0.05\nsettle_frames = 7\ntarget_split = false\nabsorb_contained = true\npeek_min_cluster = 20\ntop_step = 0.07\n",
         )
         .unwrap();
         let args = PipelineArgs {
@@ -307,6 +316,7 @@ mod tests {
         assert!(!cfg.backprojection.enabled);
         assert!(cfg.association.absorb_contained && !d.association.absorb_contained);
         assert_eq!(cfg.cluster.peek_min_size, 20);
+        assert!(cfg.step_split.min_step == 0.07 && d.step_split.min_step != 0.07);
         assert_eq!(cfg.min_frame_points, d.min_frame_points);
         assert_eq!(cfg.score_ema, d.score_ema);
         // an unknown key is an error naming it

@@ -190,7 +190,8 @@ impl Pipeline {
 
     /// Algorithm 7, line 4: Euclidean clusters of the fused cloud, less the
     /// map's leftover fragments, with the target split off the clusters it
-    /// merged into ([`Pipeline::split_targets`]) and each cluster's far shell
+    /// merged into ([`Pipeline::split_targets`]), clusters split where their
+    /// top steps ([`Pipeline::split_steps`]) and each cluster's far shell
     /// left out ([`Pipeline::drop_far_shells`]); after them the target-coloured
     /// components too small for a cluster (`ClusterConfig::peek_min_size`):
     /// the oracle reports a target that peeks out on 2 cells (large_room's
@@ -205,6 +206,7 @@ impl Pipeline {
             self.is_target_coloured(&fused.cloud, m) && !self.is_map_fragment(points, m)
         });
         let clusters = self.split_targets(&fused.cloud, clusters)?;
+        let clusters = self.split_steps(points, clusters)?;
         let (mut clusters, mut shells) =
             self.drop_far_shells(clusters, &fused.ranges, self.cfg.cluster.min_size);
         let (peeks, peek_shells) =
