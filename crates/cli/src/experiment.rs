@@ -25,6 +25,7 @@ use search::episode::{EpisodeConfig, PlannerKind};
 use serde::{Deserialize, Serialize};
 use world::Scene;
 
+use crate::eval::pipeline::PipelineOverrides;
 use crate::folder::{self, Configuration, VERSION};
 use crate::settings::{
     PerceptionKind, SolverArgs, episode_config, load_scene, panic_message, parse_planner, simulate,
@@ -213,20 +214,27 @@ pub fn scene_hash(scene: &Scene) -> String {
 }
 
 /// The hash stored with each trial: the config without its seed, the
-/// perception, the base seed, the scene's content and the program version.
-/// Two rows with one hash and one seed are the same deterministic trial.
+/// perception and its pipeline overrides, the base seed, the scene's content
+/// and the program version. Two rows with one hash and one seed are the same
+/// deterministic trial. Without overrides the hash is what it was before
+/// `--pipeline-config` existed, so older folders still resume.
 pub fn config_hash(
     cfg: &EpisodeConfig,
     perception: PerceptionKind,
+    pipeline: &PipelineOverrides,
     base_seed: u64,
     scene_hash: &str,
 ) -> String {
     let mut c = cfg.clone();
     c.seed = 0;
     c.threads = 1;
-    let text =
-        serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION)).unwrap_or_default();
-    fnv_hex(text.as_bytes())
+    let text = if *pipeline == PipelineOverrides::default() {
+        serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION))
+    } else {
+        let p = pipeline.to_json();
+        serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION, p))
+    };
+    fnv_hex(text.unwrap_or_default().as_bytes())
 }
 
 /// The seed of trial `trial` on `scene`: the same for every planner (common random numbers).
@@ -309,11 +317,17 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     let planners = unique_planners(&args.planners);
 
     // A perception that cannot be built fails here, not once per trial.
-    crate::settings::make_perceiver(args.solver.perception_kind(), &scenes.list[0].1, 0)?;
+    let pipeline = args.solver.pipeline()?;
+    crate::settings::make_perceiver(
+        args.solver.perception_kind(),
+        &pipeline,
+        &scenes.list[0].1,
+        0,
+    )?;
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let (existing, warnings) = trials::read_rows(&jsonl)?;
     print_warnings(&warnings);
-    let all = plan_jobs(&args, &scenes, &planners)?;
+    let all = plan_jobs(&args, &scenes, &planners, &pipeline)?;
     let total = all.len();
     let mine: Vec<Job> = all
         .into_iter()
@@ -325,7 +339,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     let (jobs, skipped) = jobs_to_run(mine, &existing, &scenes, &args, &jsonl)?;
     print_warnings(&folder::record(
         &dir,
-        &configuration(&args, &scenes, &planners),
+        &configuration(&args, &scenes, &planners, &pipeline),
     )?);
 
     let n_jobs = n_jobs(&args, &jobs);
@@ -359,6 +373,7 @@ fn plan_jobs(
     args: &ExperimentArgs,
     scenes: &Scenes,
     planners: &[PlannerKind],
+    pipeline: &PipelineOverrides,
 ) -> anyhow::Result<Vec<Job>> {
     let mut jobs = Vec::new();
     for (si, (_, scene, scene_h)) in scenes.list.iter().enumerate() {
@@ -367,7 +382,13 @@ fn plan_jobs(
                 let seed = trial_seed(args.seed, &scene.name, t);
                 let cfg = episode_config(scene, p, &args.solver, seed, 1)
                     .with_context(|| format!("configuration for scene {}", scene.name))?;
-                let hash = config_hash(&cfg, args.solver.perception_kind(), args.seed, scene_h);
+                let hash = config_hash(
+                    &cfg,
+                    args.solver.perception_kind(),
+                    pipeline,
+                    args.seed,
+                    scene_h,
+                );
                 jobs.push(Job {
                     scene: si,
                     planner: p,
@@ -474,7 +495,7 @@ fn mismatch_reason(row: &TrialRow, job: &Job, scene_h: &str, args: &ExperimentAr
         .find(|(_, then, now)| then != now)
         .map(|(flag, then, now)| format!("{flag} was {then}, now {now}"))
         .unwrap_or_else(|| {
-            "other settings differ (the base seed, the scene's overrides or the search parameters)"
+            "other settings differ (the base seed, the scene's overrides, the search parameters or the --pipeline-config)"
                 .into()
         })
 }
@@ -484,6 +505,7 @@ fn configuration(
     args: &ExperimentArgs,
     scenes: &Scenes,
     planners: &[PlannerKind],
+    pipeline: &PipelineOverrides,
 ) -> Configuration {
     Configuration {
         program_version: VERSION.into(),
@@ -503,6 +525,7 @@ fn configuration(
         grid_resolution: args.solver.grid_resolution,
         min_cells_seen: args.solver.min_cells_seen,
         perception: args.solver.perception_kind().name().into(),
+        pipeline: (*pipeline != PipelineOverrides::default()).then(|| pipeline.to_json()),
         shard: args.shard,
     }
 }
@@ -634,13 +657,14 @@ fn run_jobs(
         .build()
         .context("cannot start the trial threads")?;
     let perception = args.solver.perception_kind();
+    let pipeline = args.solver.pipeline()?;
     pool.install(|| {
         jobs.par_iter().for_each(|job| {
             if sink.lock().map(|s| s.2.is_some()).unwrap_or(true) {
                 return; // writing failed: stop starting trials
             }
             let (arg, scene, scene_h) = &scenes.list[job.scene];
-            let row = run_trial(arg, scene, scene_h, job, perception);
+            let row = run_trial(arg, scene, scene_h, job, perception, &pipeline);
             let Ok(mut s) = sink.lock() else { return };
             if let Err(e) = append_row(&mut s.0, &row) {
                 s.2.get_or_insert(e.context(format!(
@@ -699,11 +723,12 @@ fn run_trial(
     scene_h: &str,
     job: &Job,
     perception: PerceptionKind,
+    pipeline: &PipelineOverrides,
 ) -> TrialRow {
     let cfg = &job.cfg;
     let start = Instant::now();
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        simulate(scene, cfg, perception, &mut |_| {})
+        simulate(scene, cfg, perception, pipeline, &mut |_| {})
     }));
     let mut row = TrialRow {
         scene: scene.name.clone(),
@@ -851,15 +876,28 @@ mod tests {
             sims: 7,
             ..EpisodeConfig::default()
         };
-        let h = |c: &EpisodeConfig| config_hash(c, PerceptionKind::Oracle, 0, "s");
+        let none = PipelineOverrides::default();
+        let h = |c: &EpisodeConfig| config_hash(c, PerceptionKind::Oracle, &none, 0, "s");
         assert_eq!(h(&a), h(&b), "the seed is not part of the hash");
         assert_ne!(h(&a), h(&c));
-        assert_ne!(h(&a), config_hash(&a, PerceptionKind::Pointcloud, 0, "s"));
+        let pc = |p: &PipelineOverrides| config_hash(&a, PerceptionKind::Pointcloud, p, 0, "s");
+        assert_ne!(h(&a), pc(&none));
         assert_ne!(
             h(&a),
-            config_hash(&a, PerceptionKind::Oracle, 0, "t"),
+            config_hash(&a, PerceptionKind::Oracle, &none, 0, "t"),
             "the scene's content is"
         );
+        let split_off = PipelineOverrides {
+            top_step: Some(0.0),
+            ..Default::default()
+        };
+        assert_ne!(pc(&none), pc(&split_off), "pipeline overrides are");
+        // without overrides, the hash of the layout before they existed
+        let mut c0 = a.clone();
+        c0.seed = 0;
+        c0.threads = 1;
+        let before = serde_json::to_string(&(c0, PerceptionKind::Pointcloud, 0u64, "s", VERSION));
+        assert_eq!(pc(&none), fnv_hex(before.unwrap().as_bytes()));
     }
 
     #[test]

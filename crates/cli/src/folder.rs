@@ -40,6 +40,9 @@ pub struct Configuration {
     pub grid_resolution: Option<f32>,
     pub min_cells_seen: Option<u32>,
     pub perception: String,
+    /// The point-cloud pipeline's overrides (`--pipeline-config`), when any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipeline: Option<Value>,
     /// Set in a shard folder (`--shard`): which slice of the trials it holds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<Shard>,
@@ -190,6 +193,7 @@ mod tests {
             grid_resolution: None,
             min_cells_seen: None,
             perception: "oracle".into(),
+            pipeline: None,
             shard: None,
         }
     }

@@ -133,6 +133,7 @@ mod with_ros {
         let sink = robot.marker_sink();
         let mut perceiver = make_perceiver(
             args.solver.perception_kind(),
+            &args.solver.pipeline()?,
             &scene,
             perception_seed(cfg.seed),
         )?;

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use search::episode::{EpisodeConfig, EpisodeLog, PlannerKind, StepView};
 use world::Scene;
 
+use crate::eval::pipeline::PipelineOverrides;
 use crate::lines::step_line;
 use crate::report::{EpisodeReport, ReportWriter};
 use crate::settings::{
@@ -57,6 +58,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
     let scene = load_scene(&args.scenario)?;
     let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
+    let pipeline = args.solver.pipeline()?;
     let (dir, mut writer) = open_report(&args, &scene, &cfg, "")?;
     let budget = match cfg.time_ms {
         Some(t) => format!("{t} ms per step"),
@@ -82,6 +84,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
             &scene,
             &cfg,
             args.solver.perception_kind(),
+            &pipeline,
             &mut |view: &StepView| {
                 if !quiet {
                     println!("{}", step_line(view.log));
@@ -117,12 +120,14 @@ pub fn open_report(
             cfg.seed
         ))
     });
+    let pipeline = args.solver.pipeline()?;
     let writer = ReportWriter::create(
         &dir,
         scene,
         &args.scenario,
         cfg,
         args.solver.perception_kind(),
+        (pipeline != PipelineOverrides::default()).then(|| pipeline.to_json()),
         !args.no_pictures,
     )?;
     Ok((dir, writer))

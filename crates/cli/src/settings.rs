@@ -9,6 +9,8 @@ use search::perceive::{OracleNoise, OraclePerception, Perceiver};
 use search::sim::{LocalizationNoise, SimRobot};
 use world::Scene;
 
+use crate::eval::pipeline::{PipelineArgs, PipelineOverrides};
+
 /// Which perception turns the robot's frames into observations.
 #[derive(
     Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
@@ -35,6 +37,26 @@ impl SolverArgs {
     /// its own default first: see [`SolverArgs::perception`]).
     pub fn perception_kind(&self) -> PerceptionKind {
         self.perception.unwrap_or(PerceptionKind::Oracle)
+    }
+
+    /// The point-cloud pipeline's overrides from `--pipeline-config` (none
+    /// without it); an error names the file, the key, or a perception that
+    /// has no pipeline.
+    pub fn pipeline(&self) -> anyhow::Result<PipelineOverrides> {
+        let Some(path) = &self.pipeline_config else {
+            return Ok(PipelineOverrides::default());
+        };
+        anyhow::ensure!(
+            self.perception_kind() == PerceptionKind::Pointcloud,
+            "--pipeline-config {} sets the point-cloud pipeline, but the perception is {} (add --perception pointcloud)",
+            path.display(),
+            self.perception_kind().name()
+        );
+        PipelineArgs {
+            config: Some(path.clone()),
+            overrides: PipelineOverrides::default(),
+        }
+        .resolve()
     }
 }
 
@@ -190,6 +212,12 @@ pub struct SolverArgs {
     /// paper profile's).
     #[arg(long = "guess-cells", value_parser = parse_guess_cells)]
     pub guess_cells: Option<search::episode::GuessCells>,
+    /// TOML file with a `[pipeline]` table for the point-cloud perception:
+    /// the keys are `gpomcp eval`'s pipeline flags with `_` for `-` (for
+    /// example `cluster_radius = 0.02`, `top_step = 0`); each key left out
+    /// keeps the pipeline's default. With `--perception pointcloud` only.
+    #[arg(long = "pipeline-config", value_name = "FILE")]
+    pub pipeline_config: Option<std::path::PathBuf>,
 }
 
 fn parse_guess_cells(s: &str) -> Result<search::episode::GuessCells, String> {
@@ -418,9 +446,11 @@ pub fn perception_seed(seed: u64) -> u64 {
     pomdp::util::mix_seed(seed, 0x0e7e)
 }
 
-/// The perceiver of that kind for this scene.
+/// The perceiver of that kind for this scene; the point cloud's pipeline
+/// with `pipeline`'s overrides.
 pub fn make_perceiver(
     kind: PerceptionKind,
+    pipeline: &PipelineOverrides,
     scene: &Scene,
     seed: u64,
 ) -> anyhow::Result<Box<dyn Perceiver>> {
@@ -431,9 +461,10 @@ pub fn make_perceiver(
             seed,
         ))),
         PerceptionKind::Pointcloud => Ok(Box::new(
-            search::pointcloud::PointCloudPerception::new(scene, seed).map_err(|e| {
-                anyhow::anyhow!("pointcloud perception for scene '{}': {e}", scene.name)
-            })?,
+            search::pointcloud::PointCloudPerception::with_config(scene, pipeline.config(seed))
+                .map_err(|e| {
+                    anyhow::anyhow!("pointcloud perception for scene '{}': {e}", scene.name)
+                })?,
         )),
     }
 }
@@ -443,9 +474,10 @@ pub fn simulate(
     scene: &Scene,
     cfg: &EpisodeConfig,
     perception: PerceptionKind,
+    pipeline: &PipelineOverrides,
     observer: &mut dyn FnMut(&StepView),
 ) -> anyhow::Result<EpisodeLog> {
-    let mut perceiver = make_perceiver(perception, scene, perception_seed(cfg.seed))?;
+    let mut perceiver = make_perceiver(perception, pipeline, scene, perception_seed(cfg.seed))?;
     let render = perception == PerceptionKind::Pointcloud;
     let mut robot = SimRobot::new(
         scene.clone(),

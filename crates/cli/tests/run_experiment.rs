@@ -4,7 +4,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{json_lines, run, text, tmp};
+use common::{fails, json_lines, ok, run, text, tmp};
 
 #[test]
 fn run_writes_a_complete_report() {
@@ -208,6 +208,7 @@ fn pointcloud_perception_runs_an_episode_from_rendered_frames() {
     let ep: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("episode.json")).unwrap()).unwrap();
     assert_eq!(ep["log"]["perception"], "pointcloud", "{ep}");
+    assert!(ep.get("pipeline").is_none(), "no overrides, none recorded");
     assert!(ep["log"]["steps"].as_array().is_some_and(|s| !s.is_empty()));
     assert!(
         ep["log"]["objects_detected"].as_u64().unwrap() >= 1,
@@ -508,4 +509,111 @@ fn unknown_scene_fails_before_any_trial() {
     assert!(!out.status.success());
     assert!(text(&out.stderr).contains("nowhere_5"));
     assert!(!dir.join("trials.jsonl").exists());
+}
+
+/// `--pipeline-config` reaches the point-cloud pipeline of `run` and of
+/// `experiment` (a cluster floor no object reaches, peeks off: nothing is
+/// detected), is recorded and hashed by `experiment`, and refuses unknown
+/// keys and a perception without a pipeline.
+#[test]
+fn a_pipeline_config_reaches_the_point_cloud_of_run_and_experiment() {
+    let dir = tmp("pipeline-config");
+    let blind = dir.join("blind.toml");
+    std::fs::write(
+        &blind,
+        "[pipeline]\nmin_cluster = 59000\npeek_min_cluster = 59000\n",
+    )
+    .unwrap();
+    let b = blind.to_str().unwrap();
+    let report = dir.join("run");
+    let small = ["--sims", "20", "--particles", "100"];
+    let mut argv = vec!["run", "--pipeline-config", b, "--no-pictures", "--quiet"];
+    argv.extend_from_slice(&small);
+    argv.extend_from_slice(&["--report", report.to_str().unwrap()]);
+    ok(&argv);
+    let ep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("episode.json")).unwrap())
+            .unwrap();
+    assert_eq!(ep["log"]["objects_detected"], 0, "{}", ep["log"]);
+    assert_eq!(
+        ep["pipeline"]["min_cluster"], 59000,
+        "recorded: {}",
+        ep["pipeline"]
+    );
+
+    let out = dir.join("exp");
+    let exp = |extra: &[&str]| {
+        let mut argv = vec![
+            "experiment",
+            "--scenes",
+            "hidden_1",
+            "--planners",
+            "gpomcp_m",
+            "--trials",
+            "1",
+            "--perception",
+            "pointcloud",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        argv.extend_from_slice(&small);
+        argv.extend_from_slice(extra);
+        ok(&argv);
+        json_lines_lenient(&out.join("trials.jsonl"))
+    };
+    let rows = exp(&["--pipeline-config", b]);
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["objects_detected"], 0, "{}", rows[0]);
+    let file = std::fs::read_to_string(out.join("experiment.json")).unwrap();
+    assert!(
+        file.contains("\"min_cluster\": 59000") || file.contains("\"min_cluster\":59000"),
+        "{file}"
+    );
+    // the same folder with the default pipeline is another configuration: refused, not mixed
+    let o = out.to_str().unwrap();
+    let e = fails(&[
+        "experiment",
+        "--scenes",
+        "hidden_1",
+        "--planners",
+        "gpomcp_m",
+        "--trials",
+        "1",
+        "--perception",
+        "pointcloud",
+        "--out",
+        o,
+        "--sims",
+        "20",
+        "--particles",
+        "100",
+    ]);
+    assert!(e.contains("--pipeline-config"), "{e}");
+    assert_eq!(json_lines_lenient(&out.join("trials.jsonl")).len(), 1);
+
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[pipeline]\nmin_clusterr = 10\n").unwrap();
+    let e = fails(&[
+        "run",
+        "--pipeline-config",
+        bad.to_str().unwrap(),
+        "--sims",
+        "20",
+    ]);
+    assert!(e.contains("min_clusterr") && e.contains("bad.toml"), "{e}");
+    let e = fails(&[
+        "experiment",
+        "--scenes",
+        "hidden_1",
+        "--perception",
+        "oracle",
+        "--pipeline-config",
+        b,
+        "--out",
+        dir.join("oracle").to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("--pipeline-config") && e.contains("pointcloud"),
+        "{e}"
+    );
 }

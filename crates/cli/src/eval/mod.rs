@@ -12,7 +12,7 @@ mod episode;
 mod episodes;
 mod harness;
 mod output;
-mod pipeline;
+pub mod pipeline;
 mod scores;
 mod sensor_model;
 mod textures;

@@ -25,6 +25,9 @@ pub struct EpisodeReport {
     pub scene: String,
     pub scene_origin: String,
     pub perception: String,
+    /// The point-cloud pipeline's overrides (`--pipeline-config`), when any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipeline: Option<serde_json::Value>,
     pub config: EpisodeConfig,
     /// The episode's log; `None` only when it failed before its first step.
     pub log: Option<EpisodeLog>,
@@ -55,6 +58,7 @@ impl ReportWriter {
         scenario: &str,
         cfg: &EpisodeConfig,
         perception: PerceptionKind,
+        pipeline: Option<serde_json::Value>,
         pictures: bool,
     ) -> anyhow::Result<Self> {
         std::fs::create_dir_all(dir)
@@ -70,6 +74,7 @@ impl ReportWriter {
                 scene: scene.name.clone(),
                 scene_origin: scene.origin.clone(),
                 perception: perception.name().into(),
+                pipeline,
                 config: cfg.clone(),
                 log: None,
                 error: None,
