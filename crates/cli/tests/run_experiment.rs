@@ -542,26 +542,20 @@ fn a_pipeline_config_reaches_the_point_cloud_of_run_and_experiment() {
     );
 
     let out = dir.join("exp");
-    let exp = |extra: &[&str]| {
-        let mut argv = vec![
-            "experiment",
-            "--scenes",
-            "hidden_1",
-            "--planners",
-            "gpomcp_m",
-            "--trials",
-            "1",
-            "--perception",
-            "pointcloud",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        argv.extend_from_slice(&small);
-        argv.extend_from_slice(extra);
-        ok(&argv);
-        json_lines_lenient(&out.join("trials.jsonl"))
-    };
-    let rows = exp(&["--pipeline-config", b]);
+    let o = out.to_str().unwrap();
+    let mut base = vec![
+        "experiment",
+        "--scenes",
+        "hidden_1",
+        "--planners",
+        "gpomcp_m",
+    ];
+    base.extend_from_slice(&["--trials", "1", "--perception", "pointcloud", "--out", o]);
+    base.extend_from_slice(&small);
+    let mut with_file = base.clone();
+    with_file.extend_from_slice(&["--pipeline-config", b]);
+    ok(&with_file);
+    let rows = json_lines_lenient(&out.join("trials.jsonl"));
     assert_eq!(rows.len(), 1);
     assert_eq!(rows[0]["objects_detected"], 0, "{}", rows[0]);
     let file = std::fs::read_to_string(out.join("experiment.json")).unwrap();
@@ -570,24 +564,7 @@ fn a_pipeline_config_reaches_the_point_cloud_of_run_and_experiment() {
         "{file}"
     );
     // the same folder with the default pipeline is another configuration: refused, not mixed
-    let o = out.to_str().unwrap();
-    let e = fails(&[
-        "experiment",
-        "--scenes",
-        "hidden_1",
-        "--planners",
-        "gpomcp_m",
-        "--trials",
-        "1",
-        "--perception",
-        "pointcloud",
-        "--out",
-        o,
-        "--sims",
-        "20",
-        "--particles",
-        "100",
-    ]);
+    let e = fails(&base);
     assert!(e.contains("--pipeline-config"), "{e}");
     assert_eq!(json_lines_lenient(&out.join("trials.jsonl")).len(), 1);
 
