@@ -77,6 +77,9 @@ pub struct KnownObject {
     pub score_count: u32,
     /// Exponential moving average of the per-frame (calibrated) scores: what is reported.
     pub score_ema: f32,
+    /// Most cluster points of a frame the object was scored in
+    /// (`PipelineConfig::score_by_points`).
+    pub score_points: usize,
     /// Move-ability: the mean of the per-frame estimates weighted by the
     /// cluster's point count (see [`KnownObject::add_move_ability`]).
     pub r_move: f32,
@@ -211,6 +214,7 @@ impl ObjectTracker {
                         obox: boxes[i],
                         score_count: 0,
                         score_ema: 0.0,
+                        score_points: 0,
                         r_move: 0.0,
                         r_move_weight: 0.0,
                         first_frame: frame,

@@ -105,6 +105,13 @@ pub struct PipelineConfig {
     /// seen whole: a running mean (1/n) kept such early scores for the whole
     /// episode, and the planner declared them (hidden_2).
     pub score_ema: f32,
+    /// The newest frame's weight also grows to the share of the object's
+    /// points its cluster holds against the fullest one scored before,
+    /// `n / (n + n_max)` ([`PipelineConfig::score_weight`]): a whole object
+    /// seen after a part of it (a picture frame's corner scored as the
+    /// target, then the frame) is the better evidence. Off: measured
+    /// (docs/results.md, "Point cloud against the oracle").
+    pub score_by_points: bool,
     /// A known object unseen in a frame that sees through at least this many
     /// of its octant centres (and onto none) is reported absent
     /// ([`Pipeline::report_absent`]); 9 turns the check off.
@@ -130,6 +137,18 @@ pub struct PipelineConfig {
 }
 
 impl PipelineConfig {
+    /// The weight of a frame's score in an object's moving average, its
+    /// cluster holding `points` points where the fullest scored before held
+    /// `most_before`: `score_ema`, or with `score_by_points` at least
+    /// `points / (points + most_before)`.
+    pub fn score_weight(&self, points: usize, most_before: usize) -> f32 {
+        if !self.score_by_points {
+            return self.score_ema;
+        }
+        let share = points as f32 / (points + most_before).max(1) as f32;
+        self.score_ema.max(share)
+    }
+
     /// The range (m) at which one standard deviation of the depth noise,
     /// `map_noise_k / 3 r^2`, reaches the clustering radius: beyond it the
     /// noise alone splits and bridges clusters.
@@ -169,6 +188,7 @@ impl Default for PipelineConfig {
             icp_warm_dist_start: 0.08,
             settle_frames: 0,
             score_ema: 0.5,
+            score_by_points: false,
             absent_min_cells: 4,
             absent_tolerance: 0.02,
             complete_target_above: 0.5,
@@ -640,5 +660,53 @@ impl Pipeline {
                 self.fused.clear_box(&o.obox, self.cfg.fusion_voxel * 2.0);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::association::KnownObject;
+    use world::OBox;
+
+    /// large_room's picture frame: 68 points of a corner scored 0.95 as the
+    /// target, then the whole frame, 610 points, at 0.08.
+    #[test]
+    fn a_fuller_view_outweighs_a_part_only_with_score_by_points() {
+        let score_after = |cfg: &PipelineConfig| {
+            let mut o = KnownObject {
+                id: 0,
+                obox: OBox::new(Point3::origin(), 0.0, Vector3::repeat(0.1)),
+                score_count: 0,
+                score_ema: 0.0,
+                score_points: 0,
+                r_move: 0.0,
+                r_move_weight: 0.0,
+                first_frame: 0,
+                last_frame: 0,
+                completed: None,
+                absorbed_into: None,
+            };
+            for (s, n) in [(0.95, 68), (0.08, 610)] {
+                o.add_score(s, cfg.score_weight(n, o.score_points));
+                o.score_points = o.score_points.max(n);
+            }
+            o.score_ema
+        };
+        let off = PipelineConfig::default();
+        let on = PipelineConfig {
+            score_by_points: true,
+            ..off.clone()
+        };
+        assert!(
+            (score_after(&off) - 0.515).abs() < 1e-4,
+            "{}",
+            score_after(&off)
+        );
+        assert!((score_after(&on) - (0.1 * 0.95 + 0.9 * 0.08)).abs() < 1e-3);
+        // a part seen after the whole weighs what it did, as does a view no fuller
+        assert_eq!(on.score_weight(68, 610), on.score_ema);
+        assert_eq!(on.score_weight(300, 300), on.score_ema);
+        assert_eq!(off.score_weight(610, 68), off.score_ema);
     }
 }

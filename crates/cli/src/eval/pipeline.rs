@@ -97,6 +97,9 @@ pub struct PipelineOverrides {
     /// Clusters whose top steps by at least this are split in two at the step (m, 0: off): `step_split.min_step`.
     #[arg(long)]
     pub top_step: Option<f32>,
+    /// A frame's score weighs at least its cluster's points against the fullest view's before: `score_by_points`.
+    #[arg(long, value_name = "BOOL")]
+    pub score_by_points: Option<bool>,
 }
 
 impl PipelineArgs {
@@ -144,6 +147,7 @@ impl PipelineOverrides {
             level_approach: self.level_approach.or(other.level_approach),
             absorb_contained: self.absorb_contained.or(other.absorb_contained),
             top_step: self.top_step.or(other.top_step),
+            score_by_points: self.score_by_points.or(other.score_by_points),
         }
     }
 
@@ -242,6 +246,9 @@ impl PipelineOverrides {
         if let Some(v) = self.top_step {
             cfg.step_split.min_step = v;
         }
+        if let Some(v) = self.score_by_points {
+            cfg.score_by_points = v;
+        }
         cfg
     }
 
@@ -282,6 +289,7 @@ impl PipelineOverrides {
         put("level_approach", self.level_approach.map(|v| json!(v)));
         put("absorb_contained", self.absorb_contained.map(|v| json!(v)));
         put("top_step", self.top_step.map(|v| json!(v)));
+        put("score_by_points", self.score_by_points.map(|v| json!(v)));
         serde_json::Value::Object(m)
     }
 }

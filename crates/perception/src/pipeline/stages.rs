@@ -502,7 +502,9 @@ impl Pipeline {
             let v = &tracked.boxes.views[c];
             let o = &mut self.tracker.objects[a.id];
             if let Some(s) = scored.scores[k] {
-                o.add_score(s, self.cfg.score_ema);
+                let n = v.points.len();
+                o.add_score(s, self.cfg.score_weight(n, o.score_points));
+                o.score_points = o.score_points.max(n);
             }
             o.add_move_ability(moveable.r_moves[k], v.points.len());
             // the reported score is the moving average of the object's
