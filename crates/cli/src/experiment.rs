@@ -228,11 +228,9 @@ pub fn config_hash(
     let mut c = cfg.clone();
     c.seed = 0;
     c.threads = 1;
-    let text = if *pipeline == PipelineOverrides::default() {
-        serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION))
-    } else {
-        let p = pipeline.to_json();
-        serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION, p))
+    let text = match pipeline.recorded() {
+        None => serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION)),
+        Some(p) => serde_json::to_string(&(c, perception, base_seed, scene_hash, VERSION, p)),
     };
     fnv_hex(text.unwrap_or_default().as_bytes())
 }
@@ -356,7 +354,7 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         jobs.len(),
     );
     if !jobs.is_empty() {
-        run_jobs(&args, &scenes, jobs, n_jobs, &jsonl)?;
+        run_jobs(&args, &scenes, jobs, &pipeline, n_jobs, &jsonl)?;
     }
     tables_from_file(&dir, &jsonl, prefer)
 }
@@ -525,7 +523,7 @@ fn configuration(
         grid_resolution: args.solver.grid_resolution,
         min_cells_seen: args.solver.min_cells_seen,
         perception: args.solver.perception_kind().name().into(),
-        pipeline: (*pipeline != PipelineOverrides::default()).then(|| pipeline.to_json()),
+        pipeline: pipeline.recorded(),
         shard: args.shard,
     }
 }
@@ -646,6 +644,7 @@ fn run_jobs(
     args: &ExperimentArgs,
     scenes: &Scenes,
     jobs: Vec<Job>,
+    pipeline: &PipelineOverrides,
     n_jobs: usize,
     jsonl: &Path,
 ) -> anyhow::Result<()> {
@@ -657,14 +656,13 @@ fn run_jobs(
         .build()
         .context("cannot start the trial threads")?;
     let perception = args.solver.perception_kind();
-    let pipeline = args.solver.pipeline()?;
     pool.install(|| {
         jobs.par_iter().for_each(|job| {
             if sink.lock().map(|s| s.2.is_some()).unwrap_or(true) {
                 return; // writing failed: stop starting trials
             }
             let (arg, scene, scene_h) = &scenes.list[job.scene];
-            let row = run_trial(arg, scene, scene_h, job, perception, &pipeline);
+            let row = run_trial(arg, scene, scene_h, job, perception, pipeline);
             let Ok(mut s) = sink.lock() else { return };
             if let Err(e) = append_row(&mut s.0, &row) {
                 s.2.get_or_insert(e.context(format!(

@@ -119,7 +119,8 @@ mod with_ros {
         let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
         let prof = profile(args.ros.robot_profile.as_deref())?;
         let uri = master_uri(args.ros.master_uri.as_deref());
-        let (dir, writer) = crate::run::open_report(&args, &scene, &cfg, "-ros")?;
+        let pipeline = args.solver.pipeline()?;
+        let (dir, writer) = crate::run::open_report(&args, &scene, &cfg, &pipeline, "-ros")?;
         println!(
             "scene {} | planner {} | robot ros at {uri} | perception {} | seed {} | report {}",
             scene.name,
@@ -133,7 +134,7 @@ mod with_ros {
         let sink = robot.marker_sink();
         let mut perceiver = make_perceiver(
             args.solver.perception_kind(),
-            &args.solver.pipeline()?,
+            &pipeline,
             &scene,
             perception_seed(cfg.seed),
         )?;

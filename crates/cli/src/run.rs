@@ -59,7 +59,7 @@ pub fn run(mut args: RunArgs) -> anyhow::Result<()> {
     let scene = load_scene(&args.scenario)?;
     let cfg = episode_config(&scene, args.planner, &args.solver, args.seed, args.threads)?;
     let pipeline = args.solver.pipeline()?;
-    let (dir, mut writer) = open_report(&args, &scene, &cfg, "")?;
+    let (dir, mut writer) = open_report(&args, &scene, &cfg, &pipeline, "")?;
     let budget = match cfg.time_ms {
         Some(t) => format!("{t} ms per step"),
         None => format!("{} sims per step", cfg.sims),
@@ -110,6 +110,7 @@ pub fn open_report(
     args: &RunArgs,
     scene: &Scene,
     cfg: &EpisodeConfig,
+    pipeline: &PipelineOverrides,
     suffix: &str,
 ) -> anyhow::Result<(PathBuf, ReportWriter)> {
     let dir = args.report.clone().unwrap_or_else(|| {
@@ -120,14 +121,13 @@ pub fn open_report(
             cfg.seed
         ))
     });
-    let pipeline = args.solver.pipeline()?;
     let writer = ReportWriter::create(
         &dir,
         scene,
         &args.scenario,
         cfg,
         args.solver.perception_kind(),
-        (pipeline != PipelineOverrides::default()).then(|| pipeline.to_json()),
+        pipeline.recorded(),
         !args.no_pictures,
     )?;
     Ok((dir, writer))

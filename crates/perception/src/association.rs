@@ -98,6 +98,23 @@ pub struct KnownObject {
 }
 
 impl KnownObject {
+    /// A new object first seen in `frame` with box `obox`, not yet scored.
+    pub fn new(id: usize, obox: OBox, frame: u32) -> Self {
+        Self {
+            id,
+            obox,
+            score_count: 0,
+            score_ema: 0.0,
+            score_points: 0,
+            r_move: 0.0,
+            r_move_weight: 0.0,
+            first_frame: frame,
+            last_frame: frame,
+            completed: None,
+            absorbed_into: None,
+        }
+    }
+
     /// Adds one frame's raw detection score; `alpha` is the newest score's
     /// weight in the moving average (the first score is taken as it is).
     pub fn add_score(&mut self, s: f32, alpha: f32) {
@@ -209,19 +226,7 @@ impl ObjectTracker {
             .map(|(i, a)| {
                 a.unwrap_or_else(|| {
                     let id = self.objects.len();
-                    self.objects.push(KnownObject {
-                        id,
-                        obox: boxes[i],
-                        score_count: 0,
-                        score_ema: 0.0,
-                        score_points: 0,
-                        r_move: 0.0,
-                        r_move_weight: 0.0,
-                        first_frame: frame,
-                        last_frame: frame,
-                        completed: None,
-                        absorbed_into: None,
-                    });
+                    self.objects.push(KnownObject::new(id, boxes[i], frame));
                     Association { id, is_new: true }
                 })
             })

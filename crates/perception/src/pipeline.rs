@@ -674,19 +674,8 @@ mod tests {
     #[test]
     fn a_fuller_view_outweighs_a_part_only_with_score_by_points() {
         let score_after = |cfg: &PipelineConfig| {
-            let mut o = KnownObject {
-                id: 0,
-                obox: OBox::new(Point3::origin(), 0.0, Vector3::repeat(0.1)),
-                score_count: 0,
-                score_ema: 0.0,
-                score_points: 0,
-                r_move: 0.0,
-                r_move_weight: 0.0,
-                first_frame: 0,
-                last_frame: 0,
-                completed: None,
-                absorbed_into: None,
-            };
+            let obox = OBox::new(Point3::origin(), 0.0, Vector3::repeat(0.1));
+            let mut o = KnownObject::new(0, obox, 0);
             for (s, n) in [(0.95, 68), (0.08, 610)] {
                 o.add_score(s, cfg.score_weight(n, o.score_points));
                 o.score_points = o.score_points.max(n);

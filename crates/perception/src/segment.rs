@@ -197,14 +197,12 @@ pub fn split_at_top_step(
         return None;
     }
     let along = |i: usize| points[i].x * axis.x + points[i].y * axis.y;
-    let lo = members
+    let (lo, hi) = members
         .iter()
         .map(|&i| along(i))
-        .fold(f32::INFINITY, f32::min);
-    let hi = members
-        .iter()
-        .map(|&i| along(i))
-        .fold(f32::NEG_INFINITY, f32::max);
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), a| {
+            (lo.min(a), hi.max(a))
+        });
     let n = ((hi - lo) / cfg.bin).floor() as usize + 1;
     let min_bins = (cfg.min_width / cfg.bin).round().max(1.0) as usize;
     // wider than MAX_BINS bins: structure the map left behind, not an object

@@ -252,6 +252,12 @@ impl PipelineOverrides {
         cfg
     }
 
+    /// The settings given, as JSON, or `None` when none is: what a run's
+    /// report and an experiment's folder record, and its hash folds in.
+    pub fn recorded(&self) -> Option<serde_json::Value> {
+        (*self != Self::default()).then(|| self.to_json())
+    }
+
     /// The settings given, as JSON (for the report's numbers).
     pub fn to_json(&self) -> serde_json::Value {
         let mut m = serde_json::Map::new();
